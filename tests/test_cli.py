@@ -1,0 +1,136 @@
+"""The command line: outputs, repeatability, overrides, and exit code 2 for bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from toolkit.cli import main
+from toolkit.output import SUMMARY_KEYS
+
+REQUIRED_COLUMNS = "k,t,x,p,xd,f,K1,K2,K1_opt,K2_opt,Ae,Be".split(",")
+
+
+def _run(tmp_path, *args):
+    out = tmp_path / "out"
+    code = main(["simulate", *args, "--out", str(out), "--no-progress"])
+    return code, out
+
+
+def test_simulate_writes_trace_and_summary(tmp_path):
+    code, out = _run(tmp_path, "--scenario", "paper", "--method", "critic", "--S1", "1", "--R1", "0.2", "--seed", "0")
+    assert code == 0
+    header = (out / "trace.csv").read_text().splitlines()[0].split(",")
+    assert header[:len(REQUIRED_COLUMNS)] == REQUIRED_COLUMNS
+    rows = np.loadtxt(out / "trace.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (500, len(header))
+    assert np.all(np.isfinite(rows))
+    data = json.loads((out / "summary.json").read_text())
+    for key in SUMMARY_KEYS:
+        assert key in data
+    assert data["method"] == "lstdq" and data["scenario"] == "paper" and data["steps"] == 500
+
+
+def test_same_seed_gives_byte_identical_trace(tmp_path):
+    a = tmp_path / "a"
+    b = tmp_path / "b"
+    for d in (a, b):
+        assert main(["simulate", "--scenario", "paper", "--method", "paper", "--seed", "3", "--out", str(d),
+                     "--no-progress"]) == 0
+    assert (a / "trace.csv").read_bytes() == (b / "trace.csv").read_bytes()
+    c = tmp_path / "c"
+    assert main(["simulate", "--scenario", "paper", "--method", "paper", "--seed", "4", "--out", str(c),
+                 "--no-progress"]) == 0
+    assert (a / "trace.csv").read_bytes() != (c / "trace.csv").read_bytes()
+
+
+def test_flag_given_twice_takes_the_last_value(tmp_path):
+    code, out = _run(tmp_path, "--steps", "50", "--steps", "80", "--method", "lqr")
+    assert code == 0
+    assert json.loads((out / "summary.json").read_text())["steps"] == 80
+
+
+def test_env_file_sets_the_environment_and_the_steps(tmp_path):
+    env = tmp_path / "env.csv"
+    k = np.arange(120)
+    Ae = 0.9 + 0.05 * np.sin(k / 20)
+    Be = -0.2 + 0.0 * k
+    env.write_text("Ae,Be\n" + "\n".join(f"{a!r},{b!r}" for a, b in zip(Ae.tolist(), Be.tolist())) + "\n")
+    code, out = _run(tmp_path, "--scenario", "episodic", "--method", "critic", "--env-file", str(env))
+    assert code == 0
+    rows = np.loadtxt(out / "trace.csv", delimiter=",", skiprows=1)
+    header = (out / "trace.csv").read_text().splitlines()[0].split(",")
+    assert rows.shape[0] == 120
+    np.testing.assert_array_equal(rows[:, header.index("Ae")], Ae)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["retrigger"] == 300  # the scenario keeps the rest
+
+
+def test_python_dash_m_toolkit(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "toolkit", "simulate", "--method", "lqr", "--steps", "20",
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote" in proc.stdout
+
+
+BAD = [
+    (["--S1", "[[1, 2], [0, 1]]"], "S1"),
+    (["--S1", "-1"], "S1"),
+    (["--R1", "0"], "R1"),
+    (["--R1", "-0.2"], "R1"),
+    (["--forgetting", "1.5"], "forgetting"),
+    (["--forgetting", "0"], "forgetting"),
+    (["--method", "paper", "--rho0", "0"], "rho0"),
+    (["--method", "paper", "--rho0", "-1"], "rho0"),
+    (["--steps", "-5"], "steps"),
+    (["--S1", "[[1, 0], [0, 1]]"], "S1"),
+    (["--method", "nope"], "method"),
+    (["--scenario", "nope"], "scenario"),
+    (["--U", "0.99", "--G", "0"], "(U, G)"),
+    (["--noise", "-1"], "noise"),
+    (["--x0", "NaN"], "x0"),
+]
+
+
+@pytest.mark.parametrize("args,name", BAD)
+def test_bad_input_exits_2_naming_the_argument(tmp_path, capsys, args, name):
+    code, out = _run(tmp_path, *args)
+    assert code == 2
+    err = capsys.readouterr().err
+    assert name in err
+    assert "expected" in err or "one of" in err
+    assert not (out / "trace.csv").exists()
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("Ae,Be\n0.9,-0.1\nnan,-0.1\n", "finite"),
+    ("Ae,Be\n0.9,-0.1\n0.9,inf\n", "finite"),
+    ("Ae,Be\n0.9,-0.1\n0.9,abc\n", "expected a number"),
+    ("Ae,Be\n0.9\n", "expected a number"),
+    ("A,B\n0.9,-0.1\n", "expected the columns"),
+    ("Ae,Be\n", "at least one row"),
+    ("", "expected the columns"),
+])
+def test_bad_env_file_exits_2(tmp_path, capsys, content, needle):
+    env = tmp_path / "env.csv"
+    env.write_text(content)
+    code, out = _run(tmp_path, "--env-file", str(env))
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "env-file" in err and needle in err
+
+
+def test_missing_env_file_exits_2(tmp_path, capsys):
+    code, _ = _run(tmp_path, "--env-file", str(tmp_path / "missing.csv"))
+    assert code == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_unwritable_output_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code = main(["simulate", "--method", "lqr", "--steps", "10", "--out", str(blocker / "sub"), "--no-progress"])
+    assert code == 2
+    assert "--out" in capsys.readouterr().err

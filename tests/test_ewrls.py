@@ -1,0 +1,51 @@
+"""EWRLS (39)-(42): equal to the batch exponentially weighted least-squares solution; the kernel equals the class."""
+
+import numpy as np
+import pytest
+
+from toolkit.critics.basis import QuadraticBasis
+from toolkit.critics.ewrls import EWRLS
+from toolkit.critics.paper import PaperCritic
+
+
+def test_ewrls_equals_batch_weighted_least_squares(rng):
+    p, N, lam, rho0 = 4, 60, 0.95, 1e3
+    theta_true = rng.standard_normal(p)
+    Phi = rng.standard_normal((N, p))
+    d = Phi @ theta_true + 0.01 * rng.standard_normal(N)
+    theta0 = rng.standard_normal(p)
+    est = EWRLS(theta0[None], forgetting=lam, rho0=rho0)
+    for k in range(N):
+        est.update(Phi[k][None], d[k:k + 1])
+        # batch: min lam^(k+1)/rho0 |theta - theta0|^2 + sum_i lam^(k-i) (d_i - phi_i' theta)^2
+        w = lam ** (k - np.arange(k + 1))
+        G = (Phi[:k + 1].T * w) @ Phi[:k + 1] + lam ** (k + 1) / rho0 * np.eye(p)
+        b = (Phi[:k + 1].T * w) @ d[:k + 1] + lam ** (k + 1) / rho0 * theta0
+        np.testing.assert_allclose(est.theta[0], np.linalg.solve(G, b), rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(est.W[0], np.linalg.inv(G), rtol=1e-7, atol=1e-12)
+
+
+def test_covariance_reset_fires_below_rho1(rng):
+    est = EWRLS(np.zeros((1, 2)), forgetting=1.0, rho0=10.0, rho1=0.5)
+    for _ in range(200):
+        est.update(rng.standard_normal((1, 2)), rng.standard_normal(1))
+    assert est.resets[0] > 0
+    assert np.linalg.eigvalsh(est.W[0])[0] > 0.5  # (42) keeps sigma_min(W) above rho1
+
+
+def test_paper_critic_kernel_equals_ewrls_class(rng):
+    """One step of the compiled paper critic is the target (38) plus one EWRLS step (40)-(41)."""
+    l, m, B = 2, 1, 3
+    crit = PaperCritic(l, m, batch=B, forgetting=0.97, rho0=50.0, rho1=1e-9)
+    ref = EWRLS(crit.estimator.theta.copy(), forgetting=0.97, rho0=50.0)
+    basis = QuadraticBasis(l, m)
+    for k in range(5):
+        eta, f, eta_next = rng.standard_normal((B, l)), rng.standard_normal((B, m)), rng.standard_normal((B, l))
+        g = rng.random(B)
+        K = crit.K.copy()
+        z_next = np.concatenate([eta_next, -np.einsum("bij,bj->bi", K, eta_next)], axis=1)
+        d = g + np.einsum("bi,bi->b", basis.features(z_next), ref.theta)
+        ref.update(basis.features(np.concatenate([eta, f], axis=1)), d)
+        crit.observe(k, eta, f, g, eta_next, True)
+        np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-10, atol=1e-12)

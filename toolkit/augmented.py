@@ -1,0 +1,75 @@
+"""The augmented regulation problem (47)-(49): state ``eta = [x; p]``, input ``f``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .environment import Environment
+from .errors import InputError
+from .reference import Reference
+from .validation import as_matrix, check_symmetric_pd, check_symmetric_psd
+
+__all__ = ["Weights", "AugmentedProblem", "augment"]
+
+
+@dataclass(frozen=True)
+class Weights:
+    """``S1 = S1' >= 0`` weighs the tracking error and ``R1 = R1' > 0`` the force, in (44)."""
+
+    S1: np.ndarray
+    R1: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "S1", check_symmetric_psd("S1", as_matrix("S1", self.S1)))
+        object.__setattr__(self, "R1", check_symmetric_pd("R1", as_matrix("R1", self.R1)))
+
+
+@dataclass(frozen=True)
+class AugmentedProblem:
+    """The time-varying LQ problem (48)-(49): ``A`` (N, l, l), ``B`` (N, l, m), ``S`` (l, l), ``R`` (m, m).
+
+    ``n`` is the dimension of x, so ``eta[:n] = x`` and ``eta[n:] = p``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    S: np.ndarray
+    R: np.ndarray
+    n: int
+
+    @property
+    def steps(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def l(self) -> int:
+        return self.A.shape[1]
+
+    @property
+    def m(self) -> int:
+        return self.B.shape[2]
+
+    def frozen(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        return self.A[k], self.B[k]
+
+
+def augment(env: Environment, ref: Reference, weights: Weights) -> AugmentedProblem:
+    """Build (47): ``A = diag(Ae, U)``, ``B = [Be; 0]``, ``S = [[S1, -S1 G], [-G'S1, G'S1 G]]``, ``R = R1``."""
+    n, m, q = env.n, env.m, ref.q
+    if weights.S1.shape != (n, n):
+        raise InputError(f"S1: expected shape ({n}, {n}) to match the environment's x, got {weights.S1.shape}")
+    if weights.R1.shape != (m, m):
+        raise InputError(f"R1: expected shape ({m}, {m}) to match the environment's f, got {weights.R1.shape}")
+    if ref.G.shape != (n, q):
+        raise InputError(f"G: expected shape ({n}, {q}) to map p to x, got {ref.G.shape}")
+    N, l = env.steps, n + q
+    A = np.zeros((N, l, l))
+    A[:, :n, :n] = env.Ae  # (47)
+    A[:, n:, n:] = ref.U
+    B = np.zeros((N, l, m))
+    B[:, :n, :] = env.Be  # (47)
+    S1, G = weights.S1, ref.G
+    S = np.block([[S1, -S1 @ G], [-G.T @ S1, G.T @ S1 @ G]])  # (47)
+    return AugmentedProblem(A=A, B=B, S=0.5 * (S + S.T), R=weights.R1.copy(), n=n)

@@ -1,0 +1,145 @@
+"""The command line ``occ`` (also ``python -m toolkit``), and nothing else."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import DivergenceError, InputError
+
+__all__ = ["main"]
+
+
+def _matrix_arg(text: str):
+    """A number (``0.2``) or a JSON matrix (``[[1, 0], [0, 2]]``)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        raise argparse.ArgumentTypeError(f"expected a number or a JSON matrix, got {text!r}") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .runner import METHODS  # cheap: no python-control
+
+    parser = argparse.ArgumentParser(prog="occ", description="Optimal critic learning for robot interaction control.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="run one method on a scenario and write trace.csv and summary.json")
+    sim.add_argument("--scenario", default="paper", help="paper (500 steps) or episodic (26000 steps)")
+    sim.add_argument("--method", default="critic", help=f"one of {', '.join(METHODS)}")
+    sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44) (default 1)")
+    sim.add_argument("--R1", type=_matrix_arg, default=None, help="force weight of (44) (default 0.2)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of the exploration noise (43)")
+    sim.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's)")
+    sim.add_argument("--env-file", default=None, help="CSV with columns Ae,Be (one row per step)")
+    sim.add_argument("--noise", type=float, default=None, help="standard deviation of the exploration noise (43)")
+    sim.add_argument("--forgetting", type=float, default=None, help="forgetting factor lambda of (39), in (0, 1]")
+    sim.add_argument("--rho0", type=float, default=None, help="paper: covariance reset value of (42)")
+    sim.add_argument("--rho1", type=float, default=None, help="paper: covariance reset threshold of (42)")
+    sim.add_argument("--warmup", type=int, default=None, help="steps left out of the statistics")
+    sim.add_argument("--x0", type=_matrix_arg, default=None, help="initial position x(0) (default 0.4)")
+    sim.add_argument("--p0", type=_matrix_arg, default=None, help="initial reference state p(0) (default 0.4)")
+    sim.add_argument("--U", type=_matrix_arg, default=None, help="reference generator U of (46) (default 0.99)")
+    sim.add_argument("--G", type=_matrix_arg, default=None, help="reference output G of (46) (default 1)")
+    sim.add_argument("--sample-time", type=float, default=None, help="seconds per step (default 0.1)")
+    sim.add_argument("--retrigger", type=int, default=None, help="reset p to p(0) every N steps")
+    sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                     help="any other method parameter (e.g. reg=1e-6, max_gain_step=0.5)")
+    sim.add_argument("--out", required=True, help="output directory")
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cmp_ = sub.add_parser("compare", help="every method on a scenario over seeds: a markdown table")
+    cmp_.add_argument("--scenario", action="append", default=None, help="paper, episodic (repeatable; default both)")
+    cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
+    cmp_.add_argument("--method", action="append", default=None, help="restrict to these methods (repeatable)")
+    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun")
+    bench.add_argument("which", choices=["core", "longrun"])
+    bench.add_argument("--steps", type=int, default=1_000_000, help="longrun: number of steps")
+    return parser
+
+
+def _method_params(args) -> dict:
+    params = {}
+    for name in ("forgetting", "rho0", "rho1"):
+        value = getattr(args, name)
+        if value is not None:
+            params[name] = value
+    for item in args.param:
+        if "=" not in item:
+            raise InputError(f"--param: expected NAME=VALUE, got {item!r}")
+        name, text = item.split("=", 1)
+        try:
+            params[name.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}") from None
+    return params
+
+
+def _simulate(args) -> int:
+    from .output import prepare_out_dir, summary, write_summary, write_trace
+    from .runner import resolve_method, run
+    from .scenarios import build_scenario
+
+    method = resolve_method(args.method)
+    scenario = build_scenario(args.scenario, steps=args.steps, env_file=args.env_file, S1=args.S1, R1=args.R1,
+                              warmup=args.warmup, x0=args.x0, p0=args.p0, U=args.U, G=args.G,
+                              sample_time=args.sample_time, retrigger=args.retrigger)
+    params = _method_params(args)
+    if method not in ("lstdq", "paper") and ({"rho0", "rho1"} & set(params)) and method != "indirect":
+        raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
+    out = prepare_out_dir(args.out)
+    show = not args.no_progress
+    result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, show_progress=show)
+    data = summary(result, scenario)
+    write_trace(out / "trace.csv", result, scenario)
+    write_summary(out / "summary.json", data)
+    keys = ("K1_relerr_median", "K1_relerr_p95", "settle_step", "frozen_subopt_p95", "unstable_steps", "cost",
+            "cost_lqr", "wall_s")
+    print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
+          ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
+    print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")
+    return 0
+
+
+def _fmt(v):
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _simulate(args)
+        if args.command == "compare":
+            from .compare import compare, markdown_table
+            from .runner import resolve_method
+            from .validation import check_nonnegative_int
+
+            seeds = range(check_nonnegative_int("--seeds", args.seeds, minimum=1))
+            methods = None if args.method is None else [resolve_method(m) for m in args.method]
+            for scenario in args.scenario or ["paper", "episodic"]:
+                print(f"\n{scenario} scenario, seeds 0-{len(seeds) - 1}, S1 = 1, R1 = 0.2, each method's defaults\n")
+                print(markdown_table(compare(scenario, seeds, methods)), flush=True)
+            return 0
+        if args.command == "bench":
+            from .bench import bench_core, bench_longrun
+            from .validation import check_nonnegative_int
+
+            if args.which == "core":
+                bench_core()
+            else:
+                bench_longrun(steps=check_nonnegative_int("--steps", args.steps, minimum=1))
+            return 0
+    except InputError as exc:
+        print(f"occ: error: {exc}", file=sys.stderr)
+        return 2
+    except DivergenceError as exc:
+        print(f"occ: {exc}", file=sys.stderr)
+        return 3
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

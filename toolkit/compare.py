@@ -1,0 +1,77 @@
+"""Every method on a scenario over many seeds, in one table (the README's results table comes from here)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .runner import METHOD_DEFAULTS, run
+from .scenarios import build_scenario
+
+__all__ = ["compare", "markdown_table"]
+
+COLUMNS = (
+    ("method", "method"),
+    ("noise", "noise σ"),
+    ("K1_med", "K1 err median (median over seeds)"),
+    ("K1_p95", "K1 err p95 (worst seed)"),
+    ("K2_med", "K2 err median, excited (median)"),
+    ("settle", "settle step (median seed)"),
+    ("sub_p95", "frozen subopt p95 (worst seed)"),
+    ("unstable", "unstable steps (all seeds)"),
+    ("first_unstable", "first unstable step"),
+    ("cost_ratio", "cost / cost_lqr (median)"),
+    ("peak_x", "peak abs x (worst seed)"),
+    ("us_step", "µs per seed-step"),
+)
+
+
+def _worst(values):
+    vals = [np.inf if isinstance(v, str) else v for v in values]
+    return float(np.max(vals))
+
+
+def compare(scenario: str, seeds, methods=None) -> list[dict]:
+    sc = build_scenario(scenario)
+    rows = []
+    for name in methods or tuple(METHOD_DEFAULTS):
+        t0 = time.perf_counter()
+        res = run(sc, name, seeds=seeds)
+        wall = time.perf_counter() - t0
+        M = res.metrics
+        settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in M)
+        firsts = [m["first_unstable_step"] for m in M if m["first_unstable_step"] is not None]
+        rows.append({
+            "scenario": scenario, "method": name, "noise": res.noise_sigma, "seeds": len(M),
+            "K1_med": float(np.median([m["K1_relerr_median"] for m in M])),
+            "K1_p95": _worst([m["K1_relerr_p95"] for m in M]),
+            "K2_med": float(np.median([m["K2_relerr_median_excited"] for m in M])),
+            "settle": settle[(len(settle) - 1) // 2],
+            "sub_p95": _worst([m["frozen_subopt_p95"] for m in M]),
+            "unstable": int(sum(m["unstable_steps"] for m in M)),
+            "first_unstable": min(firsts) if firsts else None,
+            "cost_ratio": float(np.median([m["cost"] / m["cost_lqr"] for m in M])),
+            "peak_x": float(np.max(np.abs(res.trace.x))),
+            "us_step": wall / (sc.steps * len(M) * (1 if name == "lqr" else 2)) * 1e6,
+        })
+    return rows
+
+
+def _cell(key, v):
+    if v is None:
+        return "–"
+    if key in ("K1_med", "K1_p95", "K2_med", "sub_p95"):
+        return "inf" if not np.isfinite(v) else f"{100 * v:.3g} %"
+    if key == "settle":
+        return "never" if not np.isfinite(v) else str(int(v))
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = "| " + " | ".join(label for _, label in COLUMNS) + " |"
+    sep = "|" + "|".join("---" for _ in COLUMNS) + "|"
+    body = ["| " + " | ".join(_cell(k, r[k]) for k, _ in COLUMNS) + " |" for r in rows]
+    return "\n".join([head, sep, *body])

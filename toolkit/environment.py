@@ -1,0 +1,154 @@
+"""The unknown time-varying environment (1): ``x(k+1) = Ae(k) x(k) + Be(k) f(k)``, with the paper's profile (53)."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import InputError
+from .validation import check_finite, check_nonnegative_int
+
+__all__ = ["Environment", "paper_profile", "constant_environment", "from_callables", "from_csv"]
+
+
+@dataclass(frozen=True)
+class Environment:
+    """``Ae`` of shape (N, n, n) and ``Be`` of shape (N, n, m): the matrices of (1) at steps 0..N-1.
+
+    Invariant: both finite, with the same number of steps N >= 1.
+    """
+
+    Ae: np.ndarray
+    Be: np.ndarray
+    name: str = "custom"
+
+    def __post_init__(self):
+        Ae = np.asarray(self.Ae, dtype=float)
+        Be = np.asarray(self.Be, dtype=float)
+        if Ae.ndim == 1:
+            Ae = Ae[:, None, None]
+        if Be.ndim == 1:
+            Be = Be[:, None, None]
+        if Ae.ndim != 3 or Ae.shape[1] != Ae.shape[2]:
+            raise InputError(f"Ae: expected shape (N, n, n), got {Ae.shape}")
+        if Be.ndim != 3 or Be.shape[0] != Ae.shape[0] or Be.shape[1] != Ae.shape[1]:
+            raise InputError(f"Be: expected shape ({Ae.shape[0]}, {Ae.shape[1]}, m) to match Ae {Ae.shape}, got {Be.shape}")
+        if Ae.shape[0] < 1:
+            raise InputError("Ae: expected at least one step, got 0")
+        check_finite("Ae", Ae)
+        check_finite("Be", Be)
+        Ae.setflags(write=False)
+        Be.setflags(write=False)
+        object.__setattr__(self, "Ae", Ae)
+        object.__setattr__(self, "Be", Be)
+
+    @property
+    def steps(self) -> int:
+        return self.Ae.shape[0]
+
+    @property
+    def n(self) -> int:
+        """Dimension of the position x."""
+        return self.Ae.shape[1]
+
+    @property
+    def m(self) -> int:
+        """Dimension of the force f."""
+        return self.Be.shape[2]
+
+    def window(self, start: int, stop: int) -> "Environment":
+        return Environment(self.Ae[start:stop], self.Be[start:stop], self.name)
+
+
+def paper_profile(steps: int, start: int = 0) -> Environment:
+    """The simulation values (53), steps ``start .. start+steps-1``::
+
+        Ae(k) = 1 - 0.004 / (0.1 [sin(5e-4 k) + 1.1])
+        Be(k) = -0.01 / (0.1 [sin(5e-4 k) + 1.1])
+
+    The response to force is strongest at ``sin = -1`` (k ~ 9425): ``Ae = 0.6``, ``Be = -1.0``.
+    """
+    steps = check_nonnegative_int("steps", steps, minimum=1)
+    k = np.arange(start, start + steps, dtype=float)
+    s = 0.1 * (np.sin(5e-4 * k) + 1.1)  # (53)
+    return Environment(1.0 - 0.004 / s, -0.01 / s, name="paper")
+
+
+def constant_environment(Ae, Be, steps: int) -> Environment:
+    """A time-invariant environment: the same ``Ae``, ``Be`` at every step."""
+    steps = check_nonnegative_int("steps", steps, minimum=1)
+    Ae = np.atleast_2d(np.asarray(Ae, dtype=float))
+    Be = np.asarray(Be, dtype=float)
+    Be = Be.reshape(Ae.shape[0], -1) if Be.ndim < 2 else Be
+    return Environment(np.broadcast_to(Ae, (steps,) + Ae.shape).copy(),
+                       np.broadcast_to(Be, (steps,) + Be.shape).copy(), name="constant")
+
+
+def from_callables(Ae: Callable[[int], object], Be: Callable[[int], object], steps: int) -> Environment:
+    """``Ae(k)`` and ``Be(k)`` given as functions of the step k (scalars or matrices)."""
+    steps = check_nonnegative_int("steps", steps, minimum=1)
+    A = np.array([np.atleast_2d(np.asarray(Ae(k), dtype=float)) for k in range(steps)])
+    B = [np.asarray(Be(k), dtype=float) for k in range(steps)]
+    B = np.array([b.reshape(A.shape[1], -1) for b in B])
+    return Environment(A, B, name="callable")
+
+
+def from_csv(path: str | Path) -> Environment:
+    """Read an environment file: one row per step.
+
+    Scalar environments use the columns ``Ae,Be``; matrix ones ``Ae_i_j`` (n x n) and ``Be_i_j``
+    (n x m), indices from 1. Extra columns are ignored. The number of rows sets the number of steps.
+    """
+    path = Path(path)
+    name = f"env-file {path}"
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            header = reader.fieldnames or []
+            rows = list(reader)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read the file ({exc.strerror})") from exc
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise InputError(f"{name}: not a readable CSV file ({exc})") from exc
+    header = [h.strip() for h in header if h is not None]
+    if "Ae" in header and "Be" in header:
+        a_cols, b_cols, n, m = ["Ae"], ["Be"], 1, 1
+    else:
+        a_idx = [_index(h) for h in header if h.startswith("Ae_")]
+        b_idx = [_index(h) for h in header if h.startswith("Be_")]
+        if not a_idx or not b_idx or None in a_idx or None in b_idx:
+            raise InputError(f"{name}: expected the columns 'Ae,Be' (or Ae_i_j, Be_i_j), got {header}")
+        n = max(i for i, _ in a_idx)
+        m = max(j for _, j in b_idx)
+        a_cols = [f"Ae_{i}_{j}" for i in range(1, n + 1) for j in range(1, n + 1)]
+        b_cols = [f"Be_{i}_{j}" for i in range(1, n + 1) for j in range(1, m + 1)]
+        missing = [c for c in a_cols + b_cols if c not in header]
+        if missing:
+            raise InputError(f"{name}: missing the columns {missing}")
+    if not rows:
+        raise InputError(f"{name}: expected at least one row of data, got none")
+    values = np.empty((len(rows), len(a_cols) + len(b_cols)))
+    for r, row in enumerate(rows):
+        row = {(k or "").strip(): v for k, v in row.items()}
+        for c, col in enumerate(a_cols + b_cols):
+            text = row.get(col)
+            try:
+                values[r, c] = float(text)
+            except (TypeError, ValueError):
+                raise InputError(f"{name}: row {r + 2}, column {col}: expected a number, got {text!r}") from None
+            if not np.isfinite(values[r, c]):
+                raise InputError(f"{name}: row {r + 2}, column {col}: expected a finite number, got {text!r}")
+    A = values[:, : n * n].reshape(-1, n, n)
+    B = values[:, n * n :].reshape(-1, n, m)
+    return Environment(A, B, name=str(path))
+
+
+def _index(column: str):
+    parts = column.split("_")
+    if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
+        return None
+    return int(parts[1]), int(parts[2])

@@ -1,0 +1,218 @@
+"""Ground truth with a known model (Section III-A): Riccati recursions (7)-(9), Q-matrix (13)-(15), gain (16), relation (18).
+
+Sign convention: the paper writes ``u = L xi`` with ``L = -Huu^{-1} Hu_xi`` (16); the toolkit stores
+``K = -L = Huu^{-1} Hu_xi``, so that ``f = -K eta`` as in (50). Every function here is batched over
+leading axes: ``A`` of shape (..., l, l), ``B`` (..., l, m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .augmented import AugmentedProblem
+from .errors import InputError
+
+__all__ = [
+    "RiccatiSolution",
+    "DareSolution",
+    "q_matrix",
+    "gain_from_q",
+    "value_from_q",
+    "backward_riccati",
+    "forward_riccati",
+    "frozen_dare",
+    "frozen_dare_control",
+]
+
+
+def _sym(M: np.ndarray) -> np.ndarray:
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
+
+
+def _T(M: np.ndarray) -> np.ndarray:
+    return np.swapaxes(M, -1, -2)
+
+
+@dataclass(frozen=True)
+class RiccatiSolution:
+    """``P`` (N+1, l, l), ``H`` (N, l+m, l+m) and ``K`` (N, m, l) of a recursion over N steps.
+
+    ``K[k] = Huu(k)^{-1} Hu_eta(k)`` is the gain applied at step k (``f = -K eta``), and
+    ``P[k] = [I; -K]' H [I; -K]`` (18).
+    """
+
+    P: np.ndarray
+    H: np.ndarray
+    K: np.ndarray
+
+
+@dataclass(frozen=True)
+class DareSolution:
+    """Stabilising solutions ``P`` (..., l, l) of the frozen-time DARE and their gains ``K`` (..., m, l)."""
+
+    P: np.ndarray
+    K: np.ndarray
+
+
+def q_matrix(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray, P_next: np.ndarray) -> np.ndarray:
+    """The Q-function matrix (14)-(15) for the value ``P_next`` of the next step.
+
+    .. math::
+        H = \\begin{bmatrix} A^T P A + S & A^T P B \\\\ B^T P A & B^T P B + R \\end{bmatrix}
+    """
+    PA = P_next @ A
+    PB = P_next @ B
+    Hxx = _T(A) @ PA + S  # (15)
+    Hxu = _T(A) @ PB  # (15)
+    Huu = _T(B) @ PB + R  # (15)
+    top = np.concatenate([Hxx, Hxu], axis=-1)
+    bottom = np.concatenate([_T(Hxu), Huu], axis=-1)
+    return _sym(np.concatenate([top, bottom], axis=-2))
+
+
+def gain_from_q(H: np.ndarray, l: int) -> np.ndarray:
+    """(16): ``K = Huu^{-1} Hu_eta`` from a Q-matrix whose first ``l`` rows belong to the state."""
+    return np.linalg.solve(H[..., l:, l:], H[..., l:, :l])
+
+
+def value_from_q(H: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(18): ``P = [I  L'] H [I  L']'`` with ``L = -K``."""
+    l = K.shape[-1]
+    M = np.concatenate([np.broadcast_to(np.eye(l), K.shape[:-2] + (l, l)), -K], axis=-2)
+    return _sym(_T(M) @ H @ M)
+
+
+def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = None) -> RiccatiSolution:
+    """The backward recursion (9) over the problem's N steps.
+
+    .. math::
+        P(k) = A^T P(k+1) A + S - A^T P(k+1) B [R + B^T P(k+1) B]^{-1} B^T P(k+1) A
+
+    The terminal value ``P(N)`` defaults to the stabilising DARE solution of the frozen system of
+    step N-1 (the ``P(infinity)`` of Remark 2 for an environment frozen after the horizon).
+    The update is evaluated in the equivalent symmetric form ``S + K'RK + (A-BK)' P (A-BK)``.
+    """
+    A, B, S, R = problem.A, problem.B, problem.S, problem.R
+    N, l, m = problem.steps, problem.l, problem.m
+    if P_terminal is None:
+        P_terminal = frozen_dare(A[-1], B[-1], S, R).P
+    P_terminal = np.asarray(P_terminal, dtype=float)
+    if P_terminal.shape != (l, l):
+        raise InputError(f"P_terminal: expected shape ({l}, {l}), got {P_terminal.shape}")
+    P = np.empty((N + 1, l, l))
+    P[N] = P_terminal
+    At, Bt = _T(A), _T(B)
+    for k in range(N - 1, -1, -1):
+        PA = P[k + 1] @ A[k]
+        PB = P[k + 1] @ B[k]
+        Kk = np.linalg.solve(Bt[k] @ PB + R, Bt[k] @ PA)  # (16) with (15), K = -L
+        Acl = A[k] - B[k] @ Kk
+        Pk = S + Kk.T @ R @ Kk + _T(Acl) @ P[k + 1] @ Acl  # (9)
+        P[k] = 0.5 * (Pk + Pk.T)
+    H = q_matrix(A, B, S, R, P[1:])  # (14)-(15), all steps at once
+    K = gain_from_q(H, l)  # (16)
+    return RiccatiSolution(P=P, H=H, K=K)
+
+
+def forward_riccati(problem: AugmentedProblem) -> RiccatiSolution:
+    """The forward recursion (7) from ``P(0) = 0`` with the gain (8) (heuristic dynamic programming).
+
+    .. math::
+        P(k+1) = A^T(k) P(k) A(k) + S - A^T(k) P(k) B(k) [R + B^T(k) P(k) B(k)]^{-1} B^T(k) P(k) A(k)
+
+    and ``K(k) = [R + B'(k) P(k+1) B(k)]^{-1} B'(k) P(k+1) A(k)`` (8, with K = -L). For a time-invariant
+    system this is value iteration and converges to the DARE solution (Remark 2); for a
+    time-varying one it lags behind the backward recursion (9), which is the optimum.
+    """
+    A, B, S, R = problem.A, problem.B, problem.S, problem.R
+    N, l, m = problem.steps, problem.l, problem.m
+    P = np.empty((N + 1, l, l))
+    H = np.empty((N, l + m, l + m))
+    K = np.empty((N, m, l))
+    P[0] = 0.0  # (7)
+    for k in range(N):
+        Hk = q_matrix(A[k], B[k], S, R, P[k])
+        Kk = np.linalg.solve(Hk[l:, l:], Hk[l:, :l])
+        Acl = A[k] - B[k] @ Kk
+        P[k + 1] = _sym(S + Kk.T @ R @ Kk + Acl.T @ P[k] @ Acl)  # (7)
+    for k in range(N):
+        Hk = q_matrix(A[k], B[k], S, R, P[k + 1])  # (8) uses P(k+1)
+        H[k] = Hk
+        K[k] = np.linalg.solve(Hk[l:, l:], Hk[l:, :l])
+    return RiccatiSolution(P=P, H=H, K=K)
+
+
+def frozen_dare(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray,
+                tol: float = 1e-13, max_iter: int = 100, strict: bool = True) -> DareSolution:
+    """Stabilising solution of the DARE of each frozen system, by the structure-preserving doubling algorithm.
+
+    .. math::
+        P = A^T P A - A^T P B (R + B^T P B)^{-1} B^T P A + S
+
+    Batched over the leading axes of ``A`` and ``B`` (one DARE per step in a few dozen vectorised
+    matrix products, where python-control's ``dare`` costs about 0.4 ms a call; the tests check the
+    two agree). Doubling (Chu, Fan, Lin 2005)::
+
+        A' = A (I + G H)^{-1} A,  G' = G + A (I + G H)^{-1} G A^T,  H' = H + A^T H (I + G H)^{-1} A
+
+    from ``G = B R^{-1} B^T``, ``H = S``; ``H`` converges quadratically to ``P``.
+
+    Raises
+    ------
+    InputError
+        If ``strict`` and a frozen system has no stabilising solution (not stabilisable or not
+        detectable). With ``strict=False`` those entries of ``P`` and ``K`` are NaN instead.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    l = A.shape[-1]
+    G = _sym(B @ np.linalg.solve(R, _T(B)))
+    Hk = np.broadcast_to(S, A.shape).copy()
+    Ak = A.copy()
+    G = np.broadcast_to(G, A.shape).copy()
+    eye = np.eye(l)
+    done = np.zeros(A.shape[:-2], dtype=bool)
+    with np.errstate(all="ignore"):
+        for _ in range(max_iter):
+            W = eye + G @ Hk
+            V1 = np.linalg.solve(W, Ak)
+            V2 = np.linalg.solve(W, G)
+            H_new = _sym(Hk + _T(Ak) @ Hk @ V1)
+            G = _sym(G + Ak @ V2 @ _T(Ak))
+            Ak = Ak @ V1
+            change = np.max(np.abs(H_new - Hk), axis=(-1, -2))
+            scale = np.max(np.abs(H_new), axis=(-1, -2))
+            Hk = H_new
+            done = np.isfinite(scale) & (change <= tol * np.maximum(scale, 1.0)) & (scale < 1e150)
+            if np.all(done) or not np.any(np.isfinite(scale) & (scale < 1e150)):
+                break
+    if not np.all(done):
+        if strict:
+            bad = np.argwhere(~done)
+            where = f" (first at index {tuple(int(i) for i in bad[0])})" if bad.size and A.ndim > 2 else ""
+            raise InputError(f"(A, B, S): the frozen-time DARE has no stabilising solution{where}: "
+                             "expected a stabilisable (A, B) and a detectable (A, S)")
+        Hk = np.where(done[..., None, None], Hk, np.nan)
+    P = Hk
+    with np.errstate(all="ignore"):
+        K = np.linalg.solve(R + _T(B) @ P @ B, _T(B) @ P @ A)
+    return DareSolution(P=P, K=K)
+
+
+def frozen_dare_control(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray) -> DareSolution:
+    """The same as :func:`frozen_dare` through python-control's ``dare``, one call per step (slow; for checks)."""
+    import control  # 1.4 s to import: only where it is needed
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    lead = A.shape[:-2]
+    Af = A.reshape((-1,) + A.shape[-2:])
+    Bf = B.reshape((-1,) + B.shape[-2:])
+    P = np.empty_like(Af)
+    K = np.empty((Af.shape[0], Bf.shape[-1], Af.shape[-1]))
+    for i in range(Af.shape[0]):
+        X, _, G = control.dare(Af[i], Bf[i], S, R)
+        P[i], K[i] = X, G
+    return DareSolution(P=P.reshape(lead + P.shape[1:]), K=K.reshape(lead + K.shape[1:]))

@@ -1,0 +1,94 @@
+"""Named scenarios of Section IV (``paper``, ``episodic``) and the per-method defaults that reach the targets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .augmented import AugmentedProblem, Weights, augment
+from .environment import Environment, from_csv, paper_profile
+from .errors import InputError
+from .reference import Reference
+from .validation import as_matrix, check_nonnegative_int, check_positive
+
+__all__ = ["ScenarioSpec", "Scenario", "SCENARIOS", "build_scenario"]
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """Everything a run needs besides the method. Choices the paper leaves open are fields here.
+
+    * ``sample_time`` 0.1 s: 500 steps are the 50 s of Fig. 8 (the paper gives no sample time).
+    * ``p0`` 0.4: with ``G = 1`` the reference starts where the arm starts, ``x(0) = 0.4`` m.
+    * ``retrigger``: ``episodic`` sets ``p`` back to ``p0`` every 300 steps so that K2 stays excited.
+    * ``warmup``: steps excluded from the gain-error and suboptimality statistics (at most half the run).
+    """
+
+    name: str
+    steps: int
+    U: object = 0.99
+    G: object = 1.0
+    x0: object = 0.4
+    p0: object = 0.4
+    S1: object = 1.0
+    R1: object = 0.2
+    sample_time: float = 0.1
+    retrigger: int | None = None
+    warmup: int = 50
+    env_file: str | None = None
+
+
+SCENARIOS = {
+    "paper": ScenarioSpec(name="paper", steps=500, warmup=50),
+    "episodic": ScenarioSpec(name="episodic", steps=26000, retrigger=300, warmup=500),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    spec: ScenarioSpec
+    env: Environment
+    ref: Reference
+    weights: Weights
+    problem: AugmentedProblem
+    x0: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return self.env.steps
+
+
+def build_scenario(name: str, **overrides) -> Scenario:
+    """The named scenario with any field of :class:`ScenarioSpec` overridden (``None`` keeps the default).
+
+    With ``env_file`` the file's rows replace the environment and set the number of steps; the
+    scenario keeps the rest (reference, re-triggering, initial state).
+    """
+    if name not in SCENARIOS:
+        raise InputError(f"scenario: expected one of {sorted(SCENARIOS)}, got {name!r}")
+    fields = {k: v for k, v in overrides.items() if v is not None}
+    unknown = set(fields) - set(ScenarioSpec.__dataclass_fields__)
+    if unknown:
+        raise InputError(f"scenario overrides: unknown fields {sorted(unknown)}")
+    spec = replace(SCENARIOS[name], **fields)
+    check_positive("sample_time", spec.sample_time)
+    if spec.env_file is not None:
+        env = from_csv(spec.env_file)
+        spec = replace(spec, steps=env.steps)
+    else:
+        steps = check_nonnegative_int("steps", spec.steps, minimum=1)
+        env = paper_profile(steps)
+    warmup = check_nonnegative_int("warmup", spec.warmup)
+    if warmup > env.steps // 2:  # a short run keeps at least half its steps in the statistics
+        spec = replace(spec, warmup=env.steps // 2)
+    U = as_matrix("U", spec.U)
+    G = as_matrix("G", spec.G, shape=(env.n, U.shape[0]))
+    ref = Reference(U=U, G=G, p0=np.asarray(spec.p0, dtype=float).reshape(-1), retrigger=spec.retrigger)
+    weights = Weights(S1=spec.S1, R1=spec.R1)
+    x0 = np.asarray(spec.x0, dtype=float).reshape(-1)
+    if x0.shape != (env.n,):
+        raise InputError(f"x0: expected {env.n} entries to match the environment, got {x0.shape[0]}")
+    if not np.all(np.isfinite(x0)):
+        raise InputError(f"x0: expected finite numbers, got {x0.tolist()}")
+    return Scenario(spec=spec, env=env, ref=ref, weights=weights, problem=augment(env, ref, weights), x0=x0)

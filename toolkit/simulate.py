@@ -1,0 +1,124 @@
+"""Algorithm 2: the loop that joins an environment (1), the reference (46) and a method, for a batch of runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .augmented import AugmentedProblem
+from .critics.base import Method
+from .environment import Environment
+from .errors import DivergenceError
+from .progress import Progress
+from .reference import Reference
+
+__all__ = ["Trace", "exploration_noise", "simulate", "simulate_chunks"]
+
+
+@dataclass(frozen=True)
+class Trace:
+    """What a batch of B runs did over N steps.
+
+    ``x`` (N, B, n) and ``f`` (N, B, m) the position and force at step k, ``K`` (N, B, m, l) the gain
+    applied at step k (``f = -K eta + e``, (50)), ``e`` (N, B, m) the exploration noise (43), and the
+    reference ``p`` (N, q), ``xd`` (N, n) shared by the batch.
+    """
+
+    x: np.ndarray
+    p: np.ndarray
+    xd: np.ndarray
+    f: np.ndarray
+    K: np.ndarray
+    e: np.ndarray
+    x_last: np.ndarray | None = None
+    p_last: np.ndarray | None = None
+
+    @property
+    def steps(self) -> int:
+        return self.x.shape[0]
+
+
+def exploration_noise(seeds, steps: int, m: int, sigma: float) -> np.ndarray:
+    """(43) ``e(k) ~ N(0, sigma^2)`` of shape (steps, B, m); each seed its own generator, so run b of a
+    batch sees the same numbers as a run of that seed alone."""
+    e = np.empty((steps, len(seeds), m))
+    for b, seed in enumerate(seeds):
+        e[:, b, :] = sigma * np.random.default_rng(seed).standard_normal((steps, m))
+    return e
+
+
+def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method: Method, x0: np.ndarray,
+             noise: np.ndarray, divergence_bound: float = 1e100, progress: Progress | None = None,
+             start: int = 0, p_start: np.ndarray | None = None) -> Trace:
+    """Run ``method`` on the environment for ``noise.shape[0]`` steps, for a batch of ``noise.shape[1]`` runs.
+
+    Each step k: the method's gain ``K(k)``; the impedance law (50)/(52) ``f = -K eta + e``; the
+    environment (1); the utility (51) ``g = eta' S eta + f' R f``; the method observes the
+    transition (the critic learns only from ``eta``, ``f``, ``g`` and ``eta(k+1)``).
+
+    Raises
+    ------
+    DivergenceError
+        Where the state becomes non-finite or exceeds ``divergence_bound`` (checked every 256 steps,
+        reported at the first offending step).
+    """
+    N, B, m = noise.shape
+    n, l = env.n, problem.l
+    S, R = problem.S, problem.R
+    p, valid = ref.states(N, start=start, p_start=p_start)
+    Up = p[:N] @ ref.U.T  # the successor U p(k) of (46), also across a re-trigger
+    X = np.empty((N, B, n))
+    F = np.empty((N, B, m))
+    Ks = np.empty((N, B, m, l))
+    x0 = np.asarray(x0, dtype=float)
+    x = np.ascontiguousarray(x0 if x0.ndim == 2 else np.broadcast_to(x0.reshape(n), (B, n)))  # (B, n) continues a run
+    eta, eta_next = np.empty((B, l)), np.empty((B, l))
+    f, g = np.empty((B, m)), np.empty(B)
+    Ae, Be = env.Ae, env.Be
+    step = kernels.closed_loop_step
+    check_every = 256
+    for k in range(N):
+        K = method.gain(k)
+        step(k, x, p[k], Up[k], K, noise[k], Ae[k], Be[k], S, R, X, F, Ks, eta, f, eta_next, g)
+        method.observe(start + k, eta, f, g, eta_next, bool(valid[k]))
+        x = eta_next[:, :n].copy()
+        if (k + 1) % check_every == 0 or k == N - 1:
+            _check_divergence(X, k, check_every, divergence_bound, start)
+            if progress is not None:
+                progress.advance(min(check_every, (k % check_every) + 1))
+    xd = p[:N] @ ref.G.T
+    return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=noise, x_last=x, p_last=p[N])
+
+
+def simulate_chunks(make_env, ref: Reference, weights, method: Method, x0: np.ndarray, steps: int, seeds,
+                    sigma: float, chunk: int = 10000):
+    """Yield ``(start, env_chunk, problem_chunk, trace_chunk)`` of one long run, ``chunk`` steps at a time.
+
+    ``make_env(start, n)`` returns the environment of steps ``start .. start+n-1``. Memory stays
+    that of one chunk whatever ``steps`` is; the noise streams from one generator per seed.
+    """
+    from .augmented import augment
+
+    gens = [np.random.default_rng(s) for s in seeds]
+    x, p_start = np.asarray(x0, dtype=float), None
+    for start in range(0, steps, chunk):
+        n = min(chunk, steps - start)
+        env = make_env(start, n)
+        problem = augment(env, ref, weights)
+        e = np.stack([sigma * g.standard_normal((n, env.m)) for g in gens], axis=1)
+        tr = simulate(problem, env, ref, method, x, e, start=start, p_start=p_start)
+        x, p_start = tr.x_last, tr.p_last
+        yield start, env, problem, tr
+
+
+def _check_divergence(X: np.ndarray, k: int, window: int, bound: float, offset: int = 0) -> None:
+    first = max(0, k + 1 - window)
+    chunk = np.abs(X[first:k + 1])
+    bad = ~np.isfinite(chunk) | (chunk > bound)
+    if np.any(bad):
+        step = first + int(np.argwhere(bad)[0][0])
+        value = X[step].ravel()
+        raise DivergenceError(offset + step, f"the position x = {value.tolist()} is non-finite or beyond {bound:g}; "
+                                    "the applied gains destabilise the environment")

@@ -1,0 +1,35 @@
+"""The model-based ground truth every learned gain is judged by (computed once per environment)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .augmented import AugmentedProblem
+from .riccati import DareSolution, RiccatiSolution, backward_riccati, frozen_dare
+from .stability import gain_cost
+
+__all__ = ["GroundTruth", "ground_truth"]
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """``backward``: the time-varying optimum (9) over the horizon (``K_opt`` of the trace);
+    ``frozen``: the frozen-time DARE at every step; ``frozen_cost``: ``J(K_dare(k))`` on step k's frozen
+    system, the denominator of the frozen-time suboptimality."""
+
+    backward: RiccatiSolution
+    frozen: DareSolution
+    frozen_cost: np.ndarray
+
+    @property
+    def K_opt(self) -> np.ndarray:
+        return self.backward.K
+
+
+def ground_truth(problem: AugmentedProblem) -> GroundTruth:
+    frozen = frozen_dare(problem.A, problem.B, problem.S, problem.R)
+    backward = backward_riccati(problem, P_terminal=frozen.P[-1])
+    cost = gain_cost(problem.A, problem.B, problem.S, problem.R, frozen.K)
+    return GroundTruth(backward=backward, frozen=frozen, frozen_cost=cost)

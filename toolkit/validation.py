@@ -1,0 +1,137 @@
+"""Input checks, done once where values enter the package (the errors name the argument)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = [
+    "as_matrix",
+    "check_finite",
+    "check_symmetric_psd",
+    "check_symmetric_pd",
+    "check_in_open_closed",
+    "check_positive",
+    "check_nonnegative",
+    "check_nonnegative_int",
+    "check_observable",
+]
+
+
+def _tol(M: np.ndarray) -> float:
+    """A tolerance that scales with the matrix (STYLE lesson 4)."""
+    return float(np.spacing(max(np.linalg.norm(M), 1.0)) * 100)
+
+
+def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """Return ``value`` as a finite 2-D float array; scalars become 1x1.
+
+    ``shape`` entries that are ``None`` are free.
+    """
+    try:
+        M = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a real matrix, got {value!r}") from exc
+    if M.ndim == 0:
+        M = M.reshape(1, 1)
+    elif M.ndim == 1:
+        M = M.reshape(-1, 1) if shape is None or shape[1] in (None, 1) else M.reshape(1, -1)
+    if M.ndim != 2:
+        raise InputError(f"{name}: expected a 2-D matrix, got an array of shape {M.shape}")
+    if shape is not None:
+        for axis, want in enumerate(shape):
+            if want is not None and M.shape[axis] != want:
+                raise InputError(
+                    f"{name}: expected shape {tuple('any' if s is None else s for s in shape)}, "
+                    f"got {M.shape}"
+                )
+    check_finite(name, M)
+    return M
+
+
+def check_finite(name: str, values) -> None:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InputError(f"{name}: expected finite numbers, got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+
+
+def _check_symmetric(name: str, M: np.ndarray) -> None:
+    if M.shape[0] != M.shape[1]:
+        raise InputError(f"{name}: expected a square matrix, got shape {M.shape}")
+    if np.max(np.abs(M - M.T), initial=0.0) > _tol(M):
+        raise InputError(f"{name}: expected a symmetric matrix, got {M.tolist()}")
+
+
+def check_symmetric_psd(name: str, M: np.ndarray) -> np.ndarray:
+    """``M = M' >= 0`` (the tracking weight S1 of (44))."""
+    _check_symmetric(name, M)
+    eig = np.linalg.eigvalsh(M)
+    if eig.min() < -_tol(M):
+        raise InputError(f"{name}: expected a positive semidefinite matrix, got eigenvalues {eig.tolist()}")
+    return 0.5 * (M + M.T)
+
+
+def check_symmetric_pd(name: str, M: np.ndarray) -> np.ndarray:
+    """``M = M' > 0`` (the force weight R1 of (44))."""
+    _check_symmetric(name, M)
+    eig = np.linalg.eigvalsh(M)
+    if eig.min() <= _tol(M):
+        raise InputError(f"{name}: expected a positive definite matrix, got eigenvalues {eig.tolist()}")
+    return 0.5 * (M + M.T)
+
+
+def check_in_open_closed(name: str, value, low: float, high: float) -> float:
+    """``low < value <= high`` (the forgetting factor lies in (0, 1])."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a number in ({low}, {high}], got {value!r}") from exc
+    if not (np.isfinite(v) and low < v <= high):
+        raise InputError(f"{name}: expected a number in ({low}, {high}], got {value!r}")
+    return v
+
+
+def check_positive(name: str, value, allow_inf: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a positive number, got {value!r}") from exc
+    if not ((np.isfinite(v) or (allow_inf and v == np.inf)) and v > 0):
+        raise InputError(f"{name}: expected a positive number{' (inf allowed)' if allow_inf else ''}, got {value!r}")
+    return v
+
+
+def check_nonnegative(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a non-negative number, got {value!r}") from exc
+    if not (np.isfinite(v) and v >= 0):
+        raise InputError(f"{name}: expected a non-negative number, got {value!r}")
+    return v
+
+
+def check_nonnegative_int(name: str, value, minimum: int = 0) -> int:
+    message = f"{name}: expected an integer >= {minimum}, got {value!r}"
+    if isinstance(value, bool):
+        raise InputError(message)
+    try:
+        v = int(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(message) from exc
+    if v != value or v < minimum:
+        raise InputError(message)
+    return v
+
+
+def check_observable(U: np.ndarray, G: np.ndarray) -> None:
+    """(46) requires ``(U, G)`` observable: the observability matrix has full column rank."""
+    q = U.shape[0]
+    O = np.vstack([G @ np.linalg.matrix_power(U, i) for i in range(q)])
+    rank = np.linalg.matrix_rank(O)
+    if rank < q:
+        raise InputError(
+            f"(U, G): expected an observable pair (observability matrix of rank {q}), got rank {rank}"
+        )
