@@ -1,4 +1,6 @@
-"""A progress bar on stderr for work longer than a second (no dependency, silent when not a terminal unless forced)."""
+"""A progress bar on stderr for work longer than a second (no dependency).
+
+On a terminal it redraws one line; elsewhere (a log file, CI) it prints a plain line every 10 %."""
 
 from __future__ import annotations
 
@@ -19,6 +21,9 @@ class Progress:
         self.start = time.perf_counter()
         self._last = 0.0
         self._drawn = False
+        isatty = getattr(self.stream, "isatty", None)
+        self._tty = bool(isatty and isatty())
+        self._last_decile = -1
 
     def advance(self, n: int = 1) -> None:
         self.done = min(self.total, self.done + n)
@@ -35,12 +40,21 @@ class Progress:
         bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
         elapsed = now - self.start
         eta = elapsed / frac - elapsed if frac > 0 else float("nan")
-        self.stream.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}%  {elapsed:5.1f}s elapsed, ~{eta:4.1f}s left")
+        text = f"{self.label} [{bar}] {100 * frac:5.1f}%  {elapsed:5.1f}s elapsed, ~{eta:4.1f}s left"
+        if self._tty:
+            self.stream.write("\r" + text)
+        else:
+            decile = int(10 * frac)
+            if decile == self._last_decile:
+                return
+            self._last_decile = decile
+            self.stream.write(text + "\n")
         self.stream.flush()
         self._drawn = True
 
     def close(self) -> None:
         if self.enabled and self._drawn:
             self._draw(time.perf_counter())
-            self.stream.write("\n")
+            if self._tty:
+                self.stream.write("\n")
             self.stream.flush()
