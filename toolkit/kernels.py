@@ -11,11 +11,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["solve_small", "is_pd_shifted", "closed_loop_step", "improve_gain", "watchdog", "lstdq_observe",
+__all__ = ["all_finite", "solve_small", "is_pd_shifted", "closed_loop_step", "improve_gain", "watchdog", "lstdq_observe",
            "paper_observe"]
 
 # reasons a learned gain is rejected (indices into critics.base.REJECTION_REASONS)
 H_NOT_PD, HFF_NOT_PD, GAIN_NOT_FINITE, GAIN_TOO_LARGE = 1, 2, 3, 4
+
+
+@njit(cache=True)
+def _finite(a):
+    for v in a.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True)
+def all_finite(a, b, c, d):
+    """True when every entry of the four arrays is finite (the measurement check of every learning step)."""
+    return _finite(a) and _finite(b) and _finite(c) and _finite(d)
 
 
 @njit(cache=True)
