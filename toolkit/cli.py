@@ -46,6 +46,24 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--retrigger", type=int, default=None, help="reset p to p(0) every N steps")
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="any other method parameter (e.g. reg=1e-6, max_gain_step=0.5)")
+    rob = sim.add_argument_group("robot in the loop (issue 3; see toolkit/robot/contact.py for the model)")
+    rob.add_argument("--robot", default=None, help="planar2, double_pendulum or a path to a URDF file")
+    rob.add_argument("--ee-frame", default=None, help="end-effector frame (default: the robot's)")
+    rob.add_argument("--gravity", default="vertical", help="vertical (default), horizontal or none")
+    rob.add_argument("--com-distance", type=float, default=None, help="planar2: joint to centre of mass, m (0.2)")
+    rob.add_argument("--inner-rate", type=float, default=1000.0, help="computed-torque rate, Hz (1000)")
+    rob.add_argument("--kp", type=float, default=400.0, help="computed-torque P gain, 1/s^2 (400)")
+    rob.add_argument("--kd", type=float, default=40.0, help="computed-torque D gain, 1/s (40)")
+    rob.add_argument("--admittance-mass", type=float, default=0.002, help="virtual mass of the admittance, kg")
+    rob.add_argument("--env-offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                     help="the environment's origin in the arm's plane, m (planar2: 0 0.3)")
+    rob.add_argument("--mass-mismatch", type=float, default=0.0,
+                     help="relative error of the controller's link masses (0.2: +20 %%)")
+    rob.add_argument("--encoder-noise", type=float, default=0.0, help="joint angle noise, rad (std)")
+    rob.add_argument("--velocity-noise", type=float, default=0.0, help="joint rate noise, rad/s (std)")
+    rob.add_argument("--force-noise", type=float, default=0.0, help="force sensor noise, N (std)")
+    rob.add_argument("--torque-limit", type=float, default=float("inf"), help="per joint, N m")
+    rob.add_argument("--inner-log", action="store_true", help="also write DIR/inner.csv at the inner rate")
     sim.add_argument("--out", required=True, help="output directory")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
     cmp_ = sub.add_parser("compare", help="every method on a scenario over seeds: a markdown table")
@@ -76,25 +94,46 @@ def _method_params(args) -> dict:
 
 
 def _simulate(args) -> int:
-    from .output import prepare_out_dir, summary, write_summary, write_trace
+    from .output import prepare_out_dir, summary, write_inner_log, write_summary, write_trace
     from .runner import resolve_method, run
     from .scenarios import build_scenario
 
     method = resolve_method(args.method)
+    robot, options, x0, p0 = None, None, args.x0, args.p0
+    if args.robot is not None:
+        from .robot import RobotOptions, load_robot
+
+        robot = load_robot(args.robot, ee_frame=args.ee_frame, gravity=args.gravity, com_distance=args.com_distance)
+        if robot.default_start is not None:  # a small arm starts where its workspace allows
+            x0 = robot.default_start if x0 is None else x0
+            p0 = robot.default_start if p0 is None else p0
+        if args.mass_mismatch <= -1:
+            raise InputError(f"--mass-mismatch: expected a number > -1, got {args.mass_mismatch}")
+        options = RobotOptions(inner_rate_hz=args.inner_rate, kp=args.kp, kd=args.kd,
+                               admittance_mass=args.admittance_mass,
+                               offset=tuple(args.env_offset) if args.env_offset else robot.default_offset,
+                               mass_scale=1.0 + args.mass_mismatch, encoder_noise=args.encoder_noise,
+                               velocity_noise=args.velocity_noise, force_noise=args.force_noise,
+                               torque_limit=args.torque_limit, sensor_seed=args.seed, inner_log=args.inner_log)
     scenario = build_scenario(args.scenario, steps=args.steps, env_file=args.env_file, S1=args.S1, R1=args.R1,
-                              warmup=args.warmup, x0=args.x0, p0=args.p0, U=args.U, G=args.G,
+                              warmup=args.warmup, x0=x0, p0=p0, U=args.U, G=args.G,
                               sample_time=args.sample_time, retrigger=args.retrigger)
+    if options is not None:
+        options.validated(scenario.spec.sample_time)  # bad robot options fail before any work
     params = _method_params(args)
     if method not in ("lstdq", "paper") and ({"rho0", "rho1"} & set(params)) and method != "indirect":
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
     out = prepare_out_dir(args.out)
     show = not args.no_progress
-    result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, show_progress=show)
+    result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, show_progress=show,
+                 robot=robot, robot_options=options)
     data = summary(result, scenario)
     write_trace(out / "trace.csv", result, scenario)
+    if options is not None and options.inner_log:
+        write_inner_log(out / "inner.csv", result)
     write_summary(out / "summary.json", data)
     keys = ("K1_relerr_median", "K1_relerr_p95", "settle_step", "frozen_subopt_p95", "unstable_steps", "cost",
-            "cost_lqr", "wall_s")
+            "cost_lqr", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
     print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
           ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
     print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")

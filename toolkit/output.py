@@ -15,7 +15,8 @@ from .runner import RunResult
 from .scenarios import Scenario
 from .stability import spectral_radius
 
-__all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text"]
+__all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",
+           "write_inner_log"]
 
 SUMMARY_KEYS = ("method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
                 "K2_relerr_median_excited", "K2_relerr_p95_excited", "settle_step", "frozen_subopt_median",
@@ -83,6 +84,13 @@ def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
         "wall_s": result.wall_s,
         "peak_abs_x": float(np.max(np.abs(result.trace.x[:, b]))),
         "peak_abs_f": float(np.max(np.abs(result.trace.f[:, b]))),
+        **({} if result.robot is None else {
+            "tracking_rms_m": result.robot.tracking_rms_m,
+            "tracking_max_m": result.robot.tracking_max_m,
+            "torque_peak_Nm": result.robot.torque_peak_Nm,
+            "torque_limited_inner_steps": result.robot.torque_limited_steps,
+            "robot_settings": result.robot_settings,
+        }),
         "noise_sigma": result.noise_sigma,
         "method_params": result.params,
         "diagnostics": result.diagnostics[b],
@@ -94,6 +102,15 @@ def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
         },
     }
     return _json_safe(out)
+
+
+def write_inner_log(path: Path, result: RunResult) -> None:
+    """``inner.csv``: the robot at the inner rate (``t,x_ee,y_ee,x_r,f,f_target,tau1,tau2``)."""
+    inner = result.robot.inner
+    cols = list(inner)
+    data = np.column_stack([inner[c] for c in cols])
+    lines = [",".join(cols)] + [",".join(map(repr, row)) for row in data.tolist()]
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def write_summary(path: Path, data: dict) -> None:
@@ -133,6 +150,10 @@ def write_trace(path: Path, result: RunResult, scenario: Scenario, b: int = 0) -
         (["rho_cl"], rho[:, None]),
         (["frozen_subopt"], sub[:, None]),
     ]
+    if result.robot is not None:  # the robot at the start of each step (outer rate)
+        rt = result.robot
+        blocks += [(["q1", "q2"], rt.q), (["dq1", "dq2"], rt.dq), (["tau1", "tau2"], rt.tau),
+                   (["x_ee", "y_ee"], rt.x_ee)]
     header = [h for names, _ in blocks for h in names]
     data = np.concatenate([np.asarray(v, dtype=float) for _, v in blocks], axis=1)
     lines = [",".join(header)]

@@ -104,11 +104,17 @@ class RunResult:
     metrics: list = field(default_factory=list)
     diagnostics: list = field(default_factory=list)
     wall_s: float = 0.0
+    robot: object = None           # robot.RobotTrace when the robot was in the loop
+    robot_settings: dict | None = None
 
 
 def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None, noise: float | None = None,
-        show_progress: bool = False) -> RunResult:
-    """Simulate ``method`` for each seed (as one batch), then the ``lqr`` method under the same noise, and score it."""
+        show_progress: bool = False, robot=None, robot_options=None) -> RunResult:
+    """Simulate ``method`` for each seed (as one batch), then the ``lqr`` method under the same noise, and score it.
+
+    With ``robot`` (a :class:`toolkit.robot.Robot`) and ``robot_options`` (:class:`toolkit.robot.RobotOptions`)
+    the method runs with the robot in the loop (one seed); the ``lqr`` reference stays the ideal loop.
+    """
     start = time.perf_counter()
     name = resolve_method(method)
     params = dict(params or {})
@@ -119,9 +125,18 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     pb, spec = scenario.problem, scenario.spec
     e = exploration_noise(seeds, scenario.steps, pb.m, sigma)
     runner = make_method(name, scenario, truth, batch, params)
-    bar = Progress(2 * scenario.steps, label=f"{name} on {spec.name}", enabled=show_progress)
+    robot_trace = None
+    if robot is not None and batch != 1:
+        raise InputError(f"seeds: the robot loop runs one seed at a time, got {batch}")
+    bar = Progress(2 * scenario.steps, label=f"{name} on {spec.name}" + (f" with {robot.name}" if robot else ""),
+                   enabled=show_progress)
     try:
-        trace = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, progress=bar)
+        if robot is not None:
+            from .robot.loop import simulate_robot
+
+            trace, robot_trace = simulate_robot(scenario, runner, robot, robot_options, e, progress=bar)
+        else:
+            trace = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, progress=bar)
         lqr_trace = trace if name == "lqr" else simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, batch),
                                                          scenario.x0, e, progress=bar)
     finally:
@@ -137,4 +152,11 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         metrics.append(mb)
     return RunResult(method=name, seeds=seeds, noise_sigma=sigma, params={**METHOD_DEFAULTS[name], **params},
                      trace=trace, truth=truth, lqr_trace=lqr_trace, metrics=metrics,
-                     diagnostics=runner.diagnostics(), wall_s=time.perf_counter() - start)
+                     diagnostics=runner.diagnostics(), wall_s=time.perf_counter() - start, robot=robot_trace,
+                     robot_settings=None if robot is None else {"robot": robot.name, **_options_dict(robot_options)})
+
+
+def _options_dict(options) -> dict:
+    from dataclasses import asdict
+
+    return asdict(options)

@@ -34,13 +34,19 @@ class _Preset:
     plane: tuple[int, int]  # world axes of the Cartesian plane
     normal: int             # world axis normal to the plane (the joint axes)
     tip: tuple | None = None  # a frame to add: (parent frame, xyz offset), where the file has no end-effector
+    offset: tuple = (0.0, 0.3)  # where the environment's origin sits in the plane (see loop.RobotOptions)
+    start: float | None = None  # x(0) = p(0) that fits the workspace, where the scenario's 0.4 m does not
 
 
 ROBOTS = {
     "planar2": _Preset("urdf", "planar2.urdf", "ee", (0, 1), 2),
     # example-robot-data's double pendulum: joint axes along x, links along z; its URDF has no tip
     # frame, so one is added 0.2 m along link 2 (twice its centre-of-mass distance, 0.10 m).
-    "double_pendulum": _Preset("example-robot-data", "double_pendulum", "tip", (1, 2), 0, ("link2", (0.0, 0.0, 0.2))),
+    # Its shoulder sits at (0, 0.035) in the (y, z) plane, l1 = 0.10, l2 = 0.20 m: the reach is an annulus of
+    # radii 0.1-0.3 m, so the environment's origin goes to (0, 0.235) and the run starts at x(0) = p(0) = 0.15 m
+    # (the optimal gains of (9) do not depend on x(0) or p(0)).
+    "double_pendulum": _Preset("example-robot-data", "double_pendulum", "tip", (1, 2), 0, ("link2", (0.0, 0.0, 0.2)),
+                               offset=(0.0, 0.235), start=0.15),
 }
 
 
@@ -51,13 +57,15 @@ class Robot:
     are ``nv``-vectors. The external force of ``forward_dynamics`` acts at the end-effector point.
     """
 
-    def __init__(self, name: str, model: pin.Model, ee_frame: str, plane=(0, 1), closed_form_ik: bool = False):
+    def __init__(self, name: str, model: pin.Model, ee_frame: str, plane=(0, 1), closed_form_ik: bool = False,
+                 offset=(0.0, 0.3), start: float | None = None):
         if not model.existFrame(ee_frame):
             names = [f.name for f in model.frames]
             raise InputError(f"ee_frame: the robot {name!r} has no frame {ee_frame!r}; its frames are {names}")
         if model.nq != model.nv:
             raise InputError(f"robot {name!r}: expected revolute/prismatic joints only (nq == nv), got nq={model.nq}, nv={model.nv}")
         self.name, self.model, self.ee_frame = name, model, ee_frame
+        self.default_offset, self.default_start = tuple(offset), start
         self.plane = (int(plane[0]), int(plane[1]))
         self._rows = list(self.plane)
         self.data = model.createData()
@@ -99,7 +107,8 @@ class Robot:
 
     def copy(self) -> "Robot":
         """The same model with its own data (for computations that must not disturb this one's)."""
-        return Robot(self.name, self.model, self.ee_frame, self.plane, self.closed_form_ik)
+        return Robot(self.name, self.model, self.ee_frame, self.plane, self.closed_form_ik, self.default_offset,
+                     self.default_start)
 
     def drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``J̇(q, v) v`` in the plane: the end-effector acceleration at zero joint acceleration."""
@@ -155,7 +164,8 @@ class Robot:
         for i in range(1, model.njoints):
             I = model.inertias[i]
             model.inertias[i] = pin.Inertia(I.mass * mass_scale, I.lever, I.inertia * mass_scale)
-        return Robot(self.name, model, self.ee_frame, self.plane, self.closed_form_ik)
+        return Robot(self.name, model, self.ee_frame, self.plane, self.closed_form_ik, self.default_offset,
+                     self.default_start)
 
 
 def _gravity_vector(gravity, plane: tuple[int, int], normal: int) -> np.ndarray:
@@ -218,7 +228,7 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
             frame = model.frames[parent]
             model.addFrame(pin.Frame(ee_frame, frame.parentJoint, parent,
                                      frame.placement * pin.SE3(np.eye(3), np.array(preset.tip[1])), pin.FrameType.OP_FRAME))
-        closed = True
+        closed = robot == "planar2"  # the closed-form IK needs the chain to start at the origin
     if com_distance is not None:
         if robot != "planar2":
             raise InputError("com_distance: only the planar2 arm takes a centre-of-mass distance")
@@ -227,7 +237,9 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
             I = model.inertias[i]
             model.inertias[i] = pin.Inertia(I.mass, np.array([lc, 0.0, 0.0]), I.inertia)
     model.gravity.linear = _gravity_vector(gravity, plane, normal)
-    return Robot(name, model, ee_frame, plane, closed_form_ik=closed)
+    if preset is None:
+        return Robot(name, model, ee_frame, plane, closed_form_ik=closed)
+    return Robot(name, model, ee_frame, plane, closed_form_ik=closed, offset=preset.offset, start=preset.start)
 
 
 def planar_ik(target: np.ndarray, l1: float, l2: float, elbow: int = -1) -> np.ndarray:
