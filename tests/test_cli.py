@@ -134,3 +134,35 @@ def test_unwritable_output_exits_2(tmp_path, capsys):
     code = main(["simulate", "--method", "lqr", "--steps", "10", "--out", str(blocker / "sub"), "--no-progress"])
     assert code == 2
     assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--robot", "planar2", "--inner-rate", "0"], "inner_rate"),
+    (["--robot", "planar2", "--inner-rate", "1005"], "multiple of the outer rate"),
+    (["--robot", "planar2", "--kp", "-1"], "kp"),
+    (["--robot", "planar2", "--kd", "-1"], "kd"),
+    (["--robot", "robots/missing.urdf", "--ee-frame", "ee"], "does not exist"),
+    (["--robot", "planar2", "--ee-frame", "hand"], "no frame 'hand'"),
+    (["--robot", "planar2", "--env-offset", "0.7", "0"], "out of reach"),
+    (["--robot", "planar2", "--mass-mismatch", "-1.5"], "mass-mismatch"),
+])
+def test_robot_bad_input_exits_2(tmp_path, capsys, args, match):
+    from toolkit.cli import main
+    code = main(["simulate", "--steps", "5", "--out", str(tmp_path / "o"), "--no-progress", *args])
+    assert code == 2
+    assert match in capsys.readouterr().err
+
+
+def test_robot_outputs(tmp_path):
+    import json
+    from toolkit.cli import main
+    out = tmp_path / "r"
+    assert main(["simulate", "--robot", "planar2", "--steps", "20", "--inner-log", "--out", str(out), "--no-progress"]) == 0
+    header = (out / "trace.csv").read_text().splitlines()[0].split(",")
+    for col in ("q1", "q2", "dq1", "dq2", "tau1", "tau2", "x_ee", "y_ee", "K1", "K1_opt"):
+        assert col in header
+    data = json.loads((out / "summary.json").read_text())
+    for key in ("tracking_rms_m", "tracking_max_m", "torque_peak_Nm"):
+        assert isinstance(data[key], float)
+    inner = (out / "inner.csv").read_text().splitlines()
+    assert len(inner) == 1 + 20 * 100 and inner[0].startswith("t,x_ee")

@@ -139,3 +139,57 @@ def test_admittance_loop_stability_boundary():
     # python-control's poles are the eigenvalues of the loop matrix
     A = loop_matrix(sd.damping[too_light.worst_step], sd.stiffness[too_light.worst_step], 0.0005, 400.0, 40.0, 1e-3)
     np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(A))), np.sort(np.abs(too_light.poles_worst)), rtol=1e-9)
+
+
+# --- the loop closed (issue 3 targets; each run is 50 s simulated at 1 kHz, about 2 s) ---------------
+
+@pytest.fixture(scope="module")
+def exact_robot_run():
+    from toolkit.robot import RobotOptions
+    from toolkit.runner import run
+    from toolkit.scenarios import build_scenario
+    sc = build_scenario("paper")
+    robot_res = run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions())
+    ideal_res = run(sc, "critic", seeds=(0,))
+    return sc, robot_res, ideal_res
+
+
+def test_exact_model_tracks_below_0_1_mm(exact_robot_run):
+    _, res, _ = exact_robot_run
+    assert res.robot.tracking_rms_m < 1e-4  # the issue's target
+    assert np.all(np.isfinite(res.robot.q)) and res.robot.torque_peak_Nm > 0
+
+
+def test_robot_gains_match_the_ideal_inner_loop_within_1_percent(exact_robot_run):
+    sc, res, ideal = exact_robot_run
+    w = sc.spec.warmup
+    K, K_ideal = res.trace.K[w:, 0, 0, 0], ideal.trace.K[w:, 0, 0, 0]
+    assert np.median(np.abs(K - K_ideal) / np.abs(K_ideal)) < 0.01  # median after warm-up, the issue's metric
+    assert res.metrics[0]["settle_step"] is not None and res.metrics[0]["settle_step"] <= 50
+
+
+def test_the_critic_learns_only_from_measurements(exact_robot_run):
+    # the learned x(k) is the encoder/FK reading, not the environment model's state: with the arm in the
+    # loop it differs from the ideal run's x by the (small) inner-loop error, and is not identical
+    _, res, ideal = exact_robot_run
+    assert not np.array_equal(res.trace.x, ideal.trace.x)
+    np.testing.assert_allclose(res.trace.x[:, 0, 0], res.robot.x_ee[:, 0] - 0.0, atol=1e-9)
+
+
+def test_too_light_admittance_fails_with_a_clear_error():
+    from toolkit.robot import RobotOptions
+    from toolkit.runner import run
+    from toolkit.scenarios import build_scenario
+    sc = build_scenario("paper", steps=40)
+    with pytest.raises((DivergenceError, WorkspaceError), match="step"):
+        run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(admittance_mass=2e-4))
+
+
+def test_paper_offset_runs_into_the_base_singularity():
+    # with the environment's origin at the arm's base (the paper's frame), (46) decays into the folded singularity
+    from toolkit.robot import RobotOptions
+    from toolkit.runner import run
+    from toolkit.scenarios import build_scenario
+    sc = build_scenario("paper", steps=300)
+    with pytest.raises(WorkspaceError, match="folded singularity"):
+        run(sc, "lqr", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(offset=(0.0, 0.0)))

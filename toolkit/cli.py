@@ -70,8 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--scenario", action="append", default=None, help="paper, episodic (repeatable; default both)")
     cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
     cmp_.add_argument("--method", action="append", default=None, help="restrict to these methods (repeatable)")
-    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun")
-    bench.add_argument("which", choices=["core", "longrun"])
+    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun | robot")
+    bench.add_argument("which", choices=["core", "longrun", "robot"])
     bench.add_argument("--steps", type=int, default=1_000_000, help="longrun: number of steps")
     return parser
 
@@ -162,11 +162,13 @@ def main(argv=None) -> int:
                 print(markdown_table(compare(scenario, seeds, methods)), flush=True)
             return 0
         if args.command == "bench":
-            from .bench import bench_core, bench_longrun
+            from .bench import bench_core, bench_longrun, bench_robot
             from .validation import check_nonnegative_int
 
             if args.which == "core":
                 bench_core()
+            elif args.which == "robot":
+                bench_robot()
             else:
                 bench_longrun(steps=check_nonnegative_int("--steps", args.steps, minimum=1))
             return 0

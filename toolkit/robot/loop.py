@@ -18,7 +18,7 @@ from ..errors import DivergenceError, InputError
 from ..progress import Progress
 from ..validation import check_nonnegative, check_positive
 from .contact import spring_damper
-from .kinematics import inverse_kinematics
+from .kinematics import inverse_kinematics, reference_motion
 from .model import Robot
 
 __all__ = ["RobotOptions", "RobotTrace", "simulate_robot"]
@@ -95,12 +95,6 @@ class RobotTrace:
     torque_peak_Nm: float
     torque_limited_steps: int
     inner: dict = field(default_factory=dict)
-
-
-def _solve2(J: np.ndarray, b0: float, b1: float) -> np.ndarray:
-    """``J⁻¹ b`` for a 2 x 2 ``J`` (Cramer's rule: a LAPACK call costs more than the arithmetic)."""
-    det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
-    return np.array([(J[1, 1] * b0 - J[0, 1] * b1) / det, (J[0, 0] * b1 - J[1, 0] * b0) / det])
 
 
 def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions, noise: np.ndarray,
@@ -185,11 +179,8 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
             max_err = max(max_err, err)
             # the admittance virtual trajectory: m_v a_r = f_meas - f*  (contact.py)
             ar = (f_meas - f_target) / mv
-            qr = inverse_kinematics(ref_kin, off + [xr, 0.0], qr, options.elbow, options.margin, step=k)
-            Jr = ref_kin.jacobian(qr)
-            dqr = _solve2(Jr, vr, 0.0)
-            rhs = ref_kin.drift(qr, dqr)
-            ddqr = _solve2(Jr, ar - rhs[0], -rhs[1])
+            qr, dqr, ddqr = reference_motion(robot, ref_kin, (off[0] + xr, off[1]), (vr, 0.0), (ar, 0.0), qr,
+                                             options.elbow, options.margin, k)
             # computed torque on the controller's model at the measured state, the measured force compensated
             if enc > 0 or vel > 0:
                 qm, vm = measure(q, v)

@@ -141,9 +141,10 @@ class Robot:
             pin.framesForwardKinematics(self.model, self.data, q)
         F = np.zeros(3)
         F[self.plane[0]], F[self.plane[1]] = force_plane
-        oMf = self.data.oMf[self.fid]
-        f_frame = pin.Force(oMf.rotation.T @ F, np.zeros(3))
-        self._fvec[self.joint_of_ee] = self.model.frames[self.fid].placement.act(f_frame)
+        px, py, pz = self.data.oMf[self.fid].translation
+        moment = np.array([py * F[2] - pz * F[1], pz * F[0] - px * F[2], px * F[1] - py * F[0]])  # p x F
+        # the force as a spatial force about the world origin, then in the joint's local frame
+        self._fvec[self.joint_of_ee] = self.data.oMi[self.joint_of_ee].actInv(pin.Force(F, moment))
         return self._fvec
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, force_plane: np.ndarray,
