@@ -70,6 +70,15 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--scenario", action="append", default=None, help="paper, episodic (repeatable; default both)")
     cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
     cmp_.add_argument("--method", action="append", default=None, help="restrict to these methods (repeatable)")
+    rep = sub.add_parser("reproduce", help="the simulation study of Section IV: figures, report.md, report.json")
+    rep.add_argument("--out", required=True, help="output directory")
+    rep.add_argument("--no-progress", action="store_true")
+    ver = sub.add_parser("verify", help="learned against optimal gains per case; exit 1 when a tolerance fails")
+    ver.add_argument("--case", action="append", default=None, help="a case name, or all (default: all)")
+    ver.add_argument("--case-file", default=None, help="TOML file of [[case]] tables (fields of toolkit.report.verify.Case)")
+    ver.add_argument("--method", default=None, help="verify this method instead of each case's (e.g. paper)")
+    ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
+    ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="method parameter")
     bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun | robot")
     bench.add_argument("which", choices=["core", "longrun", "robot"])
     bench.add_argument("--steps", type=int, default=1_000_000, help="longrun: number of steps")
@@ -79,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
 def _method_params(args) -> dict:
     params = {}
     for name in ("forgetting", "rho0", "rho1"):
-        value = getattr(args, name)
+        value = getattr(args, name, None)
         if value is not None:
             params[name] = value
     for item in args.param:
@@ -140,6 +149,33 @@ def _simulate(args) -> int:
     return 0
 
 
+def _verify(args) -> int:
+    from dataclasses import replace
+
+    from .report.verify import CASES, load_cases, table, verify
+    from .runner import resolve_method
+
+    cases = load_cases(args.case_file) if args.case_file else dict(CASES)
+    names = args.case or ["all"]
+    if "all" in names:
+        chosen = list(cases.values())
+    else:
+        unknown = [n for n in names if n not in cases]
+        if unknown:
+            raise InputError(f"--case: unknown cases {unknown}; expected all or some of {sorted(cases)}")
+        chosen = [cases[n] for n in names]
+    params = _method_params(args)
+    if args.method is not None:
+        resolve_method(args.method)
+    chosen = [replace(c, method=args.method or c.method, seeds=args.seeds or c.seeds,
+                      params={**c.params, **params}) for c in chosen]
+    rows = verify(chosen)
+    print(table(rows))
+    failed = [r["case"] for r in rows if not r["passed"]]
+    print(f"{len(rows) - len(failed)} of {len(rows)} cases within tolerance" + (f"; failed: {failed}" if failed else ""))
+    return 1 if failed else 0
+
+
 def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
@@ -161,6 +197,17 @@ def main(argv=None) -> int:
                 print(f"\n{scenario} scenario, seeds 0-{len(seeds) - 1}, S1 = 1, R1 = 0.2, each method's defaults\n")
                 print(markdown_table(compare(scenario, seeds, methods)), flush=True)
             return 0
+        if args.command == "reproduce":
+            from .report.reproduce import reproduce
+
+            report = reproduce(args.out, show_progress=not args.no_progress)
+            for c in report["checks"]:
+                print(f"{'PASS' if c['passed'] else 'FAIL'}: {c['check']}")
+            print(f"wrote {len(report['figures'])} figures, report.md and report.json to {args.out} "
+                  f"in {report['wall_s']:.1f} s")
+            return 0
+        if args.command == "verify":
+            return _verify(args)
         if args.command == "bench":
             from .bench import bench_core, bench_longrun, bench_robot
             from .validation import check_nonnegative_int

@@ -1,0 +1,1 @@
+"""Section IV reproduced: figures, the report, and the verification of learned against optimal gains."""

@@ -1,0 +1,221 @@
+"""``occ reproduce``: the simulation study of Section IV on ``paper`` and ``episodic``, with the ideal
+inner loop and with the robot in the loop: figures, ``report.md`` and ``report.json``.
+
+Everything is written into a temporary directory beside ``DIR`` and moved into ``DIR`` at the end,
+``report.md`` last: an interrupted run leaves no report that looks complete.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..progress import Progress
+from . import figures
+
+__all__ = ["WEIGHT_CASES", "reproduce"]
+
+WEIGHT_CASES = (  # (S1, R1, the paper's figure numbers for trajectories, forces, gains)
+    (1.0, 0.2, (2, 3, 4)),
+    (1.0, 0.01, (5, 6, 7)),
+    (0.5, 0.2, (8, 9, 10)),
+)
+SEEDS = range(5)  # the report's statistics; the figures show seed 0
+COMPARED = ("critic", "paper", "time-invariant", "indirect", "lqr")
+
+
+def _label(S1, R1) -> str:
+    return f"S1-{S1:g}_R1-{R1:g}"
+
+
+def _row(case: str, res) -> dict:
+    M = res.metrics
+    settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in M)
+    return {
+        "case": case, "method": res.method, "seeds": len(M),
+        "K1_relerr_median": float(np.median([m["K1_relerr_median"] for m in M])),
+        "K1_relerr_p95_worst": float(max(m["K1_relerr_p95"] for m in M)),
+        "K2_relerr_median_excited": float(np.median([m["K2_relerr_median_excited"] for m in M])),
+        "settle_step_median": settle[(len(settle) - 1) // 2],
+        "frozen_subopt_median": float(np.median([m["frozen_subopt_median"] for m in M])),
+        "frozen_subopt_p95_worst": float(max(m["frozen_subopt_p95"] for m in M)),
+        "unstable_steps": int(sum(m["unstable_steps"] for m in M)),
+        "cost_median": float(np.median([m["cost"] for m in M])),
+        "cost_lqr_median": float(np.median([m["cost_lqr"] for m in M])),
+        "wall_s": res.wall_s,
+    }
+
+
+def _rms(a) -> float:
+    return float(np.sqrt(np.mean(np.square(a))))
+
+
+def _fmt(key, v) -> str:
+    if isinstance(v, float) and not np.isfinite(v):
+        return "inf" if "settle" not in key else "never"
+    if key.startswith(("K1", "K2", "frozen")):
+        return f"{100 * v:.3g} %"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def reproduce(out, show_progress: bool = True) -> dict:
+    from ..robot import RobotOptions, load_robot
+    from ..runner import run
+    from ..scenarios import build_scenario
+    from ..stability import spectral_radius
+
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as exc:
+        raise InputError(f"--out: cannot write the directory {str(out)!r} ({exc.strerror})") from None
+    t_start = time.perf_counter()
+    tasks = len(WEIGHT_CASES) * 2 + (len(COMPARED) - 2) + len(COMPARED) - 1 + 2
+    bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
+    rows, checks, files = [], [], []
+    try:
+        # --- paper scenario, the three weight cases (Figs. 2-10) ---------------------------------
+        dt = build_scenario("paper").spec.sample_time
+        by_case = {}
+        for S1, R1, (ft, ff, fg) in WEIGHT_CASES:
+            sc = build_scenario("paper", S1=S1, R1=R1)
+            res = run(sc, "critic", seeds=SEEDS)
+            bar.advance()
+            lab = _label(S1, R1)
+            title = f"paper scenario, S1 = {S1:g}, R1 = {R1:g}"
+            files += [figures.trajectories(res, dt, title, tmp / f"fig{ft:02d}_trajectories_{lab}.png"),
+                      figures.forces(res, dt, title, tmp / f"fig{ff:02d}_forces_{lab}.png"),
+                      figures.gains(res, dt, title, tmp / f"fig{fg:02d}_gains_{lab}.png")]
+            bar.advance()
+            rows.append(_row(f"paper_{lab}", res))
+            by_case[(S1, R1)] = res
+        # the expected qualitative results of §IV-A
+        def perf(res):
+            tr = res.lqr_trace
+            return _rms(tr.x[:, :, 0] - tr.xd[:, None, 0]), _rms(tr.f), \
+                _rms(res.trace.x[:, :, 0] - res.trace.xd[:, None, 0]), _rms(res.trace.f - res.trace.e)
+        base, stiff, soft = by_case[(1.0, 0.2)], by_case[(1.0, 0.01)], by_case[(0.5, 0.2)]
+        pb_, ps_, pso = perf(base), perf(stiff), perf(soft)
+        checks.append({
+            "check": "a larger S1/R1 (1/0.01 against 1/0.2) gives a smaller tracking error and a larger force",
+            "passed": bool(ps_[0] < pb_[0] and ps_[1] > pb_[1] and ps_[2] < pb_[2] and ps_[3] > pb_[3]),
+            "numbers": {"lqr_rms_error_m": [pb_[0], ps_[0]], "lqr_rms_force_N": [pb_[1], ps_[1]],
+                        "critic_rms_error_m": [pb_[2], ps_[2]], "critic_rms_impedance_force_N": [pb_[3], ps_[3]]}})
+        checks.append({
+            "check": "a smaller S1/R1 (0.5/0.2 against 1/0.2) gives a larger tracking error and a smaller force",
+            "passed": bool(pso[0] > pb_[0] and pso[1] < pb_[1] and pso[2] > pb_[2] and pso[3] < pb_[3]),
+            "numbers": {"lqr_rms_error_m": [pb_[0], pso[0]], "lqr_rms_force_N": [pb_[1], pso[1]],
+                        "critic_rms_error_m": [pb_[2], pso[2]], "critic_rms_impedance_force_N": [pb_[3], pso[3]]}})
+        # --- methods compared on paper, S1 = 1, R1 = 0.2 (Figs. 11, 12) ----------------------------
+        sc = build_scenario("paper")
+        methods = {"critic": base}
+        for name in COMPARED[1:]:
+            methods[name] = run(sc, name, seeds=SEEDS)
+            bar.advance()
+            if name != "lqr":
+                rows.append(_row("paper_S1-1_R1-0.2", methods[name]))
+        files += [figures.methods_comparison(methods, dt, "error", tmp / "fig11_errors_methods.png"),
+                  figures.methods_comparison(methods, dt, "force", tmp / "fig12_forces_methods.png")]
+        # --- episodic: a full period of (53) ------------------------------------------------------
+        sc = build_scenario("episodic")
+        epi = {}
+        for name in COMPARED[:-1]:
+            epi[name] = run(sc, name, seeds=SEEDS)
+            bar.advance()
+            rows.append(_row("episodic_S1-1_R1-0.2", epi[name]))
+        pb = sc.problem
+        rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in epi.items()}
+        files.append(figures.episodic_gains(epi["critic"].truth.K_opt, {n: r.trace.K[:, 0] for n, r in epi.items()},
+                                            rho, sc.spec.sample_time, tmp / "episodic_gains_methods.png"))
+        ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "time-invariant")
+        cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "lstdq")
+        first = min((m["first_unstable_step"] for m in epi["time-invariant"].metrics
+                     if m["first_unstable_step"] is not None), default=None)
+        checks.append({
+            "check": "the time-invariant gains lose optimality as the environment changes (episodic)",
+            "passed": bool(ti["unstable_steps"] > 0 or ti["frozen_subopt_p95_worst"] > 0.01),
+            "numbers": {"time_invariant_unstable_steps": ti["unstable_steps"], "first_unstable_step": first,
+                        "time_invariant_subopt_p95_worst": ti["frozen_subopt_p95_worst"],
+                        "critic_subopt_p95_worst": cr["frozen_subopt_p95_worst"]}})
+        crit = [r for r in rows if r["method"] == "lstdq"]
+        checks.append({
+            "check": "the critic converges to the LQR gains (K1 median error <= 1 %) in every case",
+            "passed": all(r["K1_relerr_median"] <= 0.01 for r in crit),
+            "numbers": {r["case"]: r["K1_relerr_median"] for r in crit}})
+        checks.append({
+            "check": "stability: the critic's gains keep every frozen closed loop stable (all cases, all seeds)",
+            "passed": all(r["unstable_steps"] == 0 for r in crit),
+            "numbers": {r["case"]: r["unstable_steps"] for r in crit}})
+        # --- the robot in the loop ---------------------------------------------------------------
+        robot = load_robot("planar2")
+        sc = build_scenario("paper")
+        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True))
+        bar.advance()
+        row = _row("paper_S1-1_R1-0.2_robot-planar2", rres)
+        row.update(tracking_rms_m=rres.robot.tracking_rms_m, tracking_max_m=rres.robot.tracking_max_m,
+                   torque_peak_Nm=rres.robot.torque_peak_Nm)
+        rows.append(row)
+        files += [figures.robot_joints(rres, dt, tmp / "robot_joints_torques_tracking.png"),
+                  figures.robot_arm(rres, robot, (0, 20, 60, 150, 499), dt, tmp / "robot_arm_in_the_plane.png")]
+        bar.advance()
+        checks.append({
+            "check": "robot in the loop: Cartesian tracking error below 1e-4 m RMS with the exact model",
+            "passed": bool(rres.robot.tracking_rms_m < 1e-4),
+            "numbers": {"tracking_rms_m": rres.robot.tracking_rms_m, "torque_peak_Nm": rres.robot.torque_peak_Nm}})
+        wall = time.perf_counter() - t_start
+        report = {"rows": rows, "checks": checks, "figures": [f.name for f in files], "wall_s": wall,
+                  "seeds": list(SEEDS)}
+        (tmp / "report.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
+        (tmp / "report.md").write_text(_markdown(report))
+        for f in sorted(tmp.iterdir(), key=lambda p: p.name == "report.md"):  # report.md last
+            f.replace(out / f.name)
+    finally:
+        bar.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    return report
+
+
+def _json_safe(v):
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, float) and not np.isfinite(v):
+        return "inf"
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _markdown(report: dict) -> str:
+    keys = ("K1_relerr_median", "K1_relerr_p95_worst", "K2_relerr_median_excited", "settle_step_median",
+            "frozen_subopt_median", "frozen_subopt_p95_worst", "unstable_steps", "cost_median", "cost_lqr_median",
+            "wall_s")
+    lines = ["# Section IV reproduced", "",
+             f"`occ reproduce`, seeds {report['seeds'][0]}-{report['seeds'][-1]} (figures: seed 0), "
+             f"{report['wall_s']:.1f} s. Gain errors are relative to the backward-Riccati gains (9) after the "
+             "warm-up; 'worst' is the largest over seeds; the robot row is seed 0.", "",
+             "## Expected results of the paper", ""]
+    for c in report["checks"]:
+        nums = json.dumps(_json_safe(c["numbers"]))
+        lines.append(f"- **{'PASS' if c['passed'] else 'FAIL'}**: {c['check']}. `{nums}`")
+    lines += ["", "## Metrics", "", "| case | method | " + " | ".join(keys) + " |",
+              "|" + "---|" * (len(keys) + 2)]
+    for r in report["rows"]:
+        lines.append(f"| {r['case']} | {r['method']} | " + " | ".join(_fmt(k, r[k]) for k in keys) + " |")
+    robot = [r for r in report["rows"] if "tracking_rms_m" in r]
+    if robot:
+        r = robot[0]
+        lines += ["", f"Robot (planar2, exact model): tracking RMS {r['tracking_rms_m']:.3g} m, max "
+                      f"{r['tracking_max_m']:.3g} m, peak torque {r['torque_peak_Nm']:.4g} N m."]
+    lines += ["", "## Figures", ""] + [f"- `{f}`" for f in report["figures"]]
+    return "\n".join(lines) + "\n"
