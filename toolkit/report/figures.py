@@ -39,7 +39,7 @@ def trajectories(result, dt: float, title: str, path: Path) -> Path:
     t = _time(result, dt)
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.plot(t, result.trace.xd[:, 0], "k:", label="reference $x_d$")
-    ax.plot(t, result.lqr_trace.x[:, 0, 0], "C0-", lw=2, label="desired (LQR)")
+    ax.plot(t, result.lqr_trace.x[:, 0, 0], "C0-", lw=2, label="desired (LQR, same exploration noise)")
     ax.plot(t, result.trace.x[:, 0, 0], "C3--", label=f"actual ({result.method})")
     ax.set(xlabel="time (s)", ylabel="position x (m)", title=title)
     ax.legend()
@@ -48,13 +48,14 @@ def trajectories(result, dt: float, title: str, path: Path) -> Path:
 
 
 def forces(result, dt: float, title: str, path: Path) -> Path:
-    """Figs. 3, 6, 9: the interaction force of the critic and of the LQR."""
+    """Figs. 3, 6, 9: the impedance force ``-K η`` (50) of the critic and of the LQR (the exploration
+    noise e of (43), the same for both, left out so that the two laws can be compared)."""
     plt = _plt()
     t = _time(result, dt)
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(t, result.lqr_trace.f[:, 0, 0], "C0-", lw=2, label="desired (LQR)")
-    ax.plot(t, result.trace.f[:, 0, 0], "C3-", lw=0.8, alpha=0.8, label=f"actual ({result.method}, with exploration)")
-    ax.set(xlabel="time (s)", ylabel="interaction force f (N)", title=title)
+    ax.plot(t, result.lqr_trace.f[:, 0, 0] - result.lqr_trace.e[:, 0, 0], "C0-", lw=2, label="desired (LQR)")
+    ax.plot(t, result.trace.f[:, 0, 0] - result.trace.e[:, 0, 0], "C3--", label=f"actual ({result.method})")
+    ax.set(xlabel="time (s)", ylabel="impedance force -K η (N)", title=title + " (exploration noise removed)")
     ax.legend()
     ax.grid(alpha=0.3)
     return save(fig, path)
@@ -105,7 +106,8 @@ def episodic_gains(K_opt: np.ndarray, gains_used: dict, rho: dict, dt: float, pa
     axes[0].set(ylabel="K1 (N/m)", title="episodic: the environment (53) over a full period")
     axes[0].legend(ncol=2, fontsize=8)
     for i, (name, r) in enumerate(rho.items()):
-        axes[1].semilogy(t, r, color=f"C{i}", lw=1, label=name)
+        axes[1].plot(t, r, color=f"C{i}", lw=1, label=name)
+    axes[1].set_ylim(0.8, 1.15)
     axes[1].axhline(1.0, color="k", ls=":", label="stability limit")
     for k in (9425, 21991):
         if k < len(t):
