@@ -1,0 +1,68 @@
+"""occ reproduce and occ verify (issue 4)."""
+
+import json
+
+import pytest
+
+from toolkit.cli import main
+
+
+def test_verify_passes_for_the_improved_critic(capsys):
+    assert main(["verify"]) == 0  # every case, 20 seeds each
+    out = capsys.readouterr().out
+    assert "4 of 4 cases within tolerance" in out
+
+
+def test_verify_fails_for_a_detuned_critic(capsys):
+    # forgetting 0.3 keeps about 1.4 samples of memory: too few to fit the 6 parameters of Q
+    assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "3", "--param", "forgetting=0.3"]) == 1
+    assert "FAIL" in capsys.readouterr().out
+    assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "3", "--method", "paper"]) == 1
+
+
+def test_verify_case_file(tmp_path, capsys):
+    f = tmp_path / "cases.toml"
+    f.write_text('[[case]]\nname = "short"\nscenario = "paper"\nR1 = 0.05\nseeds = 2\n')
+    assert main(["verify", "--case-file", str(f)]) == 0
+    assert "short" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("text, match", [
+    ('[[case]]\nname = "x"\nlambda = 0.9\n', "unknown fields"),
+    ('[[case]]\nscenario = "paper"\n', "'name' is required"),
+    ('[[case]]\nname = "x"\n[case.tolerances]\nK3 = 1\n', "unknown tolerances"),
+    ('name = "x"\n', "expected one or more"),
+    ('[[case\n', "not valid TOML"),
+])
+def test_bad_case_file_exits_2(tmp_path, capsys, text, match):
+    f = tmp_path / "cases.toml"
+    f.write_text(text)
+    assert main(["verify", "--case-file", str(f)]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_unknown_case_exits_2(capsys):
+    assert main(["verify", "--case", "nope"]) == 2
+    assert "unknown cases" in capsys.readouterr().err
+
+
+def test_reproduce_unwritable_out_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--out", str(blocker / "sub"), "--no-progress"]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_reproduce_writes_every_figure_and_the_report(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out), "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    for fig in ("fig02_trajectories_S1-1_R1-0.2.png", "fig03_forces_S1-1_R1-0.2.png", "fig04_gains_S1-1_R1-0.2.png",
+                "fig05_trajectories_S1-1_R1-0.01.png", "fig10_gains_S1-0.5_R1-0.2.png", "fig11_errors_methods.png",
+                "fig12_forces_methods.png", "episodic_gains_methods.png", "robot_joints_torques_tracking.png",
+                "robot_arm_in_the_plane.png", "report.md", "report.json"):
+        assert fig in names
+    assert not [n for n in names if n.startswith(".")]  # no temporary left behind
+    report = json.loads((out / "report.json").read_text())
+    assert all(c["passed"] for c in report["checks"]), [c for c in report["checks"] if not c["passed"]]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep.")]
