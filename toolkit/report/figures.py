@@ -152,11 +152,12 @@ def robot_arm(result, robot, instants, dt: float, path: Path) -> Path:
     plt = _plt()
     rt = result.robot
     off = np.asarray(result.robot_settings["offset"])
+    import pinocchio as pin
+
     fig, ax = plt.subplots(figsize=(5.5, 5))
     for j, k in enumerate(instants):
         q = rt.q[k]
         pts = [np.zeros(2)]
-        import pinocchio as pin
         pin.framesForwardKinematics(robot.model, robot.data, q)
         for jid in range(2, robot.model.njoints):
             tr = robot.data.oMi[jid].translation

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..output import _json_safe
 from ..progress import Progress
 from . import figures
 
@@ -182,18 +183,6 @@ def reproduce(out, show_progress: bool = True) -> dict:
         bar.close()
         shutil.rmtree(tmp, ignore_errors=True)
     return report
-
-
-def _json_safe(v):
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, float) and not np.isfinite(v):
-        return "inf"
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 def _markdown(report: dict) -> str:
