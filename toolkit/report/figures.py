@@ -78,14 +78,19 @@ def gains(result, dt: float, title: str, path: Path) -> Path:
     return save(fig, path)
 
 
-def methods_comparison(results: dict, dt: float, quantity: str, path: Path) -> Path:
-    """Figs. 11, 12: every method's tracking error ``x - xd`` (``quantity="error"``) or force."""
+def methods_comparison(results: dict, dt: float, quantity: str, path: Path, symlog: bool = False) -> Path:
+    """Figs. 11, 12: every method's tracking error ``x - xd`` (``quantity="error"``) or force.
+    ``results["lqr"]`` is drawn from that result's LQR run (the optimum under the same noise);
+    ``symlog`` for errors that span many decades (the time-invariant gains on ``episodic``)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for i, (name, res) in enumerate(results.items()):
+        tr = res.lqr_trace if name == "lqr" else res.trace
         t = _time(res, dt)
-        y = res.trace.x[:, 0, 0] - res.trace.xd[:, 0] if quantity == "error" else res.trace.f[:, 0, 0]
+        y = tr.x[:, 0, 0] - tr.xd[:, 0] if quantity == "error" else tr.f[:, 0, 0]
         ax.plot(t, y, color=f"C{i}", lw=2 if name == "lqr" else 1, label=name)
+    if symlog:
+        ax.set_yscale("symlog", linthresh=0.1)
     label = "tracking error x - x_d (m)" if quantity == "error" else "interaction force f (N)"
     ax.set(xlabel="time (s)", ylabel=label, title=f"methods compared, S1 = 1, R1 = 0.2 ({'error' if quantity == 'error' else 'force'})")
     ax.legend(ncol=2)

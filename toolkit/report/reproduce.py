@@ -137,6 +137,13 @@ def reproduce(out, show_progress: bool = True) -> dict:
         rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in epi.items()}
         files.append(figures.episodic_gains(epi["critic"].truth.K_opt, {n: r.trace.K[:, 0] for n, r in epi.items()},
                                             rho, sc.spec.sample_time, tmp / "episodic_gains_methods.png"))
+        title = "episodic scenario, S1 = 1, R1 = 0.2"
+        files += [figures.trajectories(epi["critic"], sc.spec.sample_time, title,
+                                       tmp / "episodic_trajectories_S1-1_R1-0.2.png"),
+                  figures.forces(epi["critic"], sc.spec.sample_time, title, tmp / "episodic_forces_S1-1_R1-0.2.png"),
+                  figures.gains(epi["critic"], sc.spec.sample_time, title, tmp / "episodic_gains_S1-1_R1-0.2.png"),
+                  figures.methods_comparison({**epi, "lqr": epi["critic"]}, sc.spec.sample_time, "error",
+                                             tmp / "episodic_errors_methods.png", symlog=True)]
         ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "time-invariant")
         cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "lstdq")
         first = min((m["first_unstable_step"] for m in epi["time-invariant"].metrics
