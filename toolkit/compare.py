@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from .metrics import across_seeds
 from .runner import METHOD_DEFAULTS, run
 from .scenarios import build_scenario
 
@@ -27,11 +28,6 @@ COLUMNS = (
 )
 
 
-def _worst(values):
-    vals = [np.inf if isinstance(v, str) else v for v in values]
-    return float(np.max(vals))
-
-
 def compare(scenario: str, seeds, methods=None) -> list[dict]:
     sc = build_scenario(scenario)
     rows = []
@@ -40,16 +36,16 @@ def compare(scenario: str, seeds, methods=None) -> list[dict]:
         res = run(sc, name, seeds=seeds)
         wall = time.perf_counter() - t0
         M = res.metrics
-        settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in M)
+        agg = across_seeds(M)
         firsts = [m["first_unstable_step"] for m in M if m["first_unstable_step"] is not None]
         rows.append({
             "scenario": scenario, "method": name, "noise": res.noise_sigma, "seeds": len(M),
-            "K1_med": float(np.median([m["K1_relerr_median"] for m in M])),
-            "K1_p95": _worst([m["K1_relerr_p95"] for m in M]),
-            "K2_med": float(np.median([m["K2_relerr_median_excited"] for m in M])),
-            "settle": settle[(len(settle) - 1) // 2],
-            "sub_p95": _worst([m["frozen_subopt_p95"] for m in M]),
-            "unstable": int(sum(m["unstable_steps"] for m in M)),
+            "K1_med": agg["K1_relerr_median"],
+            "K1_p95": agg["K1_relerr_p95_worst"],
+            "K2_med": agg["K2_relerr_median_excited"],
+            "settle": agg["settle_step_median"],
+            "sub_p95": agg["frozen_subopt_p95_worst"],
+            "unstable": agg["unstable_steps"],
             "first_unstable": min(firsts) if firsts else None,
             "cost_ratio": float(np.median([m["cost"] / m["cost_lqr"] for m in M])),
             "peak_x": float(np.max(np.abs(res.trace.x))),

@@ -8,7 +8,7 @@ from .augmented import AugmentedProblem
 from .stability import gain_cost
 from .truth import GroundTruth
 
-__all__ = ["relative_error", "settle_step", "tracking_cost", "frozen_suboptimality", "gain_metrics",
+__all__ = ["relative_error", "settle_step", "tracking_cost", "frozen_suboptimality", "gain_metrics", "across_seeds",
            "SETTLE_THRESHOLD", "EXCITATION_FRACTION"]
 
 SETTLE_THRESHOLD = 0.05
@@ -87,4 +87,22 @@ def gain_metrics(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray, p
         "_K1_relerr": e1,
         "_K2_relerr": e2,
         "_frozen_subopt": sub,
+    }
+
+
+def across_seeds(metrics: list[dict]) -> dict:
+    """One batch's per-seed :func:`gain_metrics` (with ``cost``, ``cost_lqr``) summarised across seeds:
+    medians over seeds of the medians, the worst seed's 95th percentiles, the median seed's settle
+    step (``inf`` when it never settles), and the unstable steps of all seeds together."""
+    settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in metrics)
+    return {
+        "K1_relerr_median": float(np.median([m["K1_relerr_median"] for m in metrics])),
+        "K1_relerr_p95_worst": float(max(m["K1_relerr_p95"] for m in metrics)),
+        "K2_relerr_median_excited": float(np.median([m["K2_relerr_median_excited"] for m in metrics])),
+        "settle_step_median": settle[(len(settle) - 1) // 2],
+        "frozen_subopt_median": float(np.median([m["frozen_subopt_median"] for m in metrics])),
+        "frozen_subopt_p95_worst": float(max(m["frozen_subopt_p95"] for m in metrics)),
+        "unstable_steps": int(sum(m["unstable_steps"] for m in metrics)),
+        "cost_median": float(np.median([m["cost"] for m in metrics])),
+        "cost_lqr_median": float(np.median([m["cost_lqr"] for m in metrics])),
     }

@@ -36,21 +36,10 @@ def _label(S1, R1) -> str:
 
 
 def _row(case: str, res) -> dict:
-    M = res.metrics
-    settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in M)
-    return {
-        "case": case, "method": res.method, "seeds": len(M),
-        "K1_relerr_median": float(np.median([m["K1_relerr_median"] for m in M])),
-        "K1_relerr_p95_worst": float(max(m["K1_relerr_p95"] for m in M)),
-        "K2_relerr_median_excited": float(np.median([m["K2_relerr_median_excited"] for m in M])),
-        "settle_step_median": settle[(len(settle) - 1) // 2],
-        "frozen_subopt_median": float(np.median([m["frozen_subopt_median"] for m in M])),
-        "frozen_subopt_p95_worst": float(max(m["frozen_subopt_p95"] for m in M)),
-        "unstable_steps": int(sum(m["unstable_steps"] for m in M)),
-        "cost_median": float(np.median([m["cost"] for m in M])),
-        "cost_lqr_median": float(np.median([m["cost_lqr"] for m in M])),
-        "wall_s": res.wall_s,
-    }
+    from ..metrics import across_seeds
+
+    return {"case": case, "method": res.method, "seeds": len(res.metrics), **across_seeds(res.metrics),
+            "wall_s": res.wall_s}
 
 
 def _rms(a) -> float:

@@ -86,6 +86,7 @@ def load_cases(path) -> dict:
 
 def verify_case(case: Case) -> dict:
     """Run the case and compare each statistic with its tolerance."""
+    from ..metrics import across_seeds
     from ..runner import run
     from ..scenarios import build_scenario
     from ..validation import check_nonnegative_int
@@ -94,14 +95,14 @@ def verify_case(case: Case) -> dict:
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params))
     M = res.metrics
-    settle = sorted(m["settle_step"] if m["settle_step"] is not None else np.inf for m in M)
+    agg = across_seeds(M)
     stats = {
-        "K1_median": float(np.median([m["K1_relerr_median"] for m in M])),
-        "K1_p95": float(max(m["K1_relerr_p95"] for m in M)),
-        "subopt_p95": float(max(m["frozen_subopt_p95"] for m in M)),
+        "K1_median": agg["K1_relerr_median"],
+        "K1_p95": agg["K1_relerr_p95_worst"],
+        "subopt_p95": agg["frozen_subopt_p95_worst"],
         "unstable": int(sum(np.sum(~np.isfinite(m["_frozen_subopt"][sc.spec.warmup:])) for m in M)),
-        "unstable_all": int(sum(m["unstable_steps"] for m in M)),
-        "settle": settle[(len(settle) - 1) // 2],
+        "unstable_all": agg["unstable_steps"],
+        "settle": agg["settle_step_median"],
     }
     tol = case.tolerance()
     checks = {k: bool(stats[k] <= tol[k]) for k in tol}

@@ -118,7 +118,11 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     options, n_inner = options.validated(T)
     dt = 1.0 / options.inner_rate_hz
     contact = spring_damper(env, T)
-    ctrl = robot if options.mass_scale == 1.0 else robot.scaled(options.mass_scale)
+    nv = robot.nv
+    if nv != 2:
+        raise InputError(f"robot: the robot loop needs a 2-joint arm for the 2 plane coordinates, got nv = {nv}")
+    ctrl = robot.scaled(options.mass_scale)  # the controller's model, on its own data
+    ref_kin = robot.copy()  # the reference's kinematics on their own data
     rng = np.random.default_rng(options.sensor_seed)
     off = np.asarray(options.offset, dtype=float)
     S, R = pb.S, pb.R
@@ -127,7 +131,6 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     Up = p[:N] @ ref.U.T
     kp, kd, mv = options.kp, options.kd, options.admittance_mass
     tlim = options.torque_limit
-    nv = robot.nv
 
     s0 = float(np.asarray(scenario.x0).ravel()[0])
     q = inverse_kinematics(robot, off + [s0, 0.0], np.zeros(nv), options.elbow, options.margin, step=0)
@@ -149,11 +152,6 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         vm = v_true + vel * rng.standard_normal(nv) if vel > 0 else v_true
         return qm, vm
 
-    if nv != 2:
-        raise InputError(f"robot: the robot loop needs a 2-joint arm for the 2 plane coordinates, got nv = {nv}")
-    ref_kin = robot.copy()  # the reference's kinematics on their own data
-    if ctrl is robot:
-        ctrl = robot.copy()
 
     def force_sample(q_, v_, k_):
         x_ee_, J_ = robot.fk_and_jacobian(q_)
