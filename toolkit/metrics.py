@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import os
+from functools import lru_cache
+
 import numpy as np
 
+from . import kernels
 from .augmented import AugmentedProblem
-from .stability import gain_cost
 from .truth import GroundTruth
 
 __all__ = ["relative_error", "settle_step", "tracking_cost", "frozen_suboptimality", "gain_metrics", "across_seeds",
+           "step_scores", "score_inputs", "scored_steps", "summarise_scores",
            "SETTLE_THRESHOLD", "EXCITATION_FRACTION"]
 
 SETTLE_THRESHOLD = 0.05
@@ -35,9 +39,33 @@ def settle_step(err: np.ndarray, threshold: float = SETTLE_THRESHOLD) -> int | N
 
 
 def tracking_cost(x: np.ndarray, xd: np.ndarray, f: np.ndarray, S1: np.ndarray, R1: np.ndarray) -> np.ndarray:
-    """(44) ``sum_k (x - xd)' S1 (x - xd) + f' R1 f`` over the run; ``x`` (N, B, n), ``xd`` (N, n), ``f`` (N, B, m)."""
-    err = x - xd[:, None, :]
-    return (np.einsum("kbi,ij,kbj->b", err, S1, err) + np.einsum("kbi,ij,kbj->b", f, R1, f))
+    """(44) ``sum_k (x - xd)' S1 (x - xd) + f' R1 f`` over the run; ``x`` (N, B, n), ``xd`` (N, n), ``f`` (N, B, m).
+
+    Summed step by step in the order the ensemble kernel sums it (:func:`toolkit.kernels.tracking_cost`)."""
+    c = np.ascontiguousarray
+    return kernels.tracking_cost(c(x, dtype=float), c(xd, dtype=float), c(f, dtype=float), c(S1, dtype=float),
+                                 c(R1, dtype=float))
+
+
+def score_inputs(problem: AugmentedProblem) -> tuple:
+    """``Ae`` (N, n, n), ``Be`` (N, n, m), ``U`` and whether U is Schur stable, from the augmented problem
+    (47), whose block structure the score kernel relies on (checked here)."""
+    n, A, B = problem.n, problem.A, problem.B
+    if np.any(A[:, n:, :n]) or np.any(A[:, :n, n:]) or np.any(B[:, n:]) or np.any(A[:, n:, n:] != A[:1, n:, n:]):
+        raise ValueError("problem: expected the augmented structure A = diag(Ae, U), B = [Be; 0] of (47)")
+    c = np.ascontiguousarray
+    U = c(A[0, n:, n:])
+    return c(A[:, :n, :n]), c(B[:, :n]), U, bool(np.all(np.abs(np.linalg.eigvals(U)) < 1.0))
+
+
+def step_scores(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step of one run's gains ``K`` (N, m, l): the K1 and K2 relative errors against the
+    time-varying optimum and the frozen-time suboptimality (:func:`toolkit.kernels.score_gains`,
+    the same function the ensemble kernel scores with)."""
+    c = np.ascontiguousarray
+    Ae, Be, U, u_stable = score_inputs(problem)
+    return kernels.score_gains(c(K, dtype=float), c(truth.K_opt), Ae, Be, U, u_stable, c(problem.S), c(problem.R),
+                               c(truth.frozen_cost))
 
 
 def frozen_suboptimality(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray) -> np.ndarray:
@@ -47,47 +75,93 @@ def frozen_suboptimality(problem: AugmentedProblem, truth: GroundTruth, K: np.nd
     The denominator is the frozen system's own optimum (its DARE gain), so the value is >= 0.
     ``K`` has shape (N, m, l).
     """
-    J = gain_cost(problem.A, problem.B, problem.S, problem.R, K)
-    return J / truth.frozen_cost - 1.0
+    return step_scores(problem, truth, K)[2]
 
 
-def _quantiles(values: np.ndarray) -> tuple[float | None, float | None]:
-    """Median and 95th percentile, taken as sample values (so an infinite cost stays infinite, not NaN)."""
-    if values.size == 0:
-        return None, None
-    return (float(np.percentile(values, 50, method="inverted_cdf")),
-            float(np.percentile(values, 95, method="inverted_cdf")))
+QUANTILES = (50, 95)
+"""The median and the 95th percentile, as sample values (NumPy's ``inverted_cdf``)."""
+
+
+def _quantiles(values: np.ndarray, mask: np.ndarray) -> tuple:
+    """Median and 95th percentile of ``values[b, mask]`` for each row b, taken as sample values (so an
+    infinite cost stays infinite, not NaN; NumPy's ``percentile(..., method="inverted_cdf")``, whose
+    ranks depend only on the count, taken here from NumPy itself); ``None`` where there are no values."""
+    count = int(np.sum(mask))
+    if count == 0:
+        return np.full(values.shape[0], None), np.full(values.shape[0], None)
+    ranks = np.percentile(np.arange(count), QUANTILES, method="inverted_cdf").astype(np.int64)
+
+    def select(rows):  # selection, linear time; NumPy releases the GIL, so row blocks run on all cores
+        return np.partition(values[rows][:, mask], ranks, axis=1)[:, ranks]
+
+    B = values.shape[0]
+    if B < 16:
+        q = select(slice(0, B))
+    else:
+        step = -(-B // _workers())
+        q = np.concatenate(list(_pool().map(select, [slice(i, i + step) for i in range(0, B, step)])))
+    return q[:, 0], q[:, 1]
+
+
+@lru_cache(maxsize=1)
+def _pool():
+    from concurrent.futures import ThreadPoolExecutor
+
+    return ThreadPoolExecutor(_workers(), thread_name_prefix="occ-quantiles")
+
+
+def _workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def scored_steps(problem: AugmentedProblem, p: np.ndarray, p0: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndarray]:
+    """The steps the statistics count: after the warm-up, and (for K2) where p is excited."""
+    after = np.arange(p.shape[0]) >= warmup
+    excited = np.linalg.norm(p, axis=-1) >= EXCITATION_FRACTION * np.linalg.norm(p0)
+    return after, excited
+
+
+def summarise_scores(e1: np.ndarray, e2: np.ndarray, sub: np.ndarray, after: np.ndarray, excited: np.ndarray) -> list[dict]:
+    """The metrics of B runs from their per-step scores (B, N) (:func:`step_scores`): one dict per run."""
+    k1_med, k1_p95 = _quantiles(e1, after)
+    k2_med, k2_p95 = _quantiles(e2, after & excited)
+    s_med, s_p95 = _quantiles(sub, after)
+    above = ~(e1 < SETTLE_THRESHOLD)
+    N = e1.shape[1]
+    last_above = N - 1 - np.argmax(above[:, ::-1], axis=1)
+    unstable = ~np.isfinite(sub)
+    n_unstable = np.sum(unstable, axis=1)
+    first_unstable = np.argmax(unstable, axis=1)
+    out = []
+    for b in range(e1.shape[0]):
+        settle = 0 if not above[b].any() else None if last_above[b] == N - 1 else int(last_above[b]) + 1
+        out.append({
+            "K1_relerr_median": _float(k1_med[b]),
+            "K1_relerr_p95": _float(k1_p95[b]),
+            "K2_relerr_median_excited": _float(k2_med[b]),
+            "K2_relerr_p95_excited": _float(k2_p95[b]),
+            "K2_excited_steps": int(np.sum(after & excited)),
+            "settle_step": settle,  # settle_step(e1[b]) for every row at once
+            "frozen_subopt_median": _float(s_med[b]),
+            "frozen_subopt_p95": _float(s_p95[b]),
+            "unstable_steps": int(n_unstable[b]),
+            "first_unstable_step": int(first_unstable[b]) if n_unstable[b] else None,
+        })
+    return out
+
+
+def _float(v):
+    return None if v is None else float(v)
 
 
 def gain_metrics(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray, p: np.ndarray, p0: np.ndarray,
                  warmup: int) -> dict:
     """Gain errors, settle step and frozen-time suboptimality of one run's gains ``K`` (N, m, l)."""
-    n = problem.n
-    K_opt = truth.K_opt
-    e1 = relative_error(K[:, :, :n], K_opt[:, :, :n])
-    e2 = relative_error(K[:, :, n:], K_opt[:, :, n:])
-    after = np.arange(K.shape[0]) >= warmup
-    excited = np.linalg.norm(p, axis=-1) >= EXCITATION_FRACTION * np.linalg.norm(p0)
-    sub = frozen_suboptimality(problem, truth, K)
-    unstable = ~np.isfinite(sub)
-    k1_med, k1_p95 = _quantiles(e1[after])
-    k2_med, k2_p95 = _quantiles(e2[after & excited])
-    s_med, s_p95 = _quantiles(sub[after])
-    return {
-        "K1_relerr_median": k1_med,
-        "K1_relerr_p95": k1_p95,
-        "K2_relerr_median_excited": k2_med,
-        "K2_relerr_p95_excited": k2_p95,
-        "K2_excited_steps": int(np.sum(after & excited)),
-        "settle_step": settle_step(e1),
-        "frozen_subopt_median": s_med,
-        "frozen_subopt_p95": s_p95,
-        "unstable_steps": int(np.sum(unstable)),
-        "first_unstable_step": int(np.flatnonzero(unstable)[0]) if np.any(unstable) else None,
-        "_K1_relerr": e1,
-        "_K2_relerr": e2,
-        "_frozen_subopt": sub,
-    }
+    e1, e2, sub = step_scores(problem, truth, K)
+    after, excited = scored_steps(problem, p, p0, warmup)
+    out = summarise_scores(e1[None], e2[None], sub[None], after, excited)[0]
+    out.update({"_K1_relerr": e1, "_K2_relerr": e2, "_frozen_subopt": sub})
+    return out
 
 
 def across_seeds(metrics: list[dict]) -> dict:

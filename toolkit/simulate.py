@@ -76,12 +76,12 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     x = np.ascontiguousarray(x0 if x0.ndim == 2 else np.broadcast_to(x0.reshape(n), (B, n)))  # (B, n) continues a run
     eta, eta_next = np.empty((B, l)), np.empty((B, l))
     f, g = np.empty((B, m)), np.empty(B)
-    Ae, Be = env.Ae, env.Be
+    Ae, Be = np.ascontiguousarray(env.Ae, dtype=float), np.ascontiguousarray(env.Be, dtype=float)
     step = kernels.closed_loop_step
     check_every = 256
     for k in range(N):
         K = method.gain(k)
-        step(k, x, p[k], Up[k], K, noise[k], Ae[k], Be[k], S, R, X, F, Ks, eta, f, eta_next, g)
+        step(k, x, p, Up, K, noise[k], Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g)
         method.observe(start + k, eta, f, g, eta_next, bool(valid[k]))
         x = eta_next[:, :n].copy()
         if (k + 1) % check_every == 0 or k == N - 1:

@@ -63,30 +63,34 @@ class GainGuard:
     (a trust region: the optimal gain of a slowly varying environment does not jump, a badly
     conditioned estimate does); ``clipped`` counts the steps it shortened. The watchdog
     (``kernels.watchdog``): once ``|eta|`` exceeds ``watchdog_factor * |eta(0)|`` the run stops
-    learning and applies the initial gain ``K0`` (Algorithm 1 starts from a stabilising policy). ``first_step``/``first_reason`` record the first rejection of each run.
+    learning and applies the initial gain ``K0`` (Algorithm 1 starts from a stabilising policy).
+    ``first_step``/``first_reason`` record the first rejection of each run.
+
+    The per-run records live in one int64 array ``counters`` (B, 6) that the kernels update (columns
+    ``kernels.REJECTED`` ... ``kernels.FELL_BACK``); the named attributes are views of its columns.
     """
 
     batch: int
     l: int
     gain_limit: float
     max_gain_step: float
-    rejected: np.ndarray = field(init=False)
-    clipped: np.ndarray = field(init=False)
-    h_not_pd: np.ndarray = field(init=False)
-    first_step: np.ndarray = field(init=False)
-    first_reason: np.ndarray = field(init=False)
-
     K0: np.ndarray = None
     watchdog_factor: float = 100.0
+    counters: np.ndarray = field(init=False)
+    limit: np.ndarray = field(init=False)
 
     def __post_init__(self):
         self.limit = np.zeros(self.batch)
-        self.fell_back = np.full(self.batch, -1, dtype=np.int64)
-        self.rejected = np.zeros(self.batch, dtype=np.int64)
-        self.clipped = np.zeros(self.batch, dtype=np.int64)
-        self.h_not_pd = np.zeros(self.batch, dtype=np.int64)
-        self.first_step = np.full(self.batch, -1, dtype=np.int64)
-        self.first_reason = np.zeros(self.batch, dtype=np.int64)
+        self.counters = np.zeros((self.batch, 6), dtype=np.int64)
+        self.counters[:, kernels.FIRST_STEP] = -1
+        self.counters[:, kernels.FELL_BACK] = -1
+
+    rejected = property(lambda self: self.counters[:, kernels.REJECTED])
+    clipped = property(lambda self: self.counters[:, kernels.CLIPPED])
+    h_not_pd = property(lambda self: self.counters[:, kernels.H_NOT_PD_STEPS])
+    first_step = property(lambda self: self.counters[:, kernels.FIRST_STEP])
+    first_reason = property(lambda self: self.counters[:, kernels.FIRST_REASON])
+    fell_back = property(lambda self: self.counters[:, kernels.FELL_BACK])
 
     def report(self, b: int) -> dict:
         out = {

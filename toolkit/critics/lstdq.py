@@ -24,9 +24,9 @@ class LSTDQCritic(Method):
         \\sum_i \\lambda^{k-i} \\phi_i (\\phi_i - \\psi_i(K))^T \\theta = \\sum_i \\lambda^{k-i} \\phi_i g_i,
         \\qquad \\psi_i(K) = \\phi([\\eta_{i+1}; -K \\eta_{i+1}])
 
-    The next-step features are linear in ``eta(i+1) (x) eta(i+1)`` for any policy K
-    (``psi_i = T(K) vec(eta eta')``), so three running sums (``sum phi phi'``, ``sum phi vec(eta' eta')'``,
-    ``sum phi g``) re-evaluate *all* the weighted past data under the current policy at every step.
+    The next-step features are linear in the monomials ``chi`` of ``eta(i+1)`` (its ``l(l+1)/2``
+    products ``eta_c eta_e``, c <= e) for any policy K (``psi_i = T(K) chi_i``), so three running sums
+    (``sum phi phi'``, ``sum phi chi'``, ``sum phi g``) re-evaluate *all* the weighted past data under the current policy at every step.
     Each step then does one policy evaluation (a (size x size) solve) and one improvement (52):
     policy iteration with one iteration per sample, which converges quadratically where the
     paper's scheme converges linearly. Tikhonov regularisation ``reg * trace/size`` pulls the
@@ -49,7 +49,7 @@ class LSTDQCritic(Method):
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
         p = self.basis.size
         self.theta = np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy()
-        self.stats = np.zeros((batch, p, p + l * l + 1))  # [sum phi phi' | sum phi vec(eta+ eta+')' | sum phi g]
+        self.stats = np.zeros((batch, p, p + l * (l + 1) // 2 + 1))  # [sum phi phi' | sum phi chi(eta+)' | sum phi g]
         self.gain_limit = check_positive("gain_limit", gain_limit)
         self.require_h_pd = bool(require_h_pd)
         self.max_gain_step = check_positive("max_gain_step", max_gain_step, allow_inf=True)
@@ -57,6 +57,8 @@ class LSTDQCritic(Method):
         self.K = np.broadcast_to(K0, (batch, m, l)).copy()
         self.guard = GainGuard(batch, l, self.gain_limit, self.max_gain_step, K0=self.K.copy(),
                                watchdog_factor=check_positive("watchdog", watchdog))
+        self.settings = kernels.critic_settings(self.forgetting, self.gain_limit, self.max_gain_step, self.require_h_pd,
+                                                self.guard.watchdog_factor, reg=self.reg)
 
     def gain(self, k: int) -> np.ndarray:
         return self.K
@@ -66,10 +68,8 @@ class LSTDQCritic(Method):
             return
         self.check_measurement(k, eta, f, g, eta_next)
         guard = self.guard
-        kernels.lstdq_observe(k, eta, f, g, eta_next, self.stats, self.theta, self.K, self.forgetting, self.reg,
-                              self.gain_limit, self.max_gain_step, self.require_h_pd, self.basis.rows, self.basis.cols,
-                              guard.rejected, guard.clipped, guard.h_not_pd, guard.first_step, guard.first_reason,
-                              guard.K0, guard.watchdog_factor, guard.limit, guard.fell_back)
+        kernels.lstdq_observe(k, eta, f, g, eta_next, self.stats, self.theta, self.K, self.settings, self.basis.rows,
+                              self.basis.cols, guard.counters, guard.K0, guard.limit)
 
     def diagnostics(self):
         return [self.guard.report(b) for b in range(self.batch)]

@@ -46,6 +46,9 @@ class PaperCritic(Method):
         self.K = np.broadcast_to(K0, (batch, m, l)).copy()
         self.guard = GainGuard(batch, l, self.gain_limit, self.max_gain_step, K0=self.K.copy(),
                                watchdog_factor=check_positive("watchdog", watchdog))
+        est = self.estimator
+        self.settings = kernels.critic_settings(est.forgetting, self.gain_limit, self.max_gain_step, self.require_h_pd,
+                                                self.guard.watchdog_factor, rho0=est.rho0, rho1=est.rho1)
 
     def gain(self, k: int) -> np.ndarray:
         return self.K
@@ -55,10 +58,8 @@ class PaperCritic(Method):
             return
         self.check_measurement(k, eta, f, g, eta_next)
         est, guard = self.estimator, self.guard
-        kernels.paper_observe(k, eta, f, g, eta_next, est.theta, est.W, self.K, est.forgetting, est.rho0,
-                              est.rho1, self.gain_limit, self.max_gain_step, self.require_h_pd, self.basis.rows, self.basis.cols,
-                              est.resets, guard.rejected, guard.clipped, guard.h_not_pd, guard.first_step, guard.first_reason,
-                              guard.K0, guard.watchdog_factor, guard.limit, guard.fell_back)
+        kernels.paper_observe(k, eta, f, g, eta_next, est.theta, est.W, self.K, self.settings, self.basis.rows,
+                              self.basis.cols, est.resets, guard.counters, guard.K0, guard.limit)
 
     def diagnostics(self):
         return [dict(self.guard.report(b), covariance_resets=int(self.estimator.resets[b]))
