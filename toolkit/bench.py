@@ -3,6 +3,9 @@
 ``occ bench core``: microseconds per step of every method on ``episodic`` and the wall time of a
 whole ``occ simulate`` process on ``paper``. ``occ bench longrun --steps N``: a long run of the
 recommended critic, streamed in chunks, with its memory and the boundedness of its estimates.
+``occ bench robot``: the arm in the loop. ``occ bench ensemble [--batch B] [--steps N]``: seed-steps
+per second and peak memory of the ensemble engine. ``occ bench dimension``: the cost of one critic's
+step against the dimension of the environment, with the measured exponent.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_core", "bench_longrun"]
+__all__ = ["bench_core", "bench_longrun", "bench_robot", "bench_ensemble", "bench_dimension", "dimension_scenario"]
 
 
 def _emit(record: dict) -> None:
@@ -129,3 +132,109 @@ def bench_robot(repeats: int = 2) -> None:
     _emit({"bench": "robot", "robot": "planar2", "method": "lstdq", "simulated_s": simulated,
            "inner_rate_hz": options.inner_rate_hz, "inner_steps": inner, "wall_s": round(best, 3),
            "us_per_inner_step": round(best / inner * 1e6, 2), "real_time_factor": round(simulated / best, 1)})
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+
+
+def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 1) -> None:
+    """Seed-steps per second of the ensemble engine for the recommended critic on ``episodic``.
+
+    With ``batch`` one line for that batch, measured in this process (``peak_rss_mb`` is the peak of
+    the whole process: imports, ground truth and the run). Without, one line per batch size 1, 10,
+    100, 1000, each in its own process so that each peak is its own.
+    """
+    if batch is None:
+        for b in (1, 10, 100, 1000):
+            subprocess.run([sys.executable, "-m", "toolkit", "bench", "ensemble", "--batch", str(b), "--steps",
+                            str(steps)], check=True)
+        return
+    import numba
+
+    from .ensemble import run_ensemble
+    from .runner import truth_for
+    from .scenarios import build_scenario
+
+    sc = build_scenario("episodic", steps=steps)
+    t0 = time.perf_counter()
+    truth_for(sc)
+    truth_s = time.perf_counter() - t0
+    run_ensemble(build_scenario("episodic", steps=50), "critic", seeds=range(2))  # load the compiled kernel
+    best, result = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = run_ensemble(sc, "critic", seeds=range(batch))
+        best = min(best, time.perf_counter() - t0)
+    summary = result.across_seeds()
+    _emit({"bench": "ensemble", "method": "lstdq", "scenario": "episodic", "batch": batch, "steps": steps,
+           "wall_s": round(best, 3), "seed_steps_per_s": round(batch * steps / best),
+           "us_per_seed_step": round(best / (batch * steps) * 1e6, 3), "truth_s": round(truth_s, 3),
+           "total_s": round(best + truth_s, 3), "peak_rss_mb": round(_peak_rss_mb(), 1),
+           "threads": numba.get_num_threads(), "K1_relerr_median": summary.get("K1_relerr_median"),
+           "includes": "critic, closed loop, score against the ground truth at every step, LQR reference run, "
+                       "metrics (total_s adds the ground truth, computed once per scenario)"})
+
+
+def dimension_scenario(n: int, steps: int):
+    """The paper's profile (53) in n dimensions: ``Ae(k) = a(k) I + 0.01 N`` (N the upper shift, a weak
+    coupling), ``Be(k) = b(k) I`` (m = n), ``U = 0.99 I``, ``G = I``, ``S1 = I``, ``R1 = 0.2 I``,
+    re-triggered every 300 steps: l = 2n, and the Q-function has (3n)(3n+1)/2 parameters."""
+    from dataclasses import replace
+
+    from .augmented import Weights, augment
+    from .environment import Environment, paper_profile
+    from .reference import Reference
+    from .scenarios import SCENARIOS, Scenario
+
+    base = paper_profile(steps)
+    eye = np.eye(n)
+    Ae = base.Ae[:, :1, :1] * eye + 0.01 * np.eye(n, k=1)
+    Be = base.Be[:, :1, :1] * eye
+    env = Environment(Ae, Be, name=f"paper x{n}")
+    ref = Reference(U=0.99 * eye, G=eye, p0=np.full(n, 0.4), retrigger=300)
+    weights = Weights(S1=eye, R1=0.2 * eye)
+    spec = replace(SCENARIOS["episodic"], name=f"episodic-n{n}", steps=steps, warmup=min(500, steps // 2))
+    return Scenario(spec=spec, env=env, ref=ref, weights=weights, problem=augment(env, ref, weights),
+                    x0=np.full(n, 0.4))
+
+
+def bench_dimension(dims=(1, 2, 3, 6), steps: int = 300, batch: int = 2) -> None:
+    """Microseconds per step of one critic (its step only: no scoring) against the dimension n of x,
+    for the recommended critic (LSTD-Q) and the paper's (EWRLS), with the exponent of a
+    least-squares fit ``us ~ p^a`` over the parameter counts p = (l+m)(l+m+1)/2."""
+    import numba
+
+    from .ensemble import _fused, _Shared
+    from .runner import METHOD_DEFAULTS, make_method, truth_for
+
+    numba.set_num_threads(1)  # one critic on one core
+    fits = {}
+    for n in dims:
+        sc = dimension_scenario(n, steps)
+        truth = truth_for(sc)
+        sh = _Shared.of(sc, truth)
+        for name in ("lstdq", "paper"):
+            noise = METHOD_DEFAULTS[name]["noise"] * np.stack(
+                [np.random.default_rng(s).standard_normal((steps, sc.problem.m)) for s in range(batch)])
+            _fused(name, make_method(name, sc, truth, batch, {}), sh, noise[:, :5], 1e100, score=False)  # compile
+            best = np.inf
+            for _ in range(3):
+                runner = make_method(name, sc, truth, batch, {})
+                t0 = time.perf_counter()
+                _fused(name, runner, sh, noise, 1e100, score=False)
+                best = min(best, time.perf_counter() - t0)
+            us = best / (batch * steps) * 1e6
+            p = runner.basis.size
+            fits.setdefault(name, []).append((p, us))
+            _emit({"bench": "dimension", "method": name, "n": n, "l": sc.problem.l, "m": sc.problem.m,
+                   "parameters": p, "steps": steps, "batch": batch, "us_per_step": round(us, 3), "threads": 1})
+    for name, pts in fits.items():
+        p, us = np.log([q for q, _ in pts]), np.log([u for _, u in pts])
+        slope_all = float(np.polyfit(p, us, 1)[0])
+        slope_last = float(np.polyfit(p[-2:], us[-2:], 1)[0])
+        _emit({"bench": "dimension_fit", "method": name, "parameters": [q for q, _ in pts],
+               "exponent_fit_all": round(slope_all, 2), "exponent_last_two": round(slope_last, 2),
+               "target": "<= 2 (the EWRLS covariance update is O(p^2))",
+               "note": "lstdq solves policy evaluation exactly at every step: a dense p x p solve, O(p^3)"
+               if name == "lstdq" else "EWRLS (40)-(42): rank-one covariance update, O(p^2), plus (42)'s Cholesky test"})

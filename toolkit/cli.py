@@ -79,9 +79,19 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--method", default=None, help="verify this method instead of each case's (e.g. paper)")
     ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
     ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="method parameter")
-    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun | robot")
-    bench.add_argument("which", choices=["core", "longrun", "robot"])
-    bench.add_argument("--steps", type=int, default=1_000_000, help="longrun: number of steps")
+    swp = sub.add_parser("sweep", help="a grid of settings x seeds (TOML file): metrics.csv and figures")
+    swp.add_argument("--config", required=True, help="the sweep file (see toolkit/sweep.py or the README)")
+    swp.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes from it)")
+    swp.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
+    swp.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (10)")
+    swp.add_argument("--workers", type=int, default=None, help="local processes (default: one per core)")
+    swp.add_argument("--no-progress", action="store_true")
+    swp.add_argument("--no-figures", action="store_true")
+    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun | robot | ensemble | dimension")
+    bench.add_argument("which", choices=["core", "longrun", "robot", "ensemble", "dimension"])
+    bench.add_argument("--steps", type=int, default=None,
+                       help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
+    bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
     return parser
 
 
@@ -176,6 +186,27 @@ def _verify(args) -> int:
     return 1 if failed else 0
 
 
+def _sweep(args) -> int:
+    from .output import prepare_out_dir
+    from .sweep import connect, load_config, run_sweep
+    from .validation import check_nonnegative_int
+
+    config = load_config(args.config)  # every cell checked before any work
+    workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
+    out = prepare_out_dir(args.out)
+    client = connect(args.scheduler, timeout=args.scheduler_timeout) if args.scheduler is not None else None
+    try:
+        info = run_sweep(config, out, workers=workers, show_progress=not args.no_progress,
+                         figures=not args.no_figures, client=client)
+    finally:
+        if client is not None:
+            client.close()
+    print(f"{info['cells']} cells x {info['seeds']} seeds: {info['rows']} rows ({info['rows_reused']} reused, "
+          f"{info['chunks_run']} chunks run on {info['where']}) in {info['wall_s']:.1f} s")
+    print(f"wrote {out / 'metrics.csv'}, {out / 'sweep.json'} and {len(info['figures'])} figures in {out / 'figures'}")
+    return 0
+
+
 def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
@@ -208,16 +239,24 @@ def main(argv=None) -> int:
             return 0
         if args.command == "verify":
             return _verify(args)
+        if args.command == "sweep":
+            return _sweep(args)
         if args.command == "bench":
-            from .bench import bench_core, bench_longrun, bench_robot
+            from . import bench
             from .validation import check_nonnegative_int
 
+            steps = None if args.steps is None else check_nonnegative_int("--steps", args.steps, minimum=1)
             if args.which == "core":
-                bench_core()
+                bench.bench_core()
             elif args.which == "robot":
-                bench_robot()
+                bench.bench_robot()
+            elif args.which == "ensemble":
+                batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
+                bench.bench_ensemble(batch=batch, steps=steps or 26000)
+            elif args.which == "dimension":
+                bench.bench_dimension(steps=steps or 300)
             else:
-                bench_longrun(steps=check_nonnegative_int("--steps", args.steps, minimum=1))
+                bench.bench_longrun(steps=steps or 1_000_000)
             return 0
     except InputError as exc:
         print(f"occ: error: {exc}", file=sys.stderr)

@@ -21,7 +21,7 @@ from .simulate import Trace, exploration_noise, simulate
 from .truth import GroundTruth, ground_truth
 from .validation import check_nonnegative
 
-__all__ = ["METHODS", "ALIASES", "METHOD_DEFAULTS", "resolve_method", "make_method", "RunResult", "run"]
+__all__ = ["METHODS", "ALIASES", "METHOD_DEFAULTS", "resolve_method", "check_method_params", "make_method", "RunResult", "run"]
 
 ALIASES = {"critic": "lstdq"}
 """``critic`` is the project's recommended model-free critic."""
@@ -53,13 +53,28 @@ def resolve_method(name: str) -> str:
     return real
 
 
-def make_method(name: str, scenario: Scenario, truth: GroundTruth, batch: int, params: dict) -> Method:
-    """The method ``name`` with ``params`` (its defaults filled in; ``noise`` is not the method's)."""
-    name = resolve_method(name)
+def _check_param_names(name: str, params: dict) -> None:
     allowed = set(METHOD_DEFAULTS[name]) | ({"H0"} if name in ("lstdq", "paper") else set())
     unknown = set(params) - allowed
     if unknown:
         raise InputError(f"method {name!r}: unknown parameters {sorted(unknown)}; expected some of {sorted(allowed)}")
+
+
+def check_method_params(name: str, scenario: Scenario, params: dict) -> None:
+    """Raise :class:`InputError` unless ``method(**params)`` can be built for ``scenario`` (names and
+    ranges), without the ground truth or any run."""
+    name = resolve_method(name)
+    _check_param_names(name, params)
+    if name in ("lstdq", "paper", "indirect"):
+        make_method(name, scenario, None, 1, params)
+    elif "noise" in params:
+        check_nonnegative("noise", params["noise"])
+
+
+def make_method(name: str, scenario: Scenario, truth: GroundTruth, batch: int, params: dict) -> Method:
+    """The method ``name`` with ``params`` (its defaults filled in; ``noise`` is not the method's)."""
+    name = resolve_method(name)
+    _check_param_names(name, params)
     kw = {**METHOD_DEFAULTS[name], **params}
     kw.pop("noise")
     pb = scenario.problem

@@ -3,12 +3,14 @@ takes results, writes one PNG, returns its path."""
 
 from __future__ import annotations
 
+import itertools
+import json
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["trajectories", "forces", "gains", "methods_comparison", "episodic_gains", "robot_joints",
-           "robot_arm", "save"]
+           "robot_arm", "sweep_lines", "sweep_heatmap", "median_band", "save"]
 
 
 def _plt():
@@ -176,4 +178,105 @@ def robot_arm(result, robot, instants, dt: float, path: Path) -> Path:
     ax.set(xlabel="x (m)", ylabel="y (m)", title="the arm and the environment's contact point", aspect="equal")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    return save(fig, path)
+
+
+def _label(v) -> str:
+    return v if isinstance(v, str) else json.dumps(v) if isinstance(v, (list, dict)) else f"{v:g}" if isinstance(
+        v, float) else str(v)
+
+
+def _numeric_axis(values) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+def median_band(values, rng, resamples: int = 1000, level: float = 0.95) -> tuple[float, float, float]:
+    """The median of ``values`` and a bootstrap confidence band of the median (percentile method,
+    ``resamples`` draws with replacement from ``rng``); the band is the median itself for one value."""
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return np.nan, np.nan, np.nan
+    med = float(np.median(v))
+    if v.size == 1:
+        return med, med, med
+    draws = np.median(v[rng.integers(0, v.size, size=(resamples, v.size))], axis=1)
+    lo, hi = np.percentile(draws, [50 * (1 - level), 100 - 50 * (1 - level)])
+    return med, float(lo), float(hi)
+
+
+def sweep_lines(rows: list[dict], name: str, others: list[str], grid: dict, plotted, path: Path,
+                title: str = "", max_lines: int = 6) -> Path:
+    """Each metric of ``plotted`` ((key, label) pairs) against the grid column ``name``: the median
+    across seeds with its 95 % bootstrap band, one line per setting of the other varied columns (all
+    pooled into one line when there are more than ``max_lines`` of them)."""
+    plt = _plt()
+    rng = np.random.default_rng(0)
+    xs = grid[name]
+    numeric = _numeric_axis(xs)
+    pos = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
+    combos = list(itertools.product(*(grid[o] for o in others)))
+    pooled = len(combos) > max_lines
+    groups = [None] if pooled or not others else combos
+    fig, axes = plt.subplots(1, len(plotted), figsize=(4.6 * len(plotted), 3.8), squeeze=False)
+    for ax, (key, label) in zip(axes[0], plotted):
+        positive = True
+        for gi, combo in enumerate(groups):
+            med, lo, hi = [], [], []
+            for x in xs:
+                sel = [r[key] for r in rows if r.get(name) == x and
+                       (combo is None or all(r.get(o) == c for o, c in zip(others, combo)))]
+                m, a, b = median_band(sel, rng)
+                med.append(m)
+                lo.append(a)
+                hi.append(b)
+            med, lo, hi = map(np.asarray, (med, lo, hi))
+            positive &= bool(np.all(lo[np.isfinite(lo)] > 0))
+            text = ("all other settings pooled" if pooled else "median") if combo is None else ", ".join(
+                f"{o}={_label(c)}" for o, c in zip(others, combo))
+            ax.plot(pos, med, "o-", color=f"C{gi}", label=text)
+            ax.fill_between(pos, lo, hi, color=f"C{gi}", alpha=0.2, lw=0)
+        if positive:
+            ax.set_yscale("log")
+        if numeric and np.all(pos > 0) and pos.max() / pos.min() >= 20:
+            ax.set_xscale("log")
+        if not numeric:
+            ax.set_xticks(pos, [_label(x) for x in xs], rotation=20)
+        ax.set(xlabel=name, title=label)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=7, title="band: 95 % bootstrap CI of the median over seeds", title_fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def sweep_heatmap(rows: list[dict], a: str, b: str, grid: dict, plotted, path: Path, title: str = "") -> Path:
+    """The median of each metric of ``plotted`` over the rows (seeds and the other columns pooled) for
+    every pair of values of the grid columns ``a`` (rows) and ``b`` (columns), annotated."""
+    from matplotlib.colors import LogNorm
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(plotted), figsize=(5.2 * len(plotted), 4.2), squeeze=False)
+    for ax, (key, label) in zip(axes[0], plotted):
+        M = np.full((len(grid[a]), len(grid[b])), np.nan)
+        for i, va in enumerate(grid[a]):
+            for j, vb in enumerate(grid[b]):
+                sel = [r[key] for r in rows if r.get(a) == va and r.get(b) == vb and r[key] is not None]
+                sel = [v for v in sel if np.isfinite(v)]
+                if sel:
+                    M[i, j] = np.median(sel)
+        finite = M[np.isfinite(M)]
+        norm = LogNorm(finite.min(), finite.max()) if finite.size and finite.min() > 0 and finite.max() > finite.min() \
+            else None
+        im = ax.imshow(M, cmap="viridis", norm=norm, aspect="auto")
+        for i in range(M.shape[0]):
+            for j in range(M.shape[1]):
+                shade = im.norm(M[i, j]) if np.isfinite(M[i, j]) else 0.0
+                ax.text(j, i, "-" if not np.isfinite(M[i, j]) else f"{M[i, j]:.3g}", ha="center", va="center",
+                        color="k" if shade > 0.6 else "w", fontsize=8)
+        ax.set_xticks(range(len(grid[b])), [_label(v) for v in grid[b]], rotation=20)
+        ax.set_yticks(range(len(grid[a])), [_label(v) for v in grid[a]])
+        ax.set(xlabel=b, ylabel=a, title=label)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle(title)
+    fig.tight_layout()
     return save(fig, path)

@@ -1,0 +1,473 @@
+"""Parameter sweeps: a grid of settings x seeds, run in chunks on local processes or a Dask cluster.
+
+The sweep file (TOML)::
+
+    scenario = "episodic"          # paper | episodic
+    method = "critic"              # any method of occ simulate (or a grid column)
+    steps = 2600                   # optional: the scenario's own length by default
+    seeds = [0, 1, 2, 3]           # a list, or a count N meaning 0 .. N-1
+    block = 128                    # optional: seeds per chunk (one kernel call)
+    [params]                       # optional: method parameters fixed for the whole sweep
+    reg = 1e-6
+    [grid]                         # every combination of these values is a cell
+    forgetting = [0.95, 0.98]
+    noise = [0.1, 0.3]
+
+Grid columns (:data:`GRID_NAMES`): ``method``; ``noise`` (the standard deviation of (43)); ``env``
+(``"paper"`` for the profile (53), or the path of an environment CSV, relative to the sweep file);
+the scenario fields ``S1``, ``R1`` (numbers or matrices), ``x0``, ``p0``, ``U``, ``retrigger``, ``warmup``,
+``steps``; and every parameter of the grid's methods (``forgetting``, ``reg``, ``rho0``, ``rho1``,
+``max_gain_step``, ... as ``occ simulate --param`` takes them). Every cell is checked (the scenario
+built, the method constructed) before any work starts; an error names the key and the value.
+
+Each chunk (one cell, up to ``block`` seeds) is one :func:`toolkit.ensemble.run_ensemble` call. Its
+rows are saved in ``DIR/cells/<cell>/`` as soon as it finishes, so an interrupted sweep resumes where
+it stopped; ``DIR/metrics.csv`` (one row per cell and seed: the grid columns, ``seed``, and the metrics
+of ``summary.json`` under the same names) and the figures are written at the end.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import InputError
+
+__all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "load_config", "plan", "run_sweep",
+           "run_chunk", "read_metrics"]
+
+SCENARIO_GRID_NAMES = ("S1", "R1", "x0", "p0", "U", "retrigger", "warmup", "steps")
+"""Fields of :class:`toolkit.scenarios.ScenarioSpec` a grid may vary."""
+
+GRID_NAMES = ("method", "noise", "env") + SCENARIO_GRID_NAMES
+"""Grid columns besides the methods' own parameters."""
+
+TOP_LEVEL = ("scenario", "method", "steps", "seeds", "block", "params", "grid")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One setting of the grid: its values by column, and what a chunk needs to run it."""
+
+    index: int
+    values: dict
+    method: str
+    noise: float | None
+    scenario_overrides: dict
+    params: dict
+    key: str
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    path: Path
+    scenario: str
+    seeds: tuple
+    block: int
+    grid: dict
+    cells: tuple = field(default_factory=tuple)
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.grid)
+
+
+def load_config(path) -> SweepConfig:
+    """Read and check a sweep file; every cell is built once (scenario and method) so that a bad value
+    fails here, before any work, with an :class:`InputError` naming it."""
+    from .ensemble import DEFAULT_BLOCK
+    from .runner import check_method_params, resolve_method
+    from .scenarios import SCENARIOS, build_scenario
+    from .validation import check_nonnegative, check_nonnegative_int
+
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"--config: cannot read {str(path)!r} ({exc.strerror})") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"--config {path}: not a valid TOML file ({exc})") from exc
+    unknown = set(raw) - set(TOP_LEVEL)
+    if unknown:
+        raise InputError(f"{path}: unknown keys {sorted(unknown)}; expected some of {list(TOP_LEVEL)}")
+    scenario = raw.get("scenario", "episodic")
+    if scenario not in SCENARIOS:
+        raise InputError(f"{path}: scenario: expected one of {sorted(SCENARIOS)}, got {scenario!r}")
+    seeds = raw.get("seeds", 10)
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
+        raise InputError(f"{path}: seeds: expected a list of seeds or a count, got {seeds!r}")
+    if isinstance(seeds, int):
+        seeds = list(range(check_nonnegative_int("seeds", seeds, minimum=1)))
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise InputError(f"{path}: seeds: expected non-negative integers, got {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise InputError(f"{path}: seeds: expected each seed once, got {seeds!r}")
+    block = check_nonnegative_int("block", raw.get("block", DEFAULT_BLOCK), minimum=1)
+    params = raw.get("params", {})
+    grid = raw.get("grid", {})
+    for name, table in (("params", params), ("grid", grid)):
+        if not isinstance(table, dict):
+            raise InputError(f"{path}: [{name}]: expected a table, got {table!r}")
+    for name, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise InputError(f"{path}: grid.{name}: expected a non-empty list of values, got {values!r}")
+    base = {"method": raw.get("method", "critic")}
+    if "steps" in raw:
+        base["steps"] = raw["steps"]
+    methods = [resolve_method(m) for m in grid.get("method", [base["method"]])]
+    method_names = set().union(*(_method_param_names(m) for m in methods))
+    allowed = set(GRID_NAMES) | method_names
+    bad = [name for name in grid if name not in allowed]
+    if bad:
+        raise InputError(f"{path}: grid: unknown parameters {bad}; expected some of {sorted(allowed)}")
+    for name in params:
+        if name in grid:
+            raise InputError(f"{path}: {name!r} is both in [params] and in [grid]")
+    cells = []
+    names = list(grid)
+    built = {}
+    for index, combo in enumerate(itertools.product(*(grid[n] for n in names))):
+        values = dict(zip(names, combo))
+        merged = {**base, **values}
+        method = resolve_method(merged["method"])
+        noise = merged.get("noise")
+        if noise is not None:
+            if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not noise >= 0:
+                raise InputError(f"{path}: noise: expected a number >= 0, got {noise!r}")
+            noise = check_nonnegative("noise", noise)
+        overrides = {k: merged[k] for k in SCENARIO_GRID_NAMES if k in merged}
+        env = merged.get("env", "paper")
+        if env != "paper":
+            file = Path(env) if Path(env).is_absolute() else (path.parent / env)
+            overrides["env_file"] = str(file)
+        cell_params = {**params, **{k: v for k, v in values.items() if k not in GRID_NAMES}}
+        foreign = sorted(set(cell_params) - _method_param_names(method))
+        if foreign:
+            raise InputError(f"{path}: method {method!r} has no parameters {foreign} (cell {values})")
+        skey = json.dumps(overrides, sort_keys=True)
+        try:
+            if skey not in built:
+                built[skey] = build_scenario(scenario, **overrides)
+            check_method_params(method, built[skey], cell_params)
+        except InputError as exc:
+            raise InputError(f"{path}: cell {values}: {exc}") from None
+        key = hashlib.sha1(json.dumps({"scenario": scenario, "method": method, "noise": noise, "overrides": overrides,
+                                       "params": cell_params}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        cells.append(Cell(index=index, values=values, method=method, noise=noise, scenario_overrides=overrides,
+                          params=cell_params, key=key))
+    return SweepConfig(path=path, scenario=scenario, seeds=tuple(seeds), block=block, grid=grid, cells=tuple(cells))
+
+
+def _method_param_names(method: str) -> set:
+    from .runner import METHOD_DEFAULTS
+
+    return set(METHOD_DEFAULTS[method]) - {"noise"}
+
+
+def plan(config: SweepConfig, out: Path) -> list[dict]:
+    """The chunks still to run: each cell's seeds not yet in ``out/cells/<cell>/``, ``block`` at a time."""
+    chunks = []
+    for cell in config.cells:
+        done = {row["seed"] for row in _cell_rows(out, cell)}
+        todo = [s for s in config.seeds if s not in done]
+        for i in range(0, len(todo), config.block):
+            chunks.append({"scenario": config.scenario, "overrides": cell.scenario_overrides, "method": cell.method,
+                           "params": cell.params, "noise": cell.noise, "seeds": todo[i:i + config.block],
+                           "cell": cell.key, "values": cell.values, "threads": None})
+    return chunks
+
+
+_KERNEL_LOCK = threading.Lock()
+
+
+@lru_cache(maxsize=4)
+def _scenario(name: str, overrides_json: str):
+    from .scenarios import build_scenario
+
+    return build_scenario(name, **json.loads(overrides_json))
+
+
+def run_chunk(chunk: dict) -> dict:
+    """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
+    processes and Dask workers alike (plain data in, plain data out)."""
+    import numba
+
+    from .ensemble import run_ensemble
+
+    threads = chunk.get("threads")
+    if threads is None:
+        threads = _dask_worker_threads()
+    scenario = _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True))
+    with _KERNEL_LOCK:  # a worker's threads take turns: the kernel already uses the worker's cores
+        if threads is not None:
+            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+        result = run_ensemble(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
+                              block=len(chunk["seeds"]))
+    rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
+    return {"cell": chunk["cell"], "values": chunk["values"], "rows": rows, "wall_s": result.wall_s,
+            "seed_steps": len(result.seeds) * scenario.steps}
+
+
+def _dask_worker_threads():
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    state = getattr(worker, "state", None)
+    return getattr(state, "nthreads", None) or getattr(worker, "nthreads", None)
+
+
+def _cell_dir(out: Path, key: str) -> Path:
+    return out / "cells" / key
+
+
+def _cell_rows(out: Path, cell: Cell) -> list[dict]:
+    rows = []
+    folder = _cell_dir(out, cell.key)
+    if folder.is_dir():
+        for file in sorted(folder.glob("*.json")):
+            try:
+                rows.extend({k: _from_json(v) for k, v in row.items()} for row in json.loads(file.read_text())["rows"])
+            except (OSError, ValueError, KeyError, AttributeError):
+                continue  # an unreadable chunk is simply run again
+    return rows
+
+
+def _from_json(v):
+    """Undo :func:`toolkit.output._json_safe` for the non-finite floats it writes as strings."""
+    return float(v) if v in ("inf", "-inf", "nan") else v
+
+
+def _save_chunk(out: Path, result: dict) -> None:
+    from .output import _json_safe, atomic_write_text
+
+    folder = _cell_dir(out, result["cell"])
+    folder.mkdir(parents=True, exist_ok=True)
+    seeds = [r["seed"] for r in result["rows"]]
+    name = hashlib.sha1(json.dumps(seeds).encode()).hexdigest()[:12] + ".json"
+    atomic_write_text(folder / name, json.dumps(_json_safe({"values": result["values"], "rows": result["rows"]})))
+
+
+def connect(address: str, timeout: float = 10.0):
+    """A ``distributed.Client`` for the scheduler at ``address``, or an :class:`InputError` saying why not."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler: Dask is not installed (pip install 'dask[distributed]')") from None
+    if not isinstance(address, str) or not address.strip():
+        raise InputError(f"--scheduler: expected an address such as tcp://host:8786, got {address!r}")
+    try:
+        client = Client(address, timeout=timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s ({exc})") from None
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        client.close()
+        raise InputError(f"--scheduler: the scheduler at {address!r} has no workers ({exc})") from None
+    return client
+
+
+def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: int | None = None,
+              show_progress: bool = True, figures: bool = True, client=None) -> dict:
+    """Run what is left of the sweep, then write ``metrics.csv``, ``sweep.json`` and the figures.
+
+    Chunks run on ``workers`` local processes (default: one per core; 1 runs in this process), or on
+    the Dask cluster at ``scheduler`` (or an existing ``client``). Returns a small summary.
+    """
+    from .output import prepare_out_dir
+    from .progress import Progress
+    from .validation import check_nonnegative_int
+
+    out = prepare_out_dir(out)
+    cores = _cores()
+    workers = cores if workers is None else check_nonnegative_int("--workers", workers, minimum=1)
+    own_client = None
+    if scheduler is not None and client is None:
+        client = own_client = connect(scheduler)
+    chunks = plan(config, out)
+    done_before = sum(len(_cell_rows(out, c)) for c in config.cells)
+    total_steps = sum(len(c["seeds"]) * _steps_of(config, c) for c in chunks)
+    bar = Progress(total_steps, label=f"sweep {config.path.name}", enabled=show_progress)
+    start = time.perf_counter()
+    try:
+        if client is not None:
+            results = _on_dask(client, chunks)
+        elif workers == 1 or len(chunks) <= 1:
+            results = (run_chunk(dict(c, threads=None if workers == 1 else cores)) for c in chunks)
+        else:
+            results = _on_processes(chunks, workers, max(1, cores // workers))
+        for result in results:
+            _save_chunk(out, result)
+            bar.advance(result["seed_steps"])
+    finally:
+        bar.close()
+        if own_client is not None:
+            own_client.close()
+    rows = write_metrics(config, out)
+    written = write_figures(config, rows, out / "figures") if figures else []
+    info = {"cells": len(config.cells), "seeds": len(config.seeds), "rows": len(rows), "chunks_run": len(chunks),
+            "rows_reused": done_before, "wall_s": time.perf_counter() - start, "figures": written,
+            "where": "dask " + str(scheduler or client) if client is not None else f"{workers} local processes"
+            if workers > 1 and len(chunks) > 1 else "this process"}
+    from .output import _json_safe, atomic_write_text
+
+    atomic_write_text(out / "sweep.json", json.dumps(_json_safe({
+        "config": str(config.path), "scenario": config.scenario, "seeds": list(config.seeds), "grid": config.grid,
+        "cells": [{"index": c.index, "key": c.key, "values": c.values, "method": c.method} for c in config.cells],
+        "run": {k: v for k, v in info.items() if k != "figures"}}), indent=2))
+    return info
+
+
+def _steps_of(config: SweepConfig, chunk: dict) -> int:
+    return _scenario(config.scenario, json.dumps(chunk["overrides"], sort_keys=True)).steps
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _init_worker(threads: int) -> None:
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+
+
+def _on_processes(chunks: list[dict], workers: int, threads: int):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_init_worker,
+                             initargs=(threads,)) as pool:
+        futures = [pool.submit(run_chunk, dict(c, threads=threads)) for c in chunks]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _on_dask(client, chunks: list[dict]):
+    from distributed import as_completed
+
+    futures = [client.submit(run_chunk, c, pure=False) for c in chunks]
+    try:
+        for fut in as_completed(futures):
+            yield fut.result()
+    except BaseException:
+        client.cancel(futures)
+        raise
+
+
+# ---------------------------------------------------------------------------------------------------
+# the table
+
+
+def _metric_keys() -> tuple:
+    from .ensemble import METRIC_KEYS
+
+    return METRIC_KEYS
+
+
+def write_metrics(config: SweepConfig, out: Path) -> list[dict]:
+    """``out/metrics.csv``: for each cell in grid order and each seed in the file's order, the grid
+    columns, ``seed`` and the metrics. Returns the rows (values as Python objects)."""
+    import csv
+    import io
+
+    from .output import atomic_write_text
+
+    order = {s: i for i, s in enumerate(config.seeds)}
+    rows = []
+    for cell in config.cells:
+        by_seed = {r["seed"]: r for r in _cell_rows(out, cell)}
+        for seed in sorted(by_seed, key=lambda s: order.get(s, len(order) + s)):
+            if seed in order:
+                rows.append({"cell": cell.index, "method": cell.method, **cell.values, **by_seed[seed]})
+    columns = ["cell"] + config.columns + ([] if "method" in config.grid else ["method"]) + ["seed"] + list(_metric_keys())
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_value(row.get(c)) for c in columns])
+    atomic_write_text(out / "metrics.csv", buf.getvalue())
+    return rows
+
+
+def _csv_value(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def read_metrics(path) -> list[dict]:
+    """``metrics.csv`` back as dicts: numbers as int or float, empty as ``None``, JSON matrices as lists."""
+    import csv
+
+    def parse(text: str):
+        if text == "":
+            return None
+        for kind in (int, float):
+            try:
+                return kind(text)
+            except ValueError:
+                pass
+        if text[:1] in "[{":
+            try:
+                return json.loads(text)
+            except ValueError:
+                return text
+        return text
+
+    with open(path, newline="") as fh:
+        return [{k: parse(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+# ---------------------------------------------------------------------------------------------------
+# figures
+
+PLOTTED = (("K1_relerr_median", "K1 relative error, median over steps"),
+           ("frozen_subopt_p95", "frozen-time suboptimality, p95 over steps"),
+           ("cost_ratio", "cost (44) / LQR cost"))
+
+
+def write_figures(config: SweepConfig, rows: list[dict], folder: Path) -> list[str]:
+    """Metric against each grid column (median across seeds, 95 % bootstrap band of the median), and a
+    heatmap of the median over each pair of columns. Returns the files written."""
+    from .report.figures import sweep_heatmap, sweep_lines
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for row in rows:
+        c, cl = row.get("cost"), row.get("cost_lqr")
+        row["cost_ratio"] = c / cl if c is not None and cl else None
+    written = []
+    varied = [name for name in config.columns if len(config.grid[name]) > 1]
+    for name in varied:
+        file = folder / f"vs_{name}.png"
+        sweep_lines(rows, name, [o for o in varied if o != name], config.grid, PLOTTED, file,
+                    title=f"{config.path.stem}: metrics against {name} ({len(config.seeds)} seeds)")
+        written.append(str(file))
+    for a, b in itertools.combinations(varied, 2):
+        file = folder / f"heatmap_{a}_{b}.png"
+        sweep_heatmap(rows, a, b, config.grid, PLOTTED[:2], file,
+                      title=f"{config.path.stem}: median over seeds and other columns")
+        written.append(str(file))
+    return written
