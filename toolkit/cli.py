@@ -193,8 +193,8 @@ def _sweep(args) -> int:
 
     config = load_config(args.config)  # every cell checked before any work
     workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
-    out = prepare_out_dir(args.out)
     client = connect(args.scheduler, timeout=args.scheduler_timeout) if args.scheduler is not None else None
+    out = prepare_out_dir(args.out)
     try:
         info = run_sweep(config, out, workers=workers, show_progress=not args.no_progress,
                          figures=not args.no_figures, client=client)

@@ -70,7 +70,8 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
 
     ``threads`` sets Numba's thread count for the kernel (default: Numba's, one per core).
     A seed whose state becomes non-finite or exceeds ``divergence_bound`` stops there; its metrics
-    are ``None`` and ``diverged_step`` says where (the other seeds are unaffected).
+    are ``None`` and ``diverged_step`` says where (the other seeds are unaffected). The ``lqr``
+    reference run (for ``cost_lqr``) is bounded only by 1e100, as in :func:`toolkit.runner.run`.
     """
     start = time.perf_counter()
     name = resolve_method(method)
@@ -97,8 +98,7 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
             if name == "lqr":
                 cost_lqr = cost
             else:
-                cost_lqr = _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared, noise_b, divergence_bound,
-                                  score=False)[3]
+                cost_lqr = _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared, noise_b, 1e100, score=False)[3]
         else:
             E1, E2, SUB, cost, cost_lqr, diverged = _stepwise(scenario, truth, runner, noise_b, divergence_bound)
         rows = summarise_scores(E1, E2, SUB, shared.after, shared.excited)
