@@ -2,9 +2,9 @@
 
 :func:`run_ensemble` runs a method on a scenario for B seeds in blocks of ``block`` seeds. Each
 block is one call of the fused kernel :func:`toolkit.kernels.ensemble_run` (all steps, the seeds
-split across threads); it keeps no trace, only the per-step scores of the block (3 floats per
-seed and step), which are reduced to the metrics of :func:`toolkit.metrics.summarise_scores` before
-the next block starts. Memory is that of one block whatever the number of seeds.
+split across threads); it keeps no trace: each seed's per-step scores live in its thread while it
+runs and are reduced to its metrics when it ends (:func:`toolkit.kernels.summarise_rows` is the
+same reduction for a finished trace). Memory is that of one block's noise whatever the number of seeds.
 
 The kernel calls the same per-run functions as the step-by-step path (:func:`toolkit.simulate.simulate`),
 and each seed draws its exploration noise (43) from its own generator, so seed s of an ensemble
@@ -14,6 +14,7 @@ without a fused kernel (``indirect``) run block by block through :func:`toolkit.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,8 @@ import numpy as np
 from . import kernels
 from .critics.baselines import LQRMethod
 from .errors import InputError
-from .metrics import across_seeds, score_inputs, scored_steps, step_scores, summarise_scores, tracking_cost
+from .metrics import (SETTLE_THRESHOLD, across_seeds, quantile_ranks, score_inputs, scored_steps, step_scores,
+                      summarise_scores, summary_rows, tracking_cost)
 from .progress import Progress
 from .runner import METHOD_DEFAULTS, make_method, resolve_method, truth_for
 from .scenarios import Scenario
@@ -32,7 +34,7 @@ from .validation import check_nonnegative, check_nonnegative_int
 __all__ = ["DEFAULT_BLOCK", "METRIC_KEYS", "EnsembleResult", "run_ensemble", "FUSED"]
 
 DEFAULT_BLOCK = 128
-"""Seeds per kernel call: 128 seeds x 26000 steps of scores are 80 MB."""
+"""Seeds per kernel call (the noise of 128 seeds x 26000 steps is 27 MB)."""
 
 FUSED = {"lstdq": kernels.LSTDQ, "paper": kernels.PAPER, "lqr": kernels.FIXED, "time-invariant": kernels.FIXED}
 """The methods the fused kernel runs, and how."""
@@ -68,7 +70,8 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
                  divergence_bound: float = 1e100) -> EnsembleResult:
     """``method`` on ``scenario`` for every seed in ``seeds``, scored like :func:`toolkit.runner.run`.
 
-    ``threads`` sets Numba's thread count for the kernel (default: Numba's, one per core).
+    ``threads`` sets Numba's thread count for the kernel (default: Numba's, one per core). Calls
+    from several threads at once take turns (:data:`_KERNEL_LOCK`).
     A seed whose state becomes non-finite or exceeds ``divergence_bound`` stops there; its metrics
     are ``None`` and ``diverged_step`` says where (the other seeds are unaffected). The ``lqr``
     reference run (for ``cost_lqr``) is bounded only by 1e100, as in :func:`toolkit.runner.run`.
@@ -84,7 +87,7 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
     if threads is not None:
         import numba
 
-        numba.set_num_threads(check_nonnegative_int("threads", threads, minimum=1))
+        numba.set_num_threads(min(check_nonnegative_int("threads", threads, minimum=1), numba.config.NUMBA_NUM_THREADS))
     truth = truth_for(scenario)
     make_method(name, scenario, truth, 1, params)  # bad parameters fail before any work
     shared = _Shared.of(scenario, truth)
@@ -94,14 +97,16 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
         noise_b = np.stack([sigma * np.random.default_rng(s).standard_normal((shared.N, shared.m)) for s in chunk])
         runner = make_method(name, scenario, truth, len(chunk), params)
         if name in FUSED:
-            E1, E2, SUB, cost, diverged = _fused(name, runner, shared, noise_b, divergence_bound)
+            with _KERNEL_LOCK:
+                rows, cost, diverged = _fused(name, runner, shared, noise_b, divergence_bound)
             if name == "lqr":
                 cost_lqr = cost
             else:
-                cost_lqr = _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared, noise_b, 1e100, score=False)[3]
+                with _KERNEL_LOCK:
+                    cost_lqr = _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared, noise_b, 1e100,
+                                      score=False)[1]
         else:
-            E1, E2, SUB, cost, cost_lqr, diverged = _stepwise(scenario, truth, runner, noise_b, divergence_bound)
-        rows = summarise_scores(E1, E2, SUB, shared.after, shared.excited)
+            rows, cost, cost_lqr, diverged = _stepwise(scenario, truth, runner, noise_b, divergence_bound)
         for b, row in enumerate(rows):
             row["cost"], row["cost_lqr"] = float(cost[b]), float(cost_lqr[b])
             row["diverged_step"] = None
@@ -140,6 +145,8 @@ class _Shared:
     n: int
     after: np.ndarray
     excited: np.ndarray
+    ranks: np.ndarray
+    k2_steps: int
 
     @classmethod
     def of(cls, scenario: Scenario, truth) -> "_Shared":
@@ -152,38 +159,46 @@ class _Shared:
         return cls(N=N, m=pb.m, x0=c(scenario.x0, dtype=float), P=c(p[:N]), UP=c(p[:N] @ ref.U.T), valid=c(valid),
                    Ae=Ae, Be=Be, S=c(pb.S), R=c(pb.R), xd=c(p[:N] @ ref.G.T),
                    S1=c(scenario.weights.S1), R1=c(scenario.weights.R1), K_opt=c(truth.K_opt), U=U, u_stable=u_stable,
-                   frozen_cost=c(truth.frozen_cost), n=pb.n, after=after, excited=excited)
+                   frozen_cost=c(truth.frozen_cost), n=pb.n, after=c(after), excited=c(excited),
+                   ranks=quantile_ranks(after, excited), k2_steps=int(np.sum(after & excited)))
 
 
 def _fused(name: str, runner, sh: _Shared, noise: np.ndarray, bound: float, score: bool = True):
-    """One call of :func:`toolkit.kernels.ensemble_run` for the block; the runner's state is updated in place."""
+    """One call of :func:`toolkit.kernels.ensemble_run` for the block (its seeds split across Numba's
+    threads); the runner's state is updated in place."""
     B = noise.shape[0]
     m, l = sh.m, sh.K_opt.shape[2]
     kind = FUSED[name]
     x0 = np.ascontiguousarray(np.broadcast_to(sh.x0, (B, sh.x0.shape[0])))
-    E1, E2, SUB = (np.full((B, sh.N) if score else (B, 0), np.nan) for _ in range(3))
+    fout, iout = np.full((B, 6), np.nan), np.zeros((B, 3), dtype=np.int64)
     cost = np.zeros(B)
     diverged = np.full(B, -1, dtype=np.int64)
-    z3, z2 = np.zeros((B, 1, 1)), np.zeros((B, 1))
+    z3, z2, zi = np.zeros((B, 1, 1)), np.zeros((B, 1)), np.zeros(B, np.int64)
     K_sched = np.zeros((1, m, l))
     if kind == kernels.FIXED:
         K_sched = np.ascontiguousarray(np.broadcast_to(runner.gain(0)[0], (sh.N, m, l)) if name == "time-invariant"
                                        else runner.K_opt[:, 0])
         K = np.zeros((B, m, l))
-        args = (K, z3, z2, z3, np.zeros(8), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(B, np.int64),
-                np.zeros((B, 6), np.int64), K, np.zeros(B))
+        settings, rows, cols = np.zeros(8), np.zeros(1, np.int64), np.zeros(1, np.int64)
+        state = (K, z3, z2, z3, zi, np.zeros((B, 6), np.int64), K, np.zeros(B))
     elif kind == kernels.LSTDQ:
         g = runner.guard
-        args = (runner.K, runner.stats, runner.theta, z3, runner.settings, runner.basis.rows, runner.basis.cols,
-                np.zeros(B, np.int64), g.counters, g.K0, g.limit)
+        settings, rows, cols = runner.settings, runner.basis.rows, runner.basis.cols
+        state = (runner.K, runner.stats, runner.theta, z3, zi, g.counters, g.K0, g.limit)
     else:
         g, est = runner.guard, runner.estimator
-        args = (runner.K, z3, est.theta, est.W, runner.settings, runner.basis.rows, runner.basis.cols, est.resets,
-                g.counters, g.K0, g.limit)
+        settings, rows, cols = runner.settings, runner.basis.rows, runner.basis.cols
+        state = (runner.K, z3, est.theta, est.W, est.resets, g.counters, g.K0, g.limit)
     kernels.ensemble_run(kind, x0, sh.P, sh.UP, sh.valid, noise, sh.Ae, sh.Be, sh.S, sh.R, sh.xd, sh.S1, sh.R1,
-                         K_sched, score, sh.K_opt, sh.U, sh.u_stable, sh.frozen_cost, float(bound), *args,
-                         E1, E2, SUB, cost, diverged)
-    return E1, E2, SUB, cost, diverged
+                         K_sched, score, sh.K_opt, sh.U, sh.u_stable, sh.frozen_cost, float(bound), *state[:4],
+                         settings, rows, cols, *state[4:], sh.after, sh.after & sh.excited, sh.ranks,
+                         SETTLE_THRESHOLD, fout, iout, cost, diverged)
+    return summary_rows(fout, iout, sh.k2_steps), cost, diverged
+
+
+_KERNEL_LOCK = threading.Lock()
+"""Numba's default threading layer (workqueue) must not run two parallel kernels at once: callers on
+several threads (a Dask worker's) take turns; each call uses all of Numba's threads anyway."""
 
 
 def _stepwise(scenario: Scenario, truth, runner, noise: np.ndarray, bound: float):
@@ -194,6 +209,7 @@ def _stepwise(scenario: Scenario, truth, runner, noise: np.ndarray, bound: float
     lqr = simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, e.shape[1]), scenario.x0, e)
     scores = [step_scores(pb, truth, tr.K[:, b]) for b in range(e.shape[1])]
     E1, E2, SUB = (np.stack([s[i] for s in scores]) for i in range(3))
+    after, excited = scored_steps(pb, tr.p, scenario.ref.p0, scenario.spec.warmup)
     S1, R1 = scenario.weights.S1, scenario.weights.R1
     cost, cost_lqr = tracking_cost(tr.x, tr.xd, tr.f, S1, R1), tracking_cost(lqr.x, lqr.xd, lqr.f, S1, R1)
-    return E1, E2, SUB, cost, cost_lqr, np.full(e.shape[1], -1)
+    return summarise_scores(E1, E2, SUB, after, excited), cost, cost_lqr, np.full(e.shape[1], -1)

@@ -22,7 +22,7 @@ from numba import njit, prange
 
 __all__ = ["all_finite", "solve_small", "is_pd_shifted", "closed_loop_step", "improve_gain", "watchdog", "lstdq_observe",
            "paper_observe", "score_gains", "tracking_cost", "ensemble_run", "critic_settings",
-           "FIXED", "LSTDQ", "PAPER", "REJECTED", "CLIPPED", "H_NOT_PD_STEPS", "FIRST_STEP", "FIRST_REASON", "FELL_BACK"]
+           "summarise_rows", "FIXED", "LSTDQ", "PAPER", "REJECTED", "CLIPPED", "H_NOT_PD_STEPS", "FIRST_STEP", "FIRST_REASON", "FELL_BACK"]
 
 # reasons a learned gain is rejected (indices into critics.base.REJECTION_REASONS)
 H_NOT_PD, HFF_NOT_PD, GAIN_NOT_FINITE, GAIN_TOO_LARGE = 1, 2, 3, 4
@@ -668,6 +668,97 @@ def score_gains(K, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost):
 
 
 # ---------------------------------------------------------------------------------------------------
+# per-run summaries of the per-step scores (the statistics of toolkit.metrics)
+
+# columns of the float and int summaries
+F_K1_MED, F_K1_P95, F_K2_MED, F_K2_P95, F_SUB_MED, F_SUB_P95 = range(6)
+I_SETTLE, I_UNSTABLE, I_FIRST_UNSTABLE = range(3)
+
+
+@njit(cache=True, error_model="numpy")
+def _select(v, lo, hi, k):
+    """The value of rank k (0-based) among ``v[lo..hi]``, by Hoare's selection (reorders ``v[lo..hi]``
+    so that ``v[lo..k-1] <= v[k] <= v[k+1..hi]``)."""
+    while hi > lo:
+        mid = (lo + hi) // 2
+        a, b, c = v[lo], v[mid], v[hi]
+        pivot = max(min(a, b), min(max(a, b), c))  # median of three
+        i, j = lo, hi
+        while i <= j:
+            while v[i] < pivot:
+                i += 1
+            while v[j] > pivot:
+                j -= 1
+            if i <= j:
+                t = v[i]
+                v[i] = v[j]
+                v[j] = t
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return v[k]
+    return v[k]
+
+
+@njit(cache=True, error_model="numpy")
+def _two_ranks(values, mask, r_low, r_high, scratch, out, b, col):
+    """The values of ranks ``r_low < r_high`` among ``values[mask]`` into ``out[b, col]``, ``out[b, col+1]``
+    (NaN when ``r_low < 0``: no values)."""
+    if r_low < 0:
+        out[b, col] = np.nan
+        out[b, col + 1] = np.nan
+        return
+    n = 0
+    for k in range(values.shape[0]):
+        if mask[k]:
+            scratch[n] = values[k]
+            n += 1
+    out[b, col] = _select(scratch, 0, n - 1, r_low)
+    out[b, col + 1] = _select(scratch, r_low + 1, n - 1, r_high) if r_high > r_low else out[b, col]
+
+
+@njit(cache=True, error_model="numpy")
+def _summarise_one(e1, e2, sub, after, scored2, ranks, threshold, scratch, fout, iout, b):
+    """Run b's statistics from its per-step scores (N,): the median and 95th percentile (the order
+    statistics of ``ranks``: those of NumPy's ``inverted_cdf``) of the K1 error and the suboptimality
+    after the warm-up, of the K2 error where ``scored2``; the settle step (-1 for never); the unstable
+    steps and the first of them (-1 for none)."""
+    N = e1.shape[0]
+    _two_ranks(e1, after, ranks[0], ranks[1], scratch, fout, b, F_K1_MED)
+    _two_ranks(e2, scored2, ranks[2], ranks[3], scratch, fout, b, F_K2_MED)
+    _two_ranks(sub, after, ranks[0], ranks[1], scratch, fout, b, F_SUB_MED)
+    last = -1
+    unstable = 0
+    first = -1
+    for k in range(N):
+        if not (e1[k] < threshold):
+            last = k
+        if not np.isfinite(sub[k]):
+            unstable += 1
+            if first < 0:
+                first = k
+    iout[b, I_SETTLE] = 0 if last < 0 else (-1 if last == N - 1 else last + 1)
+    iout[b, I_UNSTABLE] = unstable
+    iout[b, I_FIRST_UNSTABLE] = first
+
+
+@njit(cache=True, error_model="numpy")
+def summarise_rows(E1, E2, SUB, after, scored2, ranks, threshold):
+    """:func:`_summarise_one` for every row of the per-step scores (B, N): (B, 6) floats, (B, 3) ints."""
+    B, N = E1.shape
+    fout = np.empty((B, 6))
+    iout = np.empty((B, 3), dtype=np.int64)
+    scratch = np.empty(N)
+    for b in range(B):
+        _summarise_one(E1[b], E2[b], SUB[b], after, scored2, ranks, threshold, scratch, fout, iout, b)
+    return fout, iout
+
+
+# ---------------------------------------------------------------------------------------------------
 # the fused ensemble kernel
 
 # The fused kernel inlines the critic's step and the score (the same Python functions compiled with
@@ -680,17 +771,18 @@ _score_one_inline = njit(error_model="numpy", inline="always")(_score_one.py_fun
 @njit(parallel=True, cache=True, error_model="numpy")
 def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sched, score, K_opt, U, u_stable,
                  frozen_cost, bound, K, stats, theta, W, settings, rows, cols, resets, counters, K0, limit,
-                 E1, E2, SUB, cost, diverged):
+                 after, scored2, ranks, threshold, fout, iout, cost, diverged):
     """All ``N`` steps of Algorithm 2 for a batch of B runs in one call, the runs split across threads.
 
     Each run b, at each step k: the gain (``K_sched[k]`` for ``kind == FIXED``, else the critic's ``K[b]``),
-    scored against the ground truth when ``score`` (into ``E1``, ``E2``, ``SUB`` (B, N)); the closed loop
+    scored against the ground truth when ``score`` (:func:`_score_one`, into the run's own arrays, which
+    :func:`_summarise_one` reduces to ``fout[b]``, ``iout[b]`` once the run ends); the closed loop
     (:func:`_loop_one`) with the noise ``noise[b, k]``; the summand of (44) into ``cost[b]``; at a valid
     transition the critic's step (:func:`_lstdq_one` or :func:`_paper_one`). The same functions as the
     per-step path, so a run here equals the same run of :func:`toolkit.simulate.simulate`.
 
     A run whose state becomes non-finite or exceeds ``bound`` stops there: ``diverged[b]`` is that
-    step (else -1) and its remaining scores stay NaN.
+    step (else -1) and its summary is left undefined.
     """
     B, N, m = noise.shape
     n = x0.shape[1]
@@ -707,6 +799,7 @@ def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sche
         pz, zn, pphi, Wphi, pH, Wb, Lw = _paper_workspace(l, m)
         L, Hff, Hfx, _ = _gain_workspace(l, m)
         Ksrc = K_sched if kind == FIXED else K
+        e1s, e2s, subs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
         c = 0.0
         for k in range(N):
             bad = False
@@ -718,7 +811,7 @@ def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sche
                 break
             kk = np.int64(k) if kind == FIXED else np.int64(b)  # (the prange index is unsigned)
             if score:
-                E1[b, k], E2[b, k], SUB[b, k] = _score_one_inline(Ksrc, kk, K_opt, k, Ae, Be, U, u_stable, S, R, frozen_cost,
+                e1s[k], e2s[k], subs[k] = _score_one_inline(Ksrc, kk, K_opt, k, Ae, Be, U, u_stable, S, R, frozen_cost,
                                                                   F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI,
                                                                   Ls, T12, T22)
             g = _loop_one(x, 0, P, UP, k, Ksrc, kk, E, b * N + k, Ae, Be, k, S, R, eta, f, eta_next, 0)
@@ -736,3 +829,5 @@ def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sche
             for i in range(n):
                 x[0, i] = eta_next[0, i]
         cost[b] = c
+        if score and diverged[b] < 0:
+            _summarise_one(e1s, e2s, subs, after, scored2, ranks, threshold, scratch, fout, iout, b)

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-from functools import lru_cache
-
 import numpy as np
 
 from . import kernels
@@ -12,7 +9,7 @@ from .augmented import AugmentedProblem
 from .truth import GroundTruth
 
 __all__ = ["relative_error", "settle_step", "tracking_cost", "frozen_suboptimality", "gain_metrics", "across_seeds",
-           "step_scores", "score_inputs", "scored_steps", "summarise_scores",
+           "step_scores", "score_inputs", "scored_steps", "summarise_scores", "summary_rows", "quantile_ranks",
            "SETTLE_THRESHOLD", "EXCITATION_FRACTION"]
 
 SETTLE_THRESHOLD = 0.05
@@ -82,36 +79,15 @@ QUANTILES = (50, 95)
 """The median and the 95th percentile, as sample values (NumPy's ``inverted_cdf``)."""
 
 
-def _quantiles(values: np.ndarray, mask: np.ndarray) -> tuple:
-    """Median and 95th percentile of ``values[b, mask]`` for each row b, taken as sample values (so an
-    infinite cost stays infinite, not NaN; NumPy's ``percentile(..., method="inverted_cdf")``, whose
-    ranks depend only on the count, taken here from NumPy itself); ``None`` where there are no values."""
-    count = int(np.sum(mask))
-    if count == 0:
-        return np.full(values.shape[0], None), np.full(values.shape[0], None)
-    ranks = np.percentile(np.arange(count), QUANTILES, method="inverted_cdf").astype(np.int64)
-
-    def select(rows):  # selection, linear time; NumPy releases the GIL, so row blocks run on all cores
-        return np.partition(values[rows][:, mask], ranks, axis=1)[:, ranks]
-
-    B = values.shape[0]
-    if B < 16:
-        q = select(slice(0, B))
-    else:
-        step = -(-B // _workers())
-        q = np.concatenate(list(_pool().map(select, [slice(i, i + step) for i in range(0, B, step)])))
-    return q[:, 0], q[:, 1]
-
-
-@lru_cache(maxsize=1)
-def _pool():
-    from concurrent.futures import ThreadPoolExecutor
-
-    return ThreadPoolExecutor(_workers(), thread_name_prefix="occ-quantiles")
-
-
-def _workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+def quantile_ranks(after: np.ndarray, excited: np.ndarray) -> np.ndarray:
+    """The 0-based ranks of :data:`QUANTILES` among the steps after the warm-up, then among those also
+    excited (-1 where there are none): NumPy's ``percentile(..., method="inverted_cdf")`` takes these
+    order statistics, and depends only on the count, so the ranks are taken from NumPy itself."""
+    out = []
+    for mask in (after, after & excited):
+        count = int(np.sum(mask))
+        out.extend(np.percentile(np.arange(count), QUANTILES, method="inverted_cdf").astype(int) if count else (-1, -1))
+    return np.asarray(out, dtype=np.int64)
 
 
 def scored_steps(problem: AugmentedProblem, p: np.ndarray, p0: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndarray]:
@@ -122,36 +98,36 @@ def scored_steps(problem: AugmentedProblem, p: np.ndarray, p0: np.ndarray, warmu
 
 
 def summarise_scores(e1: np.ndarray, e2: np.ndarray, sub: np.ndarray, after: np.ndarray, excited: np.ndarray) -> list[dict]:
-    """The metrics of B runs from their per-step scores (B, N) (:func:`step_scores`): one dict per run."""
-    k1_med, k1_p95 = _quantiles(e1, after)
-    k2_med, k2_p95 = _quantiles(e2, after & excited)
-    s_med, s_p95 = _quantiles(sub, after)
-    above = ~(e1 < SETTLE_THRESHOLD)
-    N = e1.shape[1]
-    last_above = N - 1 - np.argmax(above[:, ::-1], axis=1)
-    unstable = ~np.isfinite(sub)
-    n_unstable = np.sum(unstable, axis=1)
-    first_unstable = np.argmax(unstable, axis=1)
+    """The metrics of B runs from their per-step scores (B, N) (:func:`step_scores`): one dict per run
+    (:func:`toolkit.kernels.summarise_rows`, the reduction the ensemble kernel applies to each run)."""
+    c = np.ascontiguousarray
+    fout, iout = kernels.summarise_rows(c(e1, dtype=float), c(e2, dtype=float), c(sub, dtype=float), c(after),
+                                        c(after & excited), quantile_ranks(after, excited), SETTLE_THRESHOLD)
+    return summary_rows(fout, iout, int(np.sum(after & excited)))
+
+
+def summary_rows(fout: np.ndarray, iout: np.ndarray, k2_steps: int) -> list[dict]:
+    """The kernels' per-run summaries ((B, 6) floats, (B, 3) ints) as the metric dicts of ``summary.json``."""
+    K = kernels
     out = []
-    for b in range(e1.shape[0]):
-        settle = 0 if not above[b].any() else None if last_above[b] == N - 1 else int(last_above[b]) + 1
+    for f, i in zip(fout, iout):
         out.append({
-            "K1_relerr_median": _float(k1_med[b]),
-            "K1_relerr_p95": _float(k1_p95[b]),
-            "K2_relerr_median_excited": _float(k2_med[b]),
-            "K2_relerr_p95_excited": _float(k2_p95[b]),
-            "K2_excited_steps": int(np.sum(after & excited)),
-            "settle_step": settle,  # settle_step(e1[b]) for every row at once
-            "frozen_subopt_median": _float(s_med[b]),
-            "frozen_subopt_p95": _float(s_p95[b]),
-            "unstable_steps": int(n_unstable[b]),
-            "first_unstable_step": int(first_unstable[b]) if n_unstable[b] else None,
+            "K1_relerr_median": _float(f[K.F_K1_MED]),
+            "K1_relerr_p95": _float(f[K.F_K1_P95]),
+            "K2_relerr_median_excited": _float(f[K.F_K2_MED]),
+            "K2_relerr_p95_excited": _float(f[K.F_K2_P95]),
+            "K2_excited_steps": k2_steps,
+            "settle_step": None if i[K.I_SETTLE] < 0 else int(i[K.I_SETTLE]),
+            "frozen_subopt_median": _float(f[K.F_SUB_MED]),
+            "frozen_subopt_p95": _float(f[K.F_SUB_P95]),
+            "unstable_steps": int(i[K.I_UNSTABLE]),
+            "first_unstable_step": None if i[K.I_FIRST_UNSTABLE] < 0 else int(i[K.I_FIRST_UNSTABLE]),
         })
     return out
 
 
 def _float(v):
-    return None if v is None else float(v)
+    return None if np.isnan(v) else float(v)
 
 
 def gain_metrics(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray, p: np.ndarray, p0: np.ndarray,

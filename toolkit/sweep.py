@@ -33,7 +33,6 @@ import itertools
 import json
 import math
 import os
-import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -186,9 +185,6 @@ def plan(config: SweepConfig, out: Path) -> list[dict]:
     return chunks
 
 
-_KERNEL_LOCK = threading.Lock()
-
-
 @lru_cache(maxsize=4)
 def _scenario(name: str, overrides_json: str):
     from .scenarios import build_scenario
@@ -199,19 +195,14 @@ def _scenario(name: str, overrides_json: str):
 def run_chunk(chunk: dict) -> dict:
     """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
     processes and Dask workers alike (plain data in, plain data out)."""
-    import numba
-
     from .ensemble import run_ensemble
 
     threads = chunk.get("threads")
     if threads is None:
-        threads = _dask_worker_threads()
+        threads = _dask_worker_threads()  # a Dask worker's tasks take turns (run_ensemble) on its threads
     scenario = _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True))
-    with _KERNEL_LOCK:  # a worker's threads take turns: the kernel already uses the worker's cores
-        if threads is not None:
-            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-        result = run_ensemble(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
-                              block=len(chunk["seeds"]))
+    result = run_ensemble(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
+                          block=len(chunk["seeds"]), threads=threads)
     rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
     return {"cell": chunk["cell"], "values": chunk["values"], "rows": rows, "wall_s": result.wall_s,
             "seed_steps": len(result.seeds) * scenario.steps}
