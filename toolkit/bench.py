@@ -217,7 +217,8 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int = 300, batch: int = 2) -> None
         for name in ("lstdq", "paper"):
             noise = METHOD_DEFAULTS[name]["noise"] * np.stack(
                 [np.random.default_rng(s).standard_normal((steps, sc.problem.m)) for s in range(batch)])
-            _fused(name, make_method(name, sc, truth, batch, {}), sh, noise[:, :5], 1e100, score=False)  # compile
+            _fused(name, make_method(name, sc, truth, batch, {}), sh, np.ascontiguousarray(noise[:, :5]), 1e100,
+                   score=False)  # compile
             best = np.inf
             for _ in range(3):
                 runner = make_method(name, sc, truth, batch, {})
