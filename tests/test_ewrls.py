@@ -49,3 +49,28 @@ def test_paper_critic_kernel_equals_ewrls_class(rng):
         crit.observe(k, eta, f, g, eta_next, True)
         np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-10, atol=1e-12)
+
+
+def test_paper_critic_resets_like_the_exact_test_every_step(rng):
+    """The kernel runs (42)'s Cholesky test only when the Weyl bound on sigma_max(W^-1) allows a
+    reset; the NumPy EWRLS tests the smallest eigenvalue at every step. Same resets, same estimates."""
+    l, m, B = 2, 1, 2
+    crit = PaperCritic(l, m, batch=B, forgetting=0.999, rho0=10.0, rho1=0.05, require_h_pd=False)
+    ref = EWRLS(crit.estimator.theta.copy(), forgetting=0.999, rho0=10.0, rho1=0.05)
+    basis = QuadraticBasis(l, m)
+    skipped = 0
+    for k in range(400):
+        eta, f, eta_next = rng.standard_normal((B, l)), rng.standard_normal((B, m)), rng.standard_normal((B, l))
+        g = rng.random(B)
+        K = crit.K.copy()
+        z_next = np.concatenate([eta_next, -np.einsum("bij,bj->bi", K, eta_next)], axis=1)
+        d = g + np.einsum("bi,bi->b", basis.features(z_next), ref.theta)
+        ref.update(basis.features(np.concatenate([eta, f], axis=1)), d)
+        crit.observe(k, eta, f, g, eta_next, True)
+        skipped += int(np.sum(crit.info_bound * 0.05 < 1.0))
+        np.testing.assert_array_equal(crit.estimator.resets, ref.resets)
+        np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-8, atol=1e-10)
+        assert np.all(crit.info_bound >= np.linalg.eigvalsh(np.linalg.inv(crit.estimator.W))[:, -1] * (1 - 1e-9))
+    assert np.all(ref.resets >= 3)  # (42) fired, and
+    assert skipped > 0  # the factorisation was skipped where the bound allowed

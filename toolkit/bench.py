@@ -199,10 +199,12 @@ def dimension_scenario(n: int, steps: int):
                     x0=np.full(n, 0.4))
 
 
-def bench_dimension(dims=(1, 2, 3, 6), steps: int = 300, batch: int = 2) -> None:
+def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2) -> None:
     """Microseconds per step of one critic (its step only: no scoring) against the dimension n of x,
     for the recommended critic (LSTD-Q) and the paper's (EWRLS), with the exponent of a
-    least-squares fit ``us ~ p^a`` over the parameter counts p = (l+m)(l+m+1)/2."""
+    least-squares fit ``us ~ p^a`` over the parameter counts p = (l+m)(l+m+1)/2. Each size runs
+    ``steps`` steps (default ``max(300, 60000 // p)``, so that small sizes are timed long enough),
+    best of five."""
     import numba
 
     from .ensemble import _fused, _Shared
@@ -211,25 +213,27 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int = 300, batch: int = 2) -> None
     numba.set_num_threads(1)  # one critic on one core
     fits = {}
     for n in dims:
-        sc = dimension_scenario(n, steps)
+        d = 3 * n
+        n_steps = steps or max(300, 60000 // (d * (d + 1) // 2))
+        sc = dimension_scenario(n, n_steps)
         truth = truth_for(sc)
         sh = _Shared.of(sc, truth)
         for name in ("lstdq", "paper"):
             noise = METHOD_DEFAULTS[name]["noise"] * np.stack(
-                [np.random.default_rng(s).standard_normal((steps, sc.problem.m)) for s in range(batch)])
+                [np.random.default_rng(s).standard_normal((n_steps, sc.problem.m)) for s in range(batch)])
             _fused(name, make_method(name, sc, truth, batch, {}), sh, np.ascontiguousarray(noise[:, :5]), 1e100,
                    score=False)  # compile
             best = np.inf
-            for _ in range(3):
+            for _ in range(5):
                 runner = make_method(name, sc, truth, batch, {})
                 t0 = time.perf_counter()
                 _fused(name, runner, sh, noise, 1e100, score=False)
                 best = min(best, time.perf_counter() - t0)
-            us = best / (batch * steps) * 1e6
+            us = best / (batch * n_steps) * 1e6
             p = runner.basis.size
             fits.setdefault(name, []).append((p, us))
             _emit({"bench": "dimension", "method": name, "n": n, "l": sc.problem.l, "m": sc.problem.m,
-                   "parameters": p, "steps": steps, "batch": batch, "us_per_step": round(us, 3), "threads": 1})
+                   "parameters": p, "steps": n_steps, "batch": batch, "us_per_step": round(us, 3), "threads": 1})
     for name, pts in fits.items():
         p, us = np.log([q for q, _ in pts]), np.log([u for _, u in pts])
         slope_all = float(np.polyfit(p, us, 1)[0])
@@ -238,4 +242,5 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int = 300, batch: int = 2) -> None
                "exponent_fit_all": round(slope_all, 2), "exponent_last_two": round(slope_last, 2),
                "target": "<= 2 (the EWRLS covariance update is O(p^2))",
                "note": "lstdq solves policy evaluation exactly at every step: a dense p x p solve, O(p^3)"
-               if name == "lstdq" else "EWRLS (40)-(42): rank-one covariance update, O(p^2), plus (42)'s Cholesky test"})
+               if name == "lstdq" else "EWRLS (40)-(41): rank-one covariance update, O(p^2); (42)'s exact test "
+               "runs only when a Weyl bound allows a reset"})

@@ -254,7 +254,7 @@ def main(argv=None) -> int:
                 batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
                 bench.bench_ensemble(batch=batch, steps=steps or 26000)
             elif args.which == "dimension":
-                bench.bench_dimension(steps=steps or 300)
+                bench.bench_dimension(steps=steps)
             else:
                 bench.bench_longrun(steps=steps or 1_000_000)
             return 0

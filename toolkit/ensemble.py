@@ -180,15 +180,15 @@ def _fused(name: str, runner, sh: _Shared, noise: np.ndarray, bound: float, scor
                                        else runner.K_opt[:, 0])
         K = np.zeros((B, m, l))
         settings, rows, cols = np.zeros(8), np.zeros(1, np.int64), np.zeros(1, np.int64)
-        state = (K, z3, z2, z3, zi, np.zeros((B, 6), np.int64), K, np.zeros(B))
+        state = (K, z3, z2, z3, zi, np.zeros(B), np.zeros((B, 6), np.int64), K, np.zeros(B))
     elif kind == kernels.LSTDQ:
         g = runner.guard
         settings, rows, cols = runner.settings, runner.basis.rows, runner.basis.cols
-        state = (runner.K, runner.stats, runner.theta, z3, zi, g.counters, g.K0, g.limit)
+        state = (runner.K, runner.stats, runner.theta, z3, zi, np.zeros(B), g.counters, g.K0, g.limit)
     else:
         g, est = runner.guard, runner.estimator
         settings, rows, cols = runner.settings, runner.basis.rows, runner.basis.cols
-        state = (runner.K, z3, est.theta, est.W, est.resets, g.counters, g.K0, g.limit)
+        state = (runner.K, z3, est.theta, est.W, est.resets, runner.info_bound, g.counters, g.K0, g.limit)
     kernels.ensemble_run(kind, x0, sh.P, sh.UP, sh.valid, noise, sh.Ae, sh.Be, sh.S, sh.R, sh.xd, sh.S1, sh.R1,
                          K_sched, score, sh.K_opt, sh.U, sh.u_stable, sh.frozen_cost, float(bound), *state[:4],
                          settings, rows, cols, *state[4:], sh.after, sh.after & sh.excited, sh.ranks,

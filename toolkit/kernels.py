@@ -455,10 +455,17 @@ def _paper_workspace(l, m):
 
 
 @njit(cache=True, error_model="numpy")
-def _paper_one(b, r0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, counters, K0, limit,
-               z, zn, phi, Wphi, H, Wb, Lw, L, Hff, Hfx, Msolve):
+def _paper_one(b, r0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, info_bound, counters, K0,
+               limit, z, zn, phi, Wphi, H, Wb, Lw, L, Hff, Hfx, Msolve):
     """One step of the paper's critic (Algorithm 1 by EWRLS, (38)-(42), then (52)) for run b, whose
-    data are row ``r0`` of ``eta``, ``f``, ``eta_next``."""
+    data are row ``r0`` of ``eta``, ``f``, ``eta_next``.
+
+    The test of (42), ``sigma_min(W) <= rho1``, is exact (a Cholesky factorisation of ``W - rho1 I``,
+    O(p^3)) but only run when it can fire: (41) is ``W^-1 <- lam W^-1 + phi phi'``, so by Weyl's
+    inequality ``sigma_max(W^-1) <= info_bound[b]``, updated as ``lam * bound + |phi|^2`` (and ``1/rho0``
+    after a reset); while ``info_bound[b] < 1/rho1``, ``sigma_min(W) > rho1`` for certain and the
+    factorisation is skipped, so that a step costs O(p^2) as the covariance update does.
+    """
     if _watchdog_one(b, k, eta, r0, eta_next, K, K0, settings[S_WATCHDOG], limit, counters):
         return
     lam, rho0, rho1 = settings[S_LAM], settings[S_RHO0], settings[S_RHO1]
@@ -488,8 +495,11 @@ def _paper_one(b, r0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols,
         Wphi[i] = s
         denom += phi[i] * s
     resid = target - pred
+    phi2 = 0.0
     for i in range(p):
         theta[b, i] += Wphi[i] / denom * resid  # (40)
+        phi2 += phi[i] * phi[i]
+    info_bound[b] = lam * info_bound[b] + phi2  # >= sigma_max(W^-1) after (41)
     for i in range(p):
         for j in range(i, p):
             w = (W[b, i, j] - Wphi[i] * Wphi[j] / denom) / lam  # (41)
@@ -497,26 +507,27 @@ def _paper_one(b, r0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols,
             W[b, j, i] = w
             Wb[i, j] = w
             Wb[j, i] = w
-    if not _is_pd(Wb, rho1, Lw):  # (42): sigma_min(W) <= rho1
+    if info_bound[b] * rho1 >= 1.0 and not _is_pd(Wb, rho1, Lw):  # (42): sigma_min(W) <= rho1
         for i in range(p):
             for j in range(p):
                 W[b, i, j] = rho0 if i == j else 0.0
         resets[b] += 1
+        info_bound[b] = 1.0 / rho0
     _h_from_theta(theta, b, rows, cols, H)
     _improve(b, k, H, l, K, settings[S_GAIN_LIMIT], settings[S_MAX_STEP], settings[S_REQUIRE_PD] != 0.0, counters,
              L, Hff, Hfx, Msolve)
 
 
 @njit(cache=True, error_model="numpy")
-def paper_observe(k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, counters, K0, limit):
+def paper_observe(k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, info_bound, counters, K0, limit):
     """One step of the paper's critic (:func:`_paper_one`) for every run of the batch."""
     B, l = eta.shape
     m = f.shape[1]
     z, zn, phi, Wphi, H, Wb, Lw = _paper_workspace(l, m)
     L, Hff, Hfx, Msolve = _gain_workspace(l, m)
     for b in range(B):
-        _paper_one(b, b, k, eta, f, g[b], eta_next, theta, W, K, settings, rows, cols, resets, counters, K0, limit,
-                   z, zn, phi, Wphi, H, Wb, Lw, L, Hff, Hfx, Msolve)
+        _paper_one(b, b, k, eta, f, g[b], eta_next, theta, W, K, settings, rows, cols, resets, info_bound, counters,
+                   K0, limit, z, zn, phi, Wphi, H, Wb, Lw, L, Hff, Hfx, Msolve)
 
 
 @njit(cache=True, error_model="numpy")
@@ -770,8 +781,8 @@ _score_one_inline = njit(error_model="numpy", inline="always")(_score_one.py_fun
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sched, score, K_opt, U, u_stable,
-                 frozen_cost, bound, K, stats, theta, W, settings, rows, cols, resets, counters, K0, limit,
-                 after, scored2, ranks, threshold, fout, iout, cost, diverged):
+                 frozen_cost, bound, K, stats, theta, W, settings, rows, cols, resets, info_bound, counters, K0,
+                 limit, after, scored2, ranks, threshold, fout, iout, cost, diverged):
     """All ``N`` steps of Algorithm 2 for a batch of B runs in one call, the runs split across threads.
 
     Each run b, at each step k: the gain (``K_sched[k]`` for ``kind == FIXED``, else the critic's ``K[b]``),
@@ -824,8 +835,8 @@ def ensemble_run(kind, x0, P, UP, valid, noise, Ae, Be, S, R, xd, S1, R1, K_sche
                     _lstdq_one_inline(b, 0, k, eta, f, g, eta_next, stats, theta, K, settings, rows, cols, counters,
                                       K0, limit, z, phi, lhs, rhs, M, H, Msolve, T, L, Hff, Hfx)
                 elif kind == PAPER:
-                    _paper_one(b, 0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, counters, K0,
-                               limit, pz, zn, pphi, Wphi, pH, Wb, Lw, L, Hff, Hfx, Msolve)
+                    _paper_one(b, 0, k, eta, f, g, eta_next, theta, W, K, settings, rows, cols, resets, info_bound,
+                               counters, K0, limit, pz, zn, pphi, Wphi, pH, Wb, Lw, L, Hff, Hfx, Msolve)
             for i in range(n):
                 x[0, i] = eta_next[0, i]
         cost[b] = c

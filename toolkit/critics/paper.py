@@ -47,6 +47,7 @@ class PaperCritic(Method):
         self.guard = GainGuard(batch, l, self.gain_limit, self.max_gain_step, K0=self.K.copy(),
                                watchdog_factor=check_positive("watchdog", watchdog))
         est = self.estimator
+        self.info_bound = np.full(batch, 1.0 / est.rho0)  # >= sigma_max(W^-1), see kernels._paper_one
         self.settings = kernels.critic_settings(est.forgetting, self.gain_limit, self.max_gain_step, self.require_h_pd,
                                                 self.guard.watchdog_factor, rho0=est.rho0, rho1=est.rho1)
 
@@ -59,7 +60,7 @@ class PaperCritic(Method):
         self.check_measurement(k, eta, f, g, eta_next)
         est, guard = self.estimator, self.guard
         kernels.paper_observe(k, eta, f, g, eta_next, est.theta, est.W, self.K, self.settings, self.basis.rows,
-                              self.basis.cols, est.resets, guard.counters, guard.K0, guard.limit)
+                              self.basis.cols, est.resets, self.info_bound, guard.counters, guard.K0, guard.limit)
 
     def diagnostics(self):
         return [dict(self.guard.report(b), covariance_resets=int(self.estimator.resets[b]))
