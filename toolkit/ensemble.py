@@ -151,7 +151,7 @@ class _Shared:
     @classmethod
     def of(cls, scenario: Scenario, truth) -> "_Shared":
         c = np.ascontiguousarray
-        pb, ref, env = scenario.problem, scenario.ref, scenario.env
+        pb, ref = scenario.problem, scenario.ref
         N = scenario.steps
         p, valid = ref.states(N)
         after, excited = scored_steps(pb, p[:N], ref.p0, scenario.spec.warmup)

@@ -7,8 +7,6 @@ import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import numpy as np
-
 from .critics.base import Method
 from .critics.baselines import IndirectMethod, LQRMethod, TimeInvariantMethod
 from .critics.lstdq import LSTDQCritic
