@@ -120,3 +120,15 @@ def test_bad_workers_exit_2(tmp_path, capsys):
     cfg = _write(tmp_path, EXAMPLE.format(steps=100, seeds=1))
     assert main(["sweep", "--config", str(cfg), "--out", str(tmp_path / "out"), "--workers", "0"]) == 2
     assert "--workers: expected an integer >= 1" in capsys.readouterr().err
+
+
+def test_a_failing_chunk_names_its_cell(tmp_path):
+    """A chunk that fails in a worker process (here: a scenario the worker cannot build) stops the
+    sweep with an error naming the cell and its seeds."""
+    from toolkit.sweep import ChunkError, _on_processes, plan
+
+    cfg = load_config(_write(tmp_path, EXAMPLE.format(steps=100, seeds=2)))
+    chunks = plan(cfg, tmp_path / "out")[:2]
+    chunks[1] = dict(chunks[1], scenario="bogus")
+    with pytest.raises(ChunkError, match=r"cell \{'forgetting': 0.95, 'noise': 0.3\} \(seeds 0..1\) failed: InputError"):
+        list(_on_processes(chunks, 2, 1))

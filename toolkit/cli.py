@@ -203,6 +203,11 @@ def _sweep(args) -> int:
     print(f"{info['cells']} cells x {info['seeds']} seeds: {info['rows']} rows ({info['rows_reused']} reused, "
           f"{info['chunks_run']} chunks run on {info['where']}) in {info['wall_s']:.1f} s")
     print(f"wrote {out / 'metrics.csv'}, {out / 'sweep.json'} and {len(info['figures'])} figures in {out / 'figures'}")
+    if info["diverged"]:
+        first = info["diverged"][0]
+        print(f"occ: {len(info['diverged'])} seeds diverged (their state became non-finite or exceeded 1e100; "
+              f"metrics empty, diverged_step gives the step), e.g. cell {first['cell']} seed {first['seed']} at step "
+              f"{first['step']}", file=sys.stderr)
     return 0
 
 
@@ -263,6 +268,13 @@ def main(argv=None) -> int:
     except DivergenceError as exc:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
+    except RuntimeError as exc:
+        from .sweep import ChunkError
+
+        if not isinstance(exc, ChunkError):
+            raise
+        print(f"occ: {exc}; the finished chunks are saved: run the same command again to resume", file=sys.stderr)
+        return 1
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -41,7 +41,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "load_config", "plan", "run_sweep",
+__all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "ChunkError", "load_config", "plan", "run_sweep",
            "run_chunk", "read_metrics"]
 
 SCENARIO_GRID_NAMES = ("S1", "R1", "x0", "p0", "U", "retrigger", "warmup", "steps")
@@ -51,6 +51,15 @@ GRID_NAMES = ("method", "noise", "env") + SCENARIO_GRID_NAMES
 """Grid columns besides the methods' own parameters."""
 
 TOP_LEVEL = ("scenario", "method", "steps", "seeds", "block", "params", "grid")
+
+
+class ChunkError(RuntimeError):
+    """A chunk failed where it ran (a worker without this package, a bug): names the cell and seeds.
+    The chunks finished before it are saved; running the sweep again resumes from them."""
+
+    def __init__(self, chunk: dict, exc: BaseException):
+        super().__init__(f"the chunk of cell {chunk['values']} (seeds {chunk['seeds'][0]}..{chunk['seeds'][-1]}) "
+                         f"failed: {type(exc).__name__}: {exc}")
 
 
 @dataclass(frozen=True)
@@ -296,7 +305,7 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
         if client is not None:
             results = _on_dask(client, chunks)
         elif workers == 1 or len(chunks) <= 1:
-            results = (run_chunk(dict(c, threads=None if workers == 1 else cores)) for c in chunks)
+            results = (run_chunk(dict(c, threads=None if workers == 1 else cores)) for c in chunks)  # errors as they are
         else:
             results = _on_processes(chunks, workers, max(1, cores // workers))
         for result in results:
@@ -308,7 +317,9 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
             own_client.close()
     rows = write_metrics(config, out)
     written = write_figures(config, rows, out / "figures") if figures else []
+    diverged = [r for r in rows if r.get("diverged_step") is not None]
     info = {"cells": len(config.cells), "seeds": len(config.seeds), "rows": len(rows), "chunks_run": len(chunks),
+            "diverged": [{"cell": r["cell"], "seed": r["seed"], "step": r["diverged_step"]} for r in diverged],
             "rows_reused": done_before, "wall_s": time.perf_counter() - start, "figures": written,
             "where": "dask " + str(scheduler or client) if client is not None else f"{workers} local processes"
             if workers > 1 and len(chunks) > 1 else "this process"}
@@ -340,10 +351,13 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
     with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_init_worker,
                              initargs=(threads,)) as pool:
-        futures = [pool.submit(run_chunk, dict(c, threads=threads)) for c in chunks]
+        futures = {pool.submit(run_chunk, dict(c, threads=threads)): c for c in chunks}
         try:
             for fut in as_completed(futures):
-                yield fut.result()
+                try:
+                    yield fut.result()
+                except Exception as exc:
+                    raise ChunkError(futures[fut], exc) from exc
         except BaseException:
             for fut in futures:
                 fut.cancel()
@@ -353,12 +367,15 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
 def _on_dask(client, chunks: list[dict]):
     from distributed import as_completed
 
-    futures = [client.submit(run_chunk, c, pure=False) for c in chunks]
+    futures = {client.submit(run_chunk, c, pure=False): c for c in chunks}
     try:
-        for fut in as_completed(futures):
-            yield fut.result()
+        for fut in as_completed(list(futures)):
+            try:
+                yield fut.result()
+            except Exception as exc:
+                raise ChunkError(futures[fut], exc) from exc
     except BaseException:
-        client.cancel(futures)
+        client.cancel(list(futures))
         raise
 
 
