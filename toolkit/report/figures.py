@@ -207,19 +207,23 @@ def median_band(values, rng, resamples: int = 1000, level: float = 0.95) -> tupl
 def sweep_lines(rows: list[dict], name: str, others: list[str], grid: dict, plotted, path: Path,
                 title: str = "", max_lines: int = 6) -> Path:
     """Each metric of ``plotted`` ((key, label) pairs) against the grid column ``name``: the median
-    across seeds with its 95 % bootstrap band, one line per setting of the other varied columns (all
-    pooled into one line when there are more than ``max_lines`` of them)."""
+    across seeds with its 95 % bootstrap band, one line per setting of the other varied columns (the
+    columns with the most values pooled until at most ``max_lines`` lines remain; the legend says which)."""
     plt = _plt()
     rng = np.random.default_rng(0)
     xs = grid[name]
     numeric = _numeric_axis(xs)
     pos = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
-    combos = list(itertools.product(*(grid[o] for o in others)))
-    pooled = len(combos) > max_lines
-    groups = [None] if pooled or not others else combos
+    kept = list(others)  # pool the columns with the most values until at most max_lines lines remain
+    while kept and np.prod([len(grid[o]) for o in kept]) > max_lines:
+        kept.remove(max(kept, key=lambda o: len(grid[o])))
+    pooled_cols = [o for o in others if o not in kept]
+    others = kept
+    groups = list(itertools.product(*(grid[o] for o in others))) if others else [None]
+    pooled = bool(pooled_cols)
     fig, axes = plt.subplots(1, len(plotted), figsize=(4.6 * len(plotted), 3.8), squeeze=False)
     for ax, (key, label) in zip(axes[0], plotted):
-        positive = True
+        positive, span = True, []
         for gi, combo in enumerate(groups):
             med, lo, hi = [], [], []
             for x in xs:
@@ -231,11 +235,18 @@ def sweep_lines(rows: list[dict], name: str, others: list[str], grid: dict, plot
                 hi.append(b)
             med, lo, hi = map(np.asarray, (med, lo, hi))
             positive &= bool(np.all(lo[np.isfinite(lo)] > 0))
-            text = ("all other settings pooled" if pooled else "median") if combo is None else ", ".join(
-                f"{o}={_label(c)}" for o, c in zip(others, combo))
-            ax.plot(pos, med, "o-", color=f"C{gi}", label=text)
-            ax.fill_between(pos, lo, hi, color=f"C{gi}", alpha=0.2, lw=0)
-        if positive:
+            span.extend(v for v in np.concatenate([lo, hi]) if np.isfinite(v))
+            text = "median" if combo is None else ", ".join(f"{o}={_label(c)}" for o, c in zip(others, combo))
+            if pooled:
+                text += f" ({', '.join(pooled_cols)} pooled)"
+            if numeric:  # a line and its band
+                ax.plot(pos, med, "o-", color=f"C{gi}", label=text)
+                ax.fill_between(pos, lo, hi, color=f"C{gi}", alpha=0.2, lw=0)
+            else:  # categories: points with error bars, the groups side by side
+                shift = 0.3 * (gi - (len(groups) - 1) / 2) / max(len(groups), 1)
+                ax.errorbar(pos + shift, med, yerr=[np.maximum(med - lo, 0), np.maximum(hi - med, 0)], fmt="o",
+                            capsize=3, color=f"C{gi}", label=text)
+        if positive and span and max(span) > 10 * min(span):  # a log axis where the values span a decade
             ax.set_yscale("log")
         if numeric and np.all(pos > 0) and pos.max() / pos.min() >= 20:
             ax.set_xscale("log")
@@ -243,7 +254,8 @@ def sweep_lines(rows: list[dict], name: str, others: list[str], grid: dict, plot
             ax.set_xticks(pos, [_label(x) for x in xs], rotation=20)
         ax.set(xlabel=name, title=label)
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=7, title="band: 95 % bootstrap CI of the median over seeds", title_fontsize=7)
+    axes[0][0].legend(fontsize=7, title=("band" if numeric else "bars") + ": 95 % bootstrap CI of the median over seeds",
+                      title_fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     return save(fig, path)
