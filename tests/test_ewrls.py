@@ -33,6 +33,18 @@ def test_covariance_reset_fires_below_rho1(rng):
     assert np.linalg.eigvalsh(est.W[0])[0] > 0.5  # (42) keeps sigma_min(W) above rho1
 
 
+def _step_both(crit, ref, basis, rng, k):
+    """One random transition for the compiled paper critic and, by hand, for the NumPy EWRLS:
+    the target (38) under the critic's current gain, then one EWRLS step (40)-(42)."""
+    B, l, m = crit.K.shape[0], crit.K.shape[2], crit.K.shape[1]
+    eta, f, eta_next = rng.standard_normal((B, l)), rng.standard_normal((B, m)), rng.standard_normal((B, l))
+    g = rng.random(B)
+    z_next = np.concatenate([eta_next, -np.einsum("bij,bj->bi", crit.K, eta_next)], axis=1)
+    d = g + np.einsum("bi,bi->b", basis.features(z_next), ref.theta)
+    ref.update(basis.features(np.concatenate([eta, f], axis=1)), d)
+    crit.observe(k, eta, f, g, eta_next, True)
+
+
 def test_paper_critic_kernel_equals_ewrls_class(rng):
     """One step of the compiled paper critic is the target (38) plus one EWRLS step (40)-(41)."""
     l, m, B = 2, 1, 3
@@ -40,13 +52,7 @@ def test_paper_critic_kernel_equals_ewrls_class(rng):
     ref = EWRLS(crit.estimator.theta.copy(), forgetting=0.97, rho0=50.0)
     basis = QuadraticBasis(l, m)
     for k in range(5):
-        eta, f, eta_next = rng.standard_normal((B, l)), rng.standard_normal((B, m)), rng.standard_normal((B, l))
-        g = rng.random(B)
-        K = crit.K.copy()
-        z_next = np.concatenate([eta_next, -np.einsum("bij,bj->bi", K, eta_next)], axis=1)
-        d = g + np.einsum("bi,bi->b", basis.features(z_next), ref.theta)
-        ref.update(basis.features(np.concatenate([eta, f], axis=1)), d)
-        crit.observe(k, eta, f, g, eta_next, True)
+        _step_both(crit, ref, basis, rng, k)
         np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-10, atol=1e-12)
 
@@ -60,13 +66,7 @@ def test_paper_critic_resets_like_the_exact_test_every_step(rng):
     basis = QuadraticBasis(l, m)
     skipped = 0
     for k in range(400):
-        eta, f, eta_next = rng.standard_normal((B, l)), rng.standard_normal((B, m)), rng.standard_normal((B, l))
-        g = rng.random(B)
-        K = crit.K.copy()
-        z_next = np.concatenate([eta_next, -np.einsum("bij,bj->bi", K, eta_next)], axis=1)
-        d = g + np.einsum("bi,bi->b", basis.features(z_next), ref.theta)
-        ref.update(basis.features(np.concatenate([eta, f], axis=1)), d)
-        crit.observe(k, eta, f, g, eta_next, True)
+        _step_both(crit, ref, basis, rng, k)
         skipped += int(np.sum(crit.info_bound * 0.05 < 1.0))
         np.testing.assert_array_equal(crit.estimator.resets, ref.resets)
         np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-8, atol=1e-10)

@@ -99,12 +99,8 @@ def run_ensemble(scenario: Scenario, method: str, seeds, params: dict | None = N
         if name in FUSED:
             with _KERNEL_LOCK:
                 rows, cost, diverged = _fused(name, runner, shared, noise_b, divergence_bound)
-            if name == "lqr":
-                cost_lqr = cost
-            else:
-                with _KERNEL_LOCK:
-                    cost_lqr = _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared, noise_b, 1e100,
-                                      score=False)[1]
+                cost_lqr = cost if name == "lqr" else _fused("lqr", LQRMethod(truth.K_opt, len(chunk)), shared,
+                                                             noise_b, 1e100, score=False)[1]
         else:
             rows, cost, cost_lqr, diverged = _stepwise(scenario, truth, runner, noise_b, divergence_bound)
         for b, row in enumerate(rows):
@@ -142,11 +138,9 @@ class _Shared:
     U: np.ndarray
     u_stable: bool
     frozen_cost: np.ndarray
-    n: int
     after: np.ndarray
-    excited: np.ndarray
+    scored2: np.ndarray  # after the warm-up and p excited: where K2 is scored
     ranks: np.ndarray
-    k2_steps: int
 
     @classmethod
     def of(cls, scenario: Scenario, truth) -> "_Shared":
@@ -159,8 +153,8 @@ class _Shared:
         return cls(N=N, m=pb.m, x0=c(scenario.x0, dtype=float), P=c(p[:N]), UP=c(p[:N] @ ref.U.T), valid=c(valid),
                    Ae=Ae, Be=Be, S=c(pb.S), R=c(pb.R), xd=c(p[:N] @ ref.G.T),
                    S1=c(scenario.weights.S1), R1=c(scenario.weights.R1), K_opt=c(truth.K_opt), U=U, u_stable=u_stable,
-                   frozen_cost=c(truth.frozen_cost), n=pb.n, after=c(after), excited=c(excited),
-                   ranks=quantile_ranks(after, excited), k2_steps=int(np.sum(after & excited)))
+                   frozen_cost=c(truth.frozen_cost), after=c(after), scored2=c(after & excited),
+                   ranks=quantile_ranks(after, excited))
 
 
 def _fused(name: str, runner, sh: _Shared, noise: np.ndarray, bound: float, score: bool = True):
@@ -191,9 +185,9 @@ def _fused(name: str, runner, sh: _Shared, noise: np.ndarray, bound: float, scor
         state = (runner.K, z3, est.theta, est.W, est.resets, runner.info_bound, g.counters, g.K0, g.limit)
     kernels.ensemble_run(kind, x0, sh.P, sh.UP, sh.valid, noise, sh.Ae, sh.Be, sh.S, sh.R, sh.xd, sh.S1, sh.R1,
                          K_sched, score, sh.K_opt, sh.U, sh.u_stable, sh.frozen_cost, float(bound), *state[:4],
-                         settings, rows, cols, *state[4:], sh.after, sh.after & sh.excited, sh.ranks,
+                         settings, rows, cols, *state[4:], sh.after, sh.scored2, sh.ranks,
                          SETTLE_THRESHOLD, fout, iout, cost, diverged)
-    return summary_rows(fout, iout, sh.k2_steps), cost, diverged
+    return summary_rows(fout, iout, int(np.sum(sh.scored2))), cost, diverged
 
 
 _KERNEL_LOCK = threading.Lock()

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["all_finite", "solve_small", "is_pd_shifted", "closed_loop_step", "improve_gain", "watchdog", "lstdq_observe",
+__all__ = ["all_finite", "solve_small", "is_pd_shifted", "closed_loop_step", "lstdq_observe",
            "paper_observe", "score_gains", "tracking_cost", "ensemble_run", "critic_settings",
            "summarise_rows", "FIXED", "LSTDQ", "PAPER", "REJECTED", "CLIPPED", "H_NOT_PD_STEPS", "FIRST_STEP", "FIRST_REASON", "FELL_BACK"]
 
@@ -252,7 +252,13 @@ def _gain_workspace(l, m):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, counters, L, Hff, Hfx, Msolve):
-    """:func:`improve_gain` with its workspace (:func:`_gain_workspace`; ``Msolve`` may be larger)."""
+    """Policy improvement (22)/(52) ``K = H_ff^{-1} H_f_eta`` for run b, kept only where it is safe.
+
+    The checks of :class:`toolkit.critics.base.GainGuard`: H positive definite (Lemma 2), H_ff
+    positive definite, a finite gain with norm <= gain_limit; otherwise K[b] stays. An accepted
+    gain moves K[b] towards it by at most ``max_gain_step * max(|K|, 1)`` (counted in ``clipped``).
+    The workspace is :func:`_gain_workspace`'s (``Msolve`` may be larger).
+    """
     d = H.shape[0]
     m = d - l
     reason = 0
@@ -305,21 +311,12 @@ def _improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, counters, L
             K[b, i, j] += alpha * (K_new[i, j] - K[b, i, j])
 
 
-@njit(cache=True, error_model="numpy")
-def improve_gain(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, counters):
-    """Policy improvement (22)/(52) ``K = H_ff^{-1} H_f_eta`` for run b, kept only where it is safe.
-
-    The checks of :class:`toolkit.critics.base.GainGuard`: H positive definite (Lemma 2), H_ff
-    positive definite, a finite gain with norm <= gain_limit; otherwise K[b] stays. An accepted
-    gain moves K[b] towards it by at most ``max_gain_step * max(|K|, 1)`` (counted in ``clipped``).
-    """
-    L, Hff, Hfx, Msolve = _gain_workspace(l, H.shape[0] - l)
-    _improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, counters, L, Hff, Hfx, Msolve)
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def _watchdog_one(b, k, eta, r, eta_next, K, K0, watchdog_factor, limit, counters):
-    """:func:`watchdog` for run b, whose ``eta`` and ``eta_next`` are row ``r``."""
+    """The safe policy: once ``|eta(k+1)|`` exceeds ``watchdog_factor * |eta(0)|`` (max norms), run b
+    (whose ``eta`` and ``eta_next`` are row ``r``) stops learning and applies the initial policy ``K0``
+    (``v0`` of Algorithm 1, stabilising by assumption) for the rest of the run. Returns True when
+    run b is (now) in that state."""
     if counters[b, FELL_BACK] >= 0:
         return True
     if limit[b] <= 0.0:
@@ -341,14 +338,6 @@ def _watchdog_one(b, k, eta, r, eta_next, K, K0, watchdog_factor, limit, counter
                 K[b, i, j] = K0[b, i, j]
         return True
     return False
-
-
-@njit(cache=True, error_model="numpy")
-def watchdog(b, k, eta, eta_next, K, K0, watchdog_factor, limit, counters):
-    """The safe policy: once ``|eta(k+1)|`` exceeds ``watchdog_factor * |eta(0)|`` (max norms), run b
-    stops learning and applies the initial policy ``K0`` (``v0`` of Algorithm 1, stabilising by
-    assumption) for the rest of the run. Returns True when run b is (now) in that state."""
-    return _watchdog_one(b, k, eta, b, eta_next, K, K0, watchdog_factor, limit, counters)
 
 
 @njit(cache=True, error_model="numpy")

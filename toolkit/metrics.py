@@ -8,12 +8,13 @@ from . import kernels
 from .augmented import AugmentedProblem
 from .truth import GroundTruth
 
-__all__ = ["relative_error", "settle_step", "tracking_cost", "frozen_suboptimality", "gain_metrics", "across_seeds",
+__all__ = ["relative_error", "tracking_cost", "frozen_suboptimality", "gain_metrics", "across_seeds",
            "step_scores", "score_inputs", "scored_steps", "summarise_scores", "summary_rows", "quantile_ranks",
            "SETTLE_THRESHOLD", "EXCITATION_FRACTION"]
 
 SETTLE_THRESHOLD = 0.05
-"""K1 counts as settled once its relative error stays below 5 %."""
+"""K1 counts as settled once its relative error stays below 5 %: the settle step is the first step
+after which it stays below, 0 if it always is, None if it never settles (``kernels._summarise_one``)."""
 
 EXCITATION_FRACTION = 0.05
 """K2 is scored only where ``|p| >= 0.05 |p(0)|``: elsewhere it has no excitation and cannot be learned."""
@@ -24,15 +25,6 @@ def relative_error(K: np.ndarray, K_ref: np.ndarray) -> np.ndarray:
     num = np.sqrt(np.sum((K - K_ref) ** 2, axis=(-1, -2)))
     den = np.sqrt(np.sum(K_ref ** 2, axis=(-1, -2)))
     return num / den
-
-
-def settle_step(err: np.ndarray, threshold: float = SETTLE_THRESHOLD) -> int | None:
-    """The first step after which ``err`` stays below ``threshold`` (None if it never does)."""
-    above = np.flatnonzero(~(err < threshold))
-    if above.size == 0:
-        return 0
-    last = int(above[-1])
-    return None if last == err.shape[0] - 1 else last + 1
 
 
 def tracking_cost(x: np.ndarray, xd: np.ndarray, f: np.ndarray, S1: np.ndarray, R1: np.ndarray) -> np.ndarray:

@@ -181,12 +181,17 @@ def _method_param_names(method: str) -> set:
     return set(METHOD_DEFAULTS[method]) - {"noise"}
 
 
-def plan(config: SweepConfig, out: Path) -> list[dict]:
-    """The chunks still to run: each cell's seeds not yet in ``out/cells/<cell>/``, ``block`` at a time."""
+def done_seeds(config: SweepConfig, out: Path) -> dict:
+    """For each cell (by key) the seeds whose rows are already in ``out/cells/<cell>/``."""
+    return {cell.key: {row["seed"] for row in _cell_rows(out, cell)} for cell in config.cells}
+
+
+def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]:
+    """The chunks still to run: each cell's seeds not yet done (:func:`done_seeds`), ``block`` at a time."""
+    done = done_seeds(config, out) if done is None else done
     chunks = []
     for cell in config.cells:
-        done = {row["seed"] for row in _cell_rows(out, cell)}
-        todo = [s for s in config.seeds if s not in done]
+        todo = [s for s in config.seeds if s not in done[cell.key]]
         for i in range(0, len(todo), config.block):
             chunks.append({"scenario": config.scenario, "overrides": cell.scenario_overrides, "method": cell.method,
                            "params": cell.params, "noise": cell.noise, "seeds": todo[i:i + config.block],
@@ -296,8 +301,9 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     own_client = None
     if scheduler is not None and client is None:
         client = own_client = connect(scheduler)
-    chunks = plan(config, out)
-    done_before = sum(len(_cell_rows(out, c)) for c in config.cells)
+    done = done_seeds(config, out)
+    chunks = plan(config, out, done)
+    done_before = sum(len(seeds) for seeds in done.values())
     total_steps = sum(len(c["seeds"]) * _steps_of(config, c) for c in chunks)
     bar = Progress(total_steps, label=f"sweep {config.path.name}", enabled=show_progress)
     start = time.perf_counter()

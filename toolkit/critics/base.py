@@ -54,7 +54,7 @@ class Method:
 
 @dataclass
 class GainGuard:
-    """The record of the guard that accepts a learned gain only when it is safe (``kernels.improve_gain``);
+    """The record of the guard that accepts a learned gain only when it is safe (``kernels._improve``);
     otherwise the previous gain stays (the safe policy).
 
     The checks are model-free: the estimated ``H`` positive definite (Lemma 2), its ``H_ff`` block
@@ -62,7 +62,7 @@ class GainGuard:
     ``gain_limit``. An accepted gain is approached by a step of at most ``max_gain_step * max(|K|, 1)``
     (a trust region: the optimal gain of a slowly varying environment does not jump, a badly
     conditioned estimate does); ``clipped`` counts the steps it shortened. The watchdog
-    (``kernels.watchdog``): once ``|eta|`` exceeds ``watchdog_factor * |eta(0)|`` the run stops
+    (``kernels._watchdog_one``): once ``|eta|`` exceeds ``watchdog_factor * |eta(0)|`` the run stops
     learning and applies the initial gain ``K0`` (Algorithm 1 starts from a stabilising policy).
     ``first_step``/``first_reason`` record the first rejection of each run.
 
