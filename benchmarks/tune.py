@@ -3,7 +3,7 @@
     python benchmarks/tune.py [--seeds 5]
 
 Prints one markdown row per (scenario, method, sigma): median K1 error, worst-seed p95, worst-seed
-frozen-time suboptimality p95 and unstable steps. The defaults in ``toolkit.runner.METHOD_DEFAULTS``:
+frozen-time suboptimality p95 and unstable steps. The defaults in ``toolkit.critics.registry.METHODS (default_noise)``:
 for the critics, the sigma <= 0.3 (noise of up to 75 % of x(0) = 0.4; more dominates the force the
 arm applies) with the smallest worst-seed suboptimality p95 on ``episodic`` among those with zero
 unstable steps (lstdq 0.1, paper 0.3); ``indirect`` is insensitive to sigma here and uses the
@@ -16,8 +16,8 @@ import argparse
 
 import numpy as np
 
-from toolkit.runner import run
-from toolkit.scenarios import build_scenario
+from toolkit.study.run import run
+from toolkit.model.scenarios import build_scenario
 
 GRID = {"lstdq": (0.03, 0.1, 0.3), "paper": (0.1, 0.3, 1.0), "indirect": (0.03, 0.1, 0.3)}
 

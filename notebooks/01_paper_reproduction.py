@@ -24,9 +24,9 @@ import tempfile
 
 from IPython.display import Image, display
 
-from toolkit.report import figures
-from toolkit.runner import run
-from toolkit.scenarios import build_scenario
+from toolkit.study import figures
+from toolkit.study.run import run
+from toolkit.model.scenarios import build_scenario
 
 out = Path(tempfile.mkdtemp())
 dt = build_scenario("paper").spec.sample_time

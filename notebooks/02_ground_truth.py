@@ -22,9 +22,9 @@
 import numpy as np
 import matplotlib.pyplot as plt
 
-from toolkit.qp_check import riccati_rollout, solve_tracking_qp
-from toolkit.riccati import backward_riccati, forward_riccati, frozen_dare, frozen_dare_control
-from toolkit.scenarios import build_scenario
+from toolkit.truth.qp_check import riccati_rollout, solve_tracking_qp
+from toolkit.truth.riccati import backward_riccati, forward_riccati, frozen_dare, frozen_dare_control
+from toolkit.model.scenarios import build_scenario
 
 sc = build_scenario("paper")
 pb = sc.problem

@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt
 from toolkit.robot import RobotOptions, load_robot
 from toolkit.robot.contact import admittance_stability, spring_damper
 from toolkit.robot.symbolic import planar_arm_symbolic
-from toolkit.runner import run
-from toolkit.scenarios import build_scenario
+from toolkit.study.run import run
+from toolkit.model.scenarios import build_scenario
 
 arm = load_robot("planar2")
 sym = planar_arm_symbolic()

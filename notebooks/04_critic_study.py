@@ -21,8 +21,8 @@
 import numpy as np
 import matplotlib.pyplot as plt
 
-from toolkit.runner import run
-from toolkit.scenarios import build_scenario
+from toolkit.study.run import run
+from toolkit.model.scenarios import build_scenario
 
 sc = build_scenario("paper")
 seeds = range(5)

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 from IPython.display import Image, display
 
-from toolkit.sweep import load_config, read_metrics, run_sweep
+from toolkit.study.sweep import read_metrics, run_sweep
+from toolkit.study.sweep_config import load_config
 
 work = Path(tempfile.mkdtemp(prefix="occ-sweep-"))
 (work / "study.toml").write_text("""

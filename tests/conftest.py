@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from toolkit.scenarios import build_scenario
+from toolkit.model.scenarios import build_scenario
 
 
 @pytest.fixture(scope="session")

@@ -1,10 +1,12 @@
-"""The Q-function basis (35)-(38) and the compiled kernels against their NumPy definitions."""
+"""The Q-function basis (35)-(38) and the compiled linear algebra against their NumPy definitions."""
 
 import numpy as np
 import pytest
 
-from toolkit import kernels
-from toolkit.critics.basis import QuadraticBasis
+from reference import next_features_map
+
+from toolkit.critics.basis import QuadraticBasis, indices
+from toolkit.engine import linalg
 
 
 @pytest.mark.parametrize("l,m", [(2, 1), (3, 2), (7, 1)])
@@ -28,7 +30,7 @@ def test_next_features_map(rng):
     K = rng.standard_normal((4, m, l))
     eta = rng.standard_normal((4, l))
     z = np.concatenate([eta, -np.einsum("bij,bj->bi", K, eta)], axis=1)
-    T = basis.next_features_map(K)
+    T = next_features_map(basis, K)
     outer = np.einsum("bi,bj->bij", eta, eta).reshape(4, -1)
     np.testing.assert_allclose(np.einsum("bij,bj->bi", T, outer), basis.features(z), rtol=1e-12)
 
@@ -38,10 +40,10 @@ def test_solve_small_matches_numpy(rng):
         A = rng.standard_normal((p, p)) + p * np.eye(p)
         B = rng.standard_normal((p, 2))
         X = np.empty((p, 2))
-        assert kernels.solve_small(A, B, X)
+        assert linalg.solve_small(A, B, X)
         np.testing.assert_allclose(X, np.linalg.solve(A, B), rtol=1e-11)
     X = np.empty((2, 1))
-    assert not kernels.solve_small(np.zeros((2, 2)), np.ones((2, 1)), X)
+    assert not linalg.solve_small(np.zeros((2, 2)), np.ones((2, 1)), X)
 
 
 def test_is_pd_shifted_matches_eigenvalues(rng):
@@ -49,4 +51,11 @@ def test_is_pd_shifted_matches_eigenvalues(rng):
         M = rng.standard_normal((4, 4))
         S = M @ M.T - 0.5 * np.eye(4)
         shift = 0.1
-        assert kernels.is_pd_shifted(S, shift) == (np.linalg.eigvalsh(S)[0] > shift)
+        assert linalg.is_pd_shifted(S, shift) == (np.linalg.eigvalsh(S)[0] > shift)
+
+
+@pytest.mark.parametrize("d", [1, 3, 6])
+def test_compiled_indices_are_numpys_upper_triangle(d):
+    rows, cols = indices(d)
+    np.testing.assert_array_equal(rows, np.triu_indices(d)[0])
+    np.testing.assert_array_equal(cols, np.triu_indices(d)[1])

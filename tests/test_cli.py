@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from toolkit.cli import main
-from toolkit.output import SUMMARY_KEYS
+from toolkit.study.output import SUMMARY_KEYS
 
 REQUIRED_COLUMNS = "k,t,x,p,xd,f,K1,K2,K1_opt,K2_opt,Ae,Be".split(",")
 
@@ -100,7 +100,7 @@ def test_bad_input_exits_2_naming_the_argument(tmp_path, capsys, args, name):
     assert code == 2
     err = capsys.readouterr().err
     assert name in err
-    assert "expected" in err or "one of" in err
+    assert "expected" in err or "one of" in err or "choose from" in err
     assert not (out / "trace.csv").exists()
 
 
@@ -166,3 +166,36 @@ def test_robot_outputs(tmp_path):
         assert isinstance(data[key], float)
     inner = (out / "inner.csv").read_text().splitlines()
     assert len(inner) == 1 + 20 * 100 and inner[0].startswith("t,x_ee")
+
+
+def test_param_noise_is_refused_not_ignored(tmp_path, capsys):
+    """The exploration noise is a setting of the run (--noise), never a method parameter."""
+    code, out = _run(tmp_path, "--method", "critic", "--param", "noise=0.5", "--steps", "20")
+    assert code == 2
+    assert "--noise" in capsys.readouterr().err
+    assert not (out / "summary.json").exists()
+
+
+def test_summary_method_params_hold_no_noise(tmp_path):
+    code, out = _run(tmp_path, "--method", "critic", "--noise", "0.05", "--steps", "30")
+    assert code == 0
+    data = json.loads((out / "summary.json").read_text())
+    assert data["noise_sigma"] == 0.05 and "noise" not in data["method_params"]
+
+
+def test_version_and_help_name_the_exit_codes(capsys):
+    import toolkit
+
+    assert main(["--version"]) == 0
+    assert toolkit.__version__ in capsys.readouterr().out
+    for command in ("simulate", "compare", "reproduce", "verify", "sweep", "bench"):
+        assert main([command, "--help"]) == 0
+        text = capsys.readouterr().out
+        assert "exit codes" in text and "2 bad input" in text and "3 a run diverged" in text, command
+        assert "issue" not in text.lower(), command  # the help speaks the project's words
+
+
+def test_choices_are_listed_in_the_help(capsys):
+    main(["simulate", "--help"])
+    text = capsys.readouterr().out
+    assert "{paper,episodic}" in text and "time-invariant" in text

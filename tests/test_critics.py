@@ -5,13 +5,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from toolkit.augmented import augment
+from reference import next_features_map
+
 from toolkit.critics.basis import QuadraticBasis
 from toolkit.critics.lstdq import LSTDQCritic
-from toolkit.environment import constant_environment
-from toolkit.metrics import relative_error
-from toolkit.riccati import frozen_dare
-from toolkit.runner import run
+from toolkit.model.augmented import augment
+from toolkit.model.environment import constant_environment
+from toolkit.study.metrics import relative_error
+from toolkit.study.run import run
+from toolkit.truth.riccati import frozen_dare
 
 
 def test_lstdq_kernel_equals_the_batch_lstdq_solution(rng):
@@ -26,7 +28,7 @@ def test_lstdq_kernel_equals_the_batch_lstdq_solution(rng):
         data.append((basis.features(np.concatenate([eta, f], 1))[0], eta_next[0], g[0]))
         K, theta_prev = crit.K.copy(), crit.theta.copy()
         crit.observe(k, eta, f, g, eta_next, True)
-        T = basis.next_features_map(K)[0]
+        T = next_features_map(basis, K)[0]
         w = lam ** (k - np.arange(k + 1))
         Phi = np.array([d[0] for d in data])
         Psi = np.array([T @ np.outer(d[1], d[1]).ravel() for d in data])
@@ -76,19 +78,24 @@ def test_watchdog_falls_back_to_the_safe_policy(paper_scenario):
 
 
 def test_rejected_estimates_are_reported(paper_scenario):
-    res = run(paper_scenario, "critic", seeds=(0,))
-    diag = res.diagnostics[0]
-    assert diag["rejected_updates"] == diag["h_not_pd_steps"]  # every rejection here is Lemma 2's
-    if diag["rejected_updates"]:
+    """Lemma 2's check rejects the early estimates (the data do not yet excite every monomial): each
+    rejection is counted, and the first is named with its step and reason."""
+    res = run(paper_scenario, "critic", seeds=(0, 1, 2))
+    for diag in res.diagnostics:
+        assert diag["rejected_updates"] == diag["h_not_pd_steps"]  # every rejection here is Lemma 2's
+    rejected = [d for d in res.diagnostics if d["rejected_updates"]]
+    assert rejected, "expected at least one seed with a rejected early estimate"
+    for diag in rejected:
         assert diag["first_rejection_reason"].startswith("estimated H is not positive definite")
-        assert isinstance(diag["first_rejection_step"], int)
+        assert isinstance(diag["first_rejection_step"], int) and diag["first_rejection_step"] < 50
 
 
 @pytest.mark.parametrize("method", ["critic", "paper", "indirect"])
 def test_a_non_finite_measurement_is_refused(paper_scenario, method):
+    from toolkit.critics.registry import make as make_method
     from toolkit.errors import InputError
-    from toolkit.runner import make_method, truth_for
-    crit = make_method(method, paper_scenario, truth_for(paper_scenario), 1, {})
+    from toolkit.truth.ground_truth import cached_ground_truth
+    crit = make_method(method, paper_scenario, cached_ground_truth(paper_scenario.problem), 1, {})
     eta, f, g = np.array([[0.4, 0.4]]), np.array([[0.1]]), np.array([0.3])
     with pytest.raises(InputError, match=r"measurement eta\(k\+1\).*step 7.*finite"):
         crit.observe(7, eta, f, g, np.array([[np.nan, 0.396]]), True)
@@ -96,13 +103,14 @@ def test_a_non_finite_measurement_is_refused(paper_scenario, method):
 
 def test_a_run_in_chunks_equals_the_run_in_one_piece(episodic_scenario):
     """simulate_chunks (the constant-memory long run) continues state, reference and noise exactly."""
-    from toolkit.environment import paper_profile
-    from toolkit.runner import make_method, truth_for
-    from toolkit.simulate import exploration_noise, simulate, simulate_chunks
-    from toolkit.scenarios import build_scenario
+    from toolkit.critics.registry import make as make_method
+    from toolkit.engine.noise import exploration_noise
+    from toolkit.engine.stepwise import simulate, simulate_chunks
+    from toolkit.model.environment import paper_profile
+    from toolkit.model.scenarios import build_scenario
     sc = build_scenario("episodic", steps=1000)
     whole = simulate(sc.problem, sc.env, sc.ref, make_method("critic", sc, None, 2, {}), sc.x0,
-                     exploration_noise([3, 4], 1000, 1, 0.1))
+                     exploration_noise([3, 4], 1000, 1, 0.1).transpose(1, 0, 2))
     method = make_method("critic", sc, None, 2, {})
     parts = list(simulate_chunks(lambda s, n: paper_profile(n, start=s), sc.ref, sc.weights, method, sc.x0, 1000,
                                  [3, 4], 0.1, chunk=256))

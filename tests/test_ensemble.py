@@ -3,12 +3,16 @@
 import numpy as np
 import pytest
 
-from toolkit import kernels
-from toolkit.ensemble import METRIC_KEYS, run_ensemble
-from toolkit.metrics import relative_error, score_inputs, summarise_scores
-from toolkit.runner import run, truth_for
-from toolkit.scenarios import build_scenario
-from toolkit.stability import gain_cost, gain_cost_control
+from toolkit.engine import score
+from toolkit.model.scenarios import build_scenario
+from toolkit.study.metrics import METRIC_KEYS, StepScores, relative_error, score_truth, summarise_scores
+from toolkit.study.run import run
+from toolkit.truth.ground_truth import cached_ground_truth
+from toolkit.truth.stability import gain_cost, gain_cost_control
+
+
+def run_ensemble(scenario, method, seeds, **kw):
+    return run(scenario, method, seeds=seeds, traces=False, **kw)
 
 
 def _assert_same_metrics(ens: dict, single: dict, rtol: float = 1e-12):
@@ -79,12 +83,14 @@ def test_score_kernel_equals_numpy_and_python_control(rng, episodic_scenario):
     (``stability.gain_cost``, eigenvalue test of stability) and python-control's ``dlyap``, on random
     gains around the optimum, stable and unstable."""
     pb = episodic_scenario.problem
-    truth = truth_for(episodic_scenario)
-    Ae, Be, U, u_stable = score_inputs(pb)
+    truth = cached_ground_truth(pb)
+    tr = score_truth(pb, truth)
     steps = rng.integers(0, pb.A.shape[0], 200)
     K = truth.K_opt[steps] * (1 + rng.standard_normal((200, 1, 1)) * np.array([3.0, 0.5])) + rng.standard_normal((200, 1, 2))
-    e1, e2, sub = kernels.score_gains(np.ascontiguousarray(K), np.ascontiguousarray(truth.K_opt[steps]), Ae[steps],
-                                      Be[steps], U, u_stable, pb.S, pb.R, np.ascontiguousarray(truth.frozen_cost[steps]))
+    c = np.ascontiguousarray
+    sub_truth = tr._replace(K_opt=c(tr.K_opt[steps]), Ae=c(tr.Ae[steps]), Be=c(tr.Be[steps]),
+                            frozen_cost=c(tr.frozen_cost[steps]))
+    e1, e2, sub = score.score_gains(c(K), sub_truth)
     J = gain_cost(pb.A[steps], pb.B[steps], pb.S, pb.R, K)
     J_kernel = (sub + 1.0) * truth.frozen_cost[steps]
     stable = np.isfinite(J)
@@ -102,7 +108,7 @@ def test_summaries_use_numpy_inverted_cdf_quantiles(rng):
     e[5, 100:] = np.inf
     after = np.arange(301) >= 17
     excited = rng.random(301) > 0.3
-    rows = summarise_scores(e, e, e, after, excited)
+    rows = summarise_scores([StepScores(v, v, v) for v in e], after, excited)
     for b in (0, 5, 39):
         assert rows[b]["K1_relerr_median"] == np.percentile(e[b, after], 50, method="inverted_cdf")
         assert rows[b]["K1_relerr_p95"] == np.percentile(e[b, after], 95, method="inverted_cdf")

@@ -1,10 +1,10 @@
-"""EWRLS (39)-(42): equal to the batch exponentially weighted least-squares solution; the kernel equals the class."""
+"""EWRLS (39)-(42): the NumPy reference equals the batch exponentially weighted least-squares solution;
+the compiled paper critic equals the reference step by step."""
 
 import numpy as np
-import pytest
+from reference import EWRLS
 
 from toolkit.critics.basis import QuadraticBasis
-from toolkit.critics.ewrls import EWRLS
 from toolkit.critics.paper import PaperCritic
 
 
@@ -49,12 +49,12 @@ def test_paper_critic_kernel_equals_ewrls_class(rng):
     """One step of the compiled paper critic is the target (38) plus one EWRLS step (40)-(41)."""
     l, m, B = 2, 1, 3
     crit = PaperCritic(l, m, batch=B, forgetting=0.97, rho0=50.0, rho1=1e-9)
-    ref = EWRLS(crit.estimator.theta.copy(), forgetting=0.97, rho0=50.0)
+    ref = EWRLS(crit.state.theta.copy(), forgetting=0.97, rho0=50.0)
     basis = QuadraticBasis(l, m)
     for k in range(5):
         _step_both(crit, ref, basis, rng, k)
-        np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(crit.state.theta, ref.theta, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(crit.state.W, ref.W, rtol=1e-10, atol=1e-12)
 
 
 def test_paper_critic_resets_like_the_exact_test_every_step(rng):
@@ -62,15 +62,31 @@ def test_paper_critic_resets_like_the_exact_test_every_step(rng):
     reset; the NumPy EWRLS tests the smallest eigenvalue at every step. Same resets, same estimates."""
     l, m, B = 2, 1, 2
     crit = PaperCritic(l, m, batch=B, forgetting=0.999, rho0=10.0, rho1=0.05, require_h_pd=False)
-    ref = EWRLS(crit.estimator.theta.copy(), forgetting=0.999, rho0=10.0, rho1=0.05)
+    ref = EWRLS(crit.state.theta.copy(), forgetting=0.999, rho0=10.0, rho1=0.05)
     basis = QuadraticBasis(l, m)
     skipped = 0
     for k in range(400):
         _step_both(crit, ref, basis, rng, k)
-        skipped += int(np.sum(crit.info_bound * 0.05 < 1.0))
-        np.testing.assert_array_equal(crit.estimator.resets, ref.resets)
-        np.testing.assert_allclose(crit.estimator.theta, ref.theta, rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(crit.estimator.W, ref.W, rtol=1e-8, atol=1e-10)
-        assert np.all(crit.info_bound >= np.linalg.eigvalsh(np.linalg.inv(crit.estimator.W))[:, -1] * (1 - 1e-9))
+        skipped += int(np.sum(crit.state.info_bound * 0.05 < 1.0))
+        np.testing.assert_array_equal(crit.state.resets, ref.resets)
+        np.testing.assert_allclose(crit.state.theta, ref.theta, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(crit.state.W, ref.W, rtol=1e-8, atol=1e-10)
+        assert np.all(crit.state.info_bound >= np.linalg.eigvalsh(np.linalg.inv(crit.state.W))[:, -1] * (1 - 1e-9))
     assert np.all(ref.resets >= 3)  # (42) fired, and
     assert skipped > 0  # the factorisation was skipped where the bound allowed
+
+
+def test_indirect_identification_is_the_same_ewrls(rng):
+    """``indirect`` regresses x(k+1) on [x(k); f(k)] with the compiled EWRLS (40)-(41): each output
+    column of its estimate equals the NumPy reference run on that column's targets."""
+    from toolkit.critics.baselines import IndirectMethod
+
+    n, m, B, lam, rho0 = 1, 1, 2, 0.9, 100.0
+    ind = IndirectMethod(n, m, np.array([[0.99]]), np.eye(2), np.array([[0.2]]), batch=B, forgetting=lam, rho0=rho0)
+    ref = EWRLS(np.zeros((B, n + m)), forgetting=lam, rho0=rho0)
+    for k in range(30):
+        eta, f, eta_next = rng.standard_normal((B, 2)), rng.standard_normal((B, m)), rng.standard_normal((B, 2))
+        ind.observe(k, eta, f, rng.random(B), eta_next, True)
+        ref.update(np.concatenate([eta[:, :n], f], axis=1), eta_next[:, 0])
+        np.testing.assert_allclose(ind.Theta[:, :, 0], ref.theta, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(ind.W, ref.W, rtol=1e-10, atol=1e-12)

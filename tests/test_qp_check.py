@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from toolkit.qp_check import riccati_rollout, solve_tracking_qp
-from toolkit.scenarios import build_scenario
-from toolkit.truth import ground_truth
+from toolkit.truth.qp_check import riccati_rollout, solve_tracking_qp
+from toolkit.model.scenarios import build_scenario
+from toolkit.truth.ground_truth import ground_truth
 
 
 def _rel(a, b):
@@ -28,9 +28,8 @@ def test_riccati_equals_qp(steps, solver):
 
 def test_riccati_equals_qp_where_the_environment_changes_fastest():
     """Steps 9000-9900 of (53): Ae falls to 0.6 and Be to -1.0."""
-    from toolkit.environment import paper_profile
-    from dataclasses import replace
-    from toolkit.augmented import augment
+    from toolkit.model.environment import paper_profile
+    from toolkit.model.augmented import augment
     sc = build_scenario("paper")
     env = paper_profile(900, start=9000)
     pb = augment(env, sc.ref, sc.weights)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from toolkit.augmented import Weights, augment
-from toolkit.environment import constant_environment, paper_profile
-from toolkit.reference import Reference
-from toolkit.riccati import (backward_riccati, forward_riccati, frozen_dare, frozen_dare_control, gain_from_q,
+from toolkit.model.augmented import Weights, augment
+from toolkit.model.environment import constant_environment, paper_profile
+from toolkit.model.reference import Reference
+from toolkit.truth.riccati import (backward_riccati, forward_riccati, frozen_dare, frozen_dare_control, gain_from_q,
                              q_matrix, value_from_q)
 
 
@@ -44,7 +44,7 @@ def test_frozen_dare_residual_and_python_control(rng):
 
 
 def test_frozen_dare_matrix_case_python_control(rng):
-    n, q, m = 2, 1, 2
+    # n = 2 positions, q = 1 reference state, m = 2 forces
     Ae = np.array([[0.9, 0.1], [-0.05, 0.8]])
     Be = np.array([[-0.1, 0.02], [0.0, -0.2]])
     env = constant_environment(Ae, Be, 3)
@@ -106,3 +106,13 @@ def test_forward_recursion_lags_backward_on_time_varying_environment(episodic_sc
     # past the transient of (7), both are close to the frozen DARE, but not equal
     gap = np.abs(fwd.K[2000:] - bwd.K[2000:]).max() / np.abs(bwd.K).max()
     assert 1e-6 < gap < 0.1
+
+
+def test_q_function_at_the_optimal_action_is_the_cost_to_go(paper_scenario, rng):
+    """(17): ``Q(xi, L xi) = V*(xi)``, i.e. (19) at ``u = -K xi`` equals (12), at every step."""
+    from toolkit.truth.riccati import cost_to_go, q_value
+
+    sol = backward_riccati(paper_scenario.problem)
+    xi = rng.standard_normal((paper_scenario.steps, 2))
+    u = -np.einsum("kij,kj->ki", sol.K, xi)
+    np.testing.assert_allclose(q_value(sol.H, xi, u), cost_to_go(sol.P[:-1], xi), rtol=1e-10)

@@ -126,7 +126,7 @@ def test_spring_damper_reproduces_the_environment_exactly(paper_scenario):
 
 
 def test_admittance_loop_stability_boundary():
-    from toolkit.scenarios import build_scenario
+    from toolkit.model.scenarios import build_scenario
     sc = build_scenario("episodic")
     sd = spring_damper(sc.env, sc.spec.sample_time)
     ok = admittance_stability(sd, 0.002, 400.0, 40.0, 1e-3)
@@ -146,8 +146,8 @@ def test_admittance_loop_stability_boundary():
 @pytest.fixture(scope="module")
 def exact_robot_run():
     from toolkit.robot import RobotOptions
-    from toolkit.runner import run
-    from toolkit.scenarios import build_scenario
+    from toolkit.study.run import run
+    from toolkit.model.scenarios import build_scenario
     sc = build_scenario("paper")
     robot_res = run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions())
     ideal_res = run(sc, "critic", seeds=(0,))
@@ -178,8 +178,8 @@ def test_the_critic_learns_only_from_measurements(exact_robot_run):
 
 def test_too_light_admittance_fails_with_a_clear_error():
     from toolkit.robot import RobotOptions
-    from toolkit.runner import run
-    from toolkit.scenarios import build_scenario
+    from toolkit.study.run import run
+    from toolkit.model.scenarios import build_scenario
     sc = build_scenario("paper", steps=40)
     with pytest.raises((DivergenceError, WorkspaceError), match="step"):
         run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(admittance_mass=2e-4))
@@ -188,8 +188,8 @@ def test_too_light_admittance_fails_with_a_clear_error():
 def test_paper_offset_runs_into_the_base_singularity():
     # with the environment's origin at the arm's base (the paper's frame), (46) decays into the folded singularity
     from toolkit.robot import RobotOptions
-    from toolkit.runner import run
-    from toolkit.scenarios import build_scenario
+    from toolkit.study.run import run
+    from toolkit.model.scenarios import build_scenario
     sc = build_scenario("paper", steps=300)
     with pytest.raises(WorkspaceError, match="folded singularity"):
         run(sc, "lqr", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(offset=(0.0, 0.0)))

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from toolkit.riccati import frozen_dare
-from toolkit.stability import gain_cost, gain_cost_control, is_positive_definite, min_eigenvalue, spectral_radius
+from toolkit.truth.riccati import frozen_dare
+from toolkit.truth.stability import gain_cost, gain_cost_control, is_positive_definite, min_eigenvalue, spectral_radius
 
 
 def test_scalar_gain_cost_by_hand():

@@ -6,7 +6,8 @@ import json
 import pytest
 
 from toolkit.cli import main
-from toolkit.sweep import load_config, read_metrics, run_sweep
+from toolkit.study.sweep import read_metrics, run_sweep
+from toolkit.study.sweep_config import load_config
 
 EXAMPLE = """
 scenario = "episodic"
@@ -125,7 +126,7 @@ def test_bad_workers_exit_2(tmp_path, capsys):
 def test_a_failing_chunk_names_its_cell(tmp_path):
     """A chunk that fails in a worker process (here: a scenario the worker cannot build) stops the
     sweep with an error naming the cell and its seeds."""
-    from toolkit.sweep import ChunkError, _on_processes, plan
+    from toolkit.study.sweep import ChunkError, _on_processes, plan
 
     cfg = load_config(_write(tmp_path, EXAMPLE.format(steps=100, seeds=2)))
     chunks = plan(cfg, tmp_path / "out")[:2]

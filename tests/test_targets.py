@@ -8,8 +8,8 @@ suboptimality 95th percentile <= 0.5 %, no unstable step (episodic, warm-up 500)
 import numpy as np
 import pytest
 
-from toolkit.riccati import frozen_dare_control
-from toolkit.runner import run
+from toolkit.study.run import run
+from toolkit.truth.riccati import frozen_dare_control
 
 
 @pytest.fixture(scope="module")
@@ -57,11 +57,15 @@ def test_time_invariant_gains_destabilise_near_step_9425(episodic_scenario):
     assert m["cost"] > 1e3 * m["cost_lqr"]
 
 
-def test_the_paper_critic_is_reported_not_tuned_to_pass(paper_scenario):
-    """The faithful method runs to the end with finite numbers; its accuracy is whatever it is."""
-    res = run(paper_scenario, "paper", seeds=(0,))
-    m = res.metrics[0]
-    assert np.isfinite(m["K1_relerr_median"]) and np.isfinite(m["cost"])
+def test_the_paper_critic_is_reported_as_it_is(paper_scenario):
+    """The faithful method runs to the end with its own defaults (no watchdog trip, finite metrics), and
+    what it reaches is reported next to the improved critic's, on the same seeds."""
+    paper = run(paper_scenario, "paper", seeds=(0, 1), traces=False)
+    critic = run(paper_scenario, "critic", seeds=(0, 1), traces=False)
+    for m, d in zip(paper.metrics, paper.diagnostics):
+        assert d["watchdog_step"] is None
+        assert np.isfinite(m["K1_relerr_median"]) and np.isfinite(m["cost"])
+    assert paper.across_seeds()["K1_relerr_median"] > critic.across_seeds()["K1_relerr_median"]
 
 
 def test_indirect_baseline_runs_and_learns(paper_scenario):

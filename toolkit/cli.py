@@ -6,9 +6,15 @@ import argparse
 import json
 import sys
 
+from . import __version__
 from .errors import DivergenceError, InputError
 
-__all__ = ["main"]
+__all__ = ["main", "EXIT_CODES"]
+
+EXIT_CODES = "exit codes: 0 done; 1 a check failed (or an internal error); 2 bad input (the message names it); " \
+             "3 a run diverged (the message names the step)"
+SCENARIOS = ("paper", "episodic")
+ROBOTS = "planar2, double_pendulum or the path of a URDF file"
 
 
 def _matrix_arg(text: str):
@@ -19,36 +25,63 @@ def _matrix_arg(text: str):
         raise argparse.ArgumentTypeError(f"expected a number or a JSON matrix, got {text!r}") from None
 
 
-def _parser() -> argparse.ArgumentParser:
-    from .runner import METHODS  # cheap: no python-control
+def _sub(sub, name: str, help_: str, description: str) -> argparse.ArgumentParser:
+    return sub.add_parser(name, help=help_, description=description, epilog=EXIT_CODES,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    parser = argparse.ArgumentParser(prog="occ", description="Optimal critic learning for robot interaction control.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="run one method on a scenario and write trace.csv and summary.json")
-    sim.add_argument("--scenario", default="paper", help="paper (500 steps) or episodic (26000 steps)")
-    sim.add_argument("--method", default="critic", help=f"one of {', '.join(METHODS)}")
-    sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44) (default 1)")
+
+def _parser() -> argparse.ArgumentParser:
+    from .critics.registry import NAMES  # cheap: no python-control
+
+    parser = argparse.ArgumentParser(
+        prog="occ", epilog=EXIT_CODES,
+        description="Optimal critic learning for robot interaction control (Wang, Li, Ge, Lee): learn the optimal "
+                    "impedance online without a model of the environment, and check it against the exact "
+                    "model-based optimum.")
+    parser.add_argument("--version", action="version", version=f"occ {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sim = _sub(sub, "simulate", "run one method on a scenario: trace.csv and summary.json",
+               "Run one method on a scenario for one seed and write DIR/trace.csv (one row per step: state, "
+               "reference, force, the gains used and the optimal gains) and DIR/summary.json (settings, "
+               "metrics against the ground truth, diagnostics, wall time).")
+    sim.add_argument("--scenario", default="paper", choices=SCENARIOS,
+                     help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
+                          "reference re-triggered every 300 steps (26000 steps)")
+    sim.add_argument("--method", default="critic", choices=NAMES,
+                     help="critic (= lstdq, the recommended critic), paper (the paper's critic as stated), lqr "
+                          "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
+    sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
+                                                                   "matrix (default 1)")
     sim.add_argument("--R1", type=_matrix_arg, default=None, help="force weight of (44) (default 0.2)")
-    sim.add_argument("--seed", type=int, default=0, help="seed of the exploration noise (43)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of the exploration noise (43) (default 0)")
     sim.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's)")
-    sim.add_argument("--env-file", default=None, help="CSV with columns Ae,Be (one row per step)")
-    sim.add_argument("--noise", type=float, default=None, help="standard deviation of the exploration noise (43)")
-    sim.add_argument("--forgetting", type=float, default=None, help="forgetting factor lambda of (39), in (0, 1]")
-    sim.add_argument("--rho0", type=float, default=None, help="paper: covariance reset value of (42)")
-    sim.add_argument("--rho1", type=float, default=None, help="paper: covariance reset threshold of (42)")
-    sim.add_argument("--warmup", type=int, default=None, help="steps left out of the statistics")
+    sim.add_argument("--env-file", default=None, help="the environment (1) from a CSV file: columns Ae,Be (or "
+                                                      "Ae_i_j, Be_i_j), one row per step; it sets the steps")
+    sim.add_argument("--noise", type=float, default=None,
+                     help="standard deviation of the exploration noise (43) (default: the method's; 0 for lqr "
+                          "and time-invariant)")
+    sim.add_argument("--forgetting", type=float, default=None,
+                     help="forgetting factor lambda in (0, 1]: of (39) for paper, of the weighted sums for "
+                          "lstdq, of the RLS for indirect")
+    sim.add_argument("--rho0", type=float, default=None, help="paper: the covariance reset value of (42); "
+                                                              "indirect: the initial covariance")
+    sim.add_argument("--rho1", type=float, default=None, help="paper: the covariance reset threshold of (42)")
+    sim.add_argument("--warmup", type=int, default=None, help="steps left out of the statistics (default: the "
+                                                              "scenario's, at most half the run)")
     sim.add_argument("--x0", type=_matrix_arg, default=None, help="initial position x(0) (default 0.4)")
     sim.add_argument("--p0", type=_matrix_arg, default=None, help="initial reference state p(0) (default 0.4)")
     sim.add_argument("--U", type=_matrix_arg, default=None, help="reference generator U of (46) (default 0.99)")
     sim.add_argument("--G", type=_matrix_arg, default=None, help="reference output G of (46) (default 1)")
     sim.add_argument("--sample-time", type=float, default=None, help="seconds per step (default 0.1)")
-    sim.add_argument("--retrigger", type=int, default=None, help="reset p to p(0) every N steps")
+    sim.add_argument("--retrigger", type=int, default=None, help="set p back to p(0) every N steps")
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                     help="any other method parameter (e.g. reg=1e-6, max_gain_step=0.5)")
-    rob = sim.add_argument_group("robot in the loop (issue 3; see toolkit/robot/contact.py for the model)")
-    rob.add_argument("--robot", default=None, help="planar2, double_pendulum or a path to a URDF file")
+                     help="any other parameter of the method (e.g. reg=1e-6, max_gain_step=0.5; not the noise: "
+                          "--noise)")
+    rob = sim.add_argument_group("robot in the loop (the model: README 'Robot in the loop', toolkit/robot/contact.py)")
+    rob.add_argument("--robot", default=None, help=ROBOTS)
     rob.add_argument("--ee-frame", default=None, help="end-effector frame (default: the robot's)")
-    rob.add_argument("--gravity", default="vertical", help="vertical (default), horizontal or none")
+    rob.add_argument("--gravity", default="vertical", choices=("vertical", "horizontal", "none"),
+                     help="the arm's plane is vertical (default), horizontal, or there is no gravity")
     rob.add_argument("--com-distance", type=float, default=None, help="planar2: joint to centre of mass, m (0.2)")
     rob.add_argument("--inner-rate", type=float, default=1000.0, help="computed-torque rate, Hz (1000)")
     rob.add_argument("--kp", type=float, default=400.0, help="computed-torque P gain, 1/s^2 (400)")
@@ -63,31 +96,54 @@ def _parser() -> argparse.ArgumentParser:
     rob.add_argument("--force-noise", type=float, default=0.0, help="force sensor noise, N (std)")
     rob.add_argument("--torque-limit", type=float, default=float("inf"), help="per joint, N m")
     rob.add_argument("--inner-log", action="store_true", help="also write DIR/inner.csv at the inner rate")
-    sim.add_argument("--out", required=True, help="output directory")
-    sim.add_argument("--no-progress", action="store_true", help="no progress bar")
-    cmp_ = sub.add_parser("compare", help="every method on a scenario over seeds: a markdown table")
-    cmp_.add_argument("--scenario", action="append", default=None, help="paper, episodic (repeatable; default both)")
+    sim.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    cmp_ = _sub(sub, "compare", "every method on a scenario over seeds: a markdown table",
+                "Run every method (or those given) with its defaults over seeds 0..N-1 and print one markdown "
+                "table per scenario (the README's results table).")
+    cmp_.add_argument("--scenario", action="append", default=None, choices=SCENARIOS,
+                      help="repeatable (default: both)")
     cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
-    cmp_.add_argument("--method", action="append", default=None, help="restrict to these methods (repeatable)")
-    rep = sub.add_parser("reproduce", help="the simulation study of Section IV: figures, report.md, report.json")
-    rep.add_argument("--out", required=True, help="output directory")
-    rep.add_argument("--no-progress", action="store_true")
-    ver = sub.add_parser("verify", help="learned against optimal gains per case; exit 1 when a tolerance fails")
+    cmp_.add_argument("--method", action="append", default=None, choices=NAMES,
+                      help="restrict to these methods (repeatable)")
+
+    rep = _sub(sub, "reproduce", "the simulation study of Section IV: figures, report.md, report.json",
+               "Reproduce Section IV: both scenarios, the three weight cases, every method, the ideal inner loop "
+               "and the Table I arm in the loop; figures named after the paper's, report.md and report.json with "
+               "the paper's expected results checked (exit 1 when one fails).")
+    rep.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    ver = _sub(sub, "verify", "learned against optimal gains per case; exit 1 when a tolerance fails",
+               "The gate for a change to a critic: each case (scenario, weights, method, seeds) is run and its "
+               "statistics compared with written tolerances (toolkit/study/checks.py).")
     ver.add_argument("--case", action="append", default=None, help="a case name, or all (default: all)")
-    ver.add_argument("--case-file", default=None, help="TOML file of [[case]] tables (fields of toolkit.report.verify.Case)")
-    ver.add_argument("--method", default=None, help="verify this method instead of each case's (e.g. paper)")
+    ver.add_argument("--case-file", default=None, help="a TOML file of [[case]] tables (the fields of "
+                                                       "toolkit.study.verify.Case)")
+    ver.add_argument("--method", default=None, choices=NAMES, help="verify this method instead of each case's")
     ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
-    ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="method parameter")
-    swp = sub.add_parser("sweep", help="a grid of settings x seeds (TOML file): metrics.csv and figures")
-    swp.add_argument("--config", required=True, help="the sweep file (see toolkit/sweep.py or the README)")
-    swp.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes from it)")
+    ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a method parameter")
+
+    swp = _sub(sub, "sweep", "a grid of settings x seeds (TOML file): metrics.csv and figures",
+               "Run every cell of a sweep file's grid for every seed, in chunks on local processes or a Dask "
+               "cluster; write DIR/metrics.csv, DIR/sweep.json and DIR/figures. An interrupted sweep resumes "
+               "from DIR (the file's format: README 'Studies at scale').")
+    swp.add_argument("--config", required=True, help="the sweep file (TOML)")
+    swp.add_argument("--out", required=True, metavar="DIR", help="output directory (an interrupted sweep resumes "
+                                                                 "from it)")
     swp.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
     swp.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (10)")
     swp.add_argument("--workers", type=int, default=None, help="local processes (default: one per core)")
-    swp.add_argument("--no-progress", action="store_true")
-    swp.add_argument("--no-figures", action="store_true")
-    bench = sub.add_parser("bench", help="benchmarks (print JSON lines): core | longrun | robot | ensemble | dimension")
-    bench.add_argument("which", choices=["core", "longrun", "robot", "ensemble", "dimension"])
+    swp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    swp.add_argument("--no-figures", action="store_true", help="write the table only")
+
+    bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension",
+                 "Benchmarks that print their figures (µs per step, steps per second, real-time factor, memory) "
+                 "as one JSON object per line.")
+    bench.add_argument("which", choices=["core", "longrun", "robot", "ensemble", "dimension"],
+                       help="core: µs per step of each method; longrun: a streamed long run; robot: the arm in the "
+                            "loop; ensemble: seed-steps per second; dimension: cost against the dimension n")
     bench.add_argument("--steps", type=int, default=None,
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
@@ -95,6 +151,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _method_params(args) -> dict:
+    """``--forgetting``, ``--rho0``, ``--rho1`` and each ``--param NAME=VALUE`` (a JSON value)."""
     params = {}
     for name in ("forgetting", "rho0", "rho1"):
         value = getattr(args, name, None)
@@ -104,6 +161,8 @@ def _method_params(args) -> dict:
         if "=" not in item:
             raise InputError(f"--param: expected NAME=VALUE, got {item!r}")
         name, text = item.split("=", 1)
+        if name.strip() == "noise":
+            raise InputError("--param noise: the exploration noise (43) is a setting of the run: use --noise")
         try:
             params[name.strip()] = json.loads(text)
         except json.JSONDecodeError:
@@ -112,11 +171,13 @@ def _method_params(args) -> dict:
 
 
 def _simulate(args) -> int:
-    from .output import prepare_out_dir, summary, write_inner_log, write_summary, write_trace
-    from .runner import resolve_method, run
-    from .scenarios import build_scenario
+    from .critics import registry
+    from .model.scenarios import build_scenario
+    from .progress import Progress
+    from .study.output import prepare_out_dir, summary, write_inner_log, write_summary, write_trace
+    from .study.run import run
 
-    method = resolve_method(args.method)
+    method = registry.resolve(args.method)
     robot, options, x0, p0 = None, None, args.x0, args.p0
     if args.robot is not None:
         from .robot import RobotOptions, load_robot
@@ -139,12 +200,17 @@ def _simulate(args) -> int:
     if options is not None:
         options.validated(scenario.spec.sample_time)  # bad robot options fail before any work
     params = _method_params(args)
-    if method not in ("lstdq", "paper") and ({"rho0", "rho1"} & set(params)) and method != "indirect":
+    if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
     out = prepare_out_dir(args.out)
-    show = not args.no_progress
-    result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, show_progress=show,
-                 robot=robot, robot_options=options)
+    bar = Progress(2 * scenario.steps, label=f"{method} on {scenario.spec.name}" + (f" with {robot.name}" if robot
+                                                                                      else ""),
+                   enabled=not args.no_progress)
+    try:
+        result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, progress=bar,
+                     robot=robot, robot_options=options)
+    finally:
+        bar.close()
     data = summary(result, scenario)
     write_trace(out / "trace.csv", result, scenario)
     if options is not None and options.inner_log:
@@ -158,11 +224,34 @@ def _simulate(args) -> int:
     return 0
 
 
+def _compare(args) -> int:
+    from .critics import registry
+    from .study.compare import compare, markdown_table
+    from .validation import check_nonnegative_int
+
+    seeds = range(check_nonnegative_int("--seeds", args.seeds, minimum=1))
+    methods = None if args.method is None else [registry.resolve(m) for m in args.method]
+    for scenario in args.scenario or list(SCENARIOS):
+        print(f"\n{scenario} scenario, seeds 0-{len(seeds) - 1}, S1 = 1, R1 = 0.2, each method's defaults\n")
+        print(markdown_table(compare(scenario, seeds, methods)), flush=True)
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .study.reproduce import reproduce
+
+    report = reproduce(args.out, show_progress=not args.no_progress)
+    for c in report["checks"]:
+        print(f"{'PASS' if c['passed'] else 'FAIL'}: {c['check']}")
+    print(f"wrote {len(report['figures'])} figures, report.md and report.json to {args.out} "
+          f"in {report['wall_s']:.1f} s")
+    return 0 if all(c["passed"] for c in report["checks"]) else 1
+
+
 def _verify(args) -> int:
     from dataclasses import replace
 
-    from .report.verify import CASES, load_cases, table, verify
-    from .runner import resolve_method
+    from .study.verify import CASES, load_cases, table, verify
 
     cases = load_cases(args.case_file) if args.case_file else dict(CASES)
     names = args.case or ["all"]
@@ -174,8 +263,6 @@ def _verify(args) -> int:
             raise InputError(f"--case: unknown cases {unknown}; expected all or some of {sorted(cases)}")
         chosen = [cases[n] for n in names]
     params = _method_params(args)
-    if args.method is not None:
-        resolve_method(args.method)
     chosen = [replace(c, method=args.method or c.method, seeds=args.seeds or c.seeds,
                       params={**c.params, **params}) for c in chosen]
     rows = verify(chosen)
@@ -186,8 +273,9 @@ def _verify(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .output import prepare_out_dir
-    from .sweep import connect, load_config, run_sweep
+    from .study.output import prepare_out_dir
+    from .study.sweep import connect, run_sweep
+    from .study.sweep_config import load_config
     from .validation import check_nonnegative_int
 
     config = load_config(args.config)  # every cell checked before any work
@@ -211,57 +299,42 @@ def _sweep(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from .study import bench
+    from .validation import check_nonnegative_int
+
+    steps = None if args.steps is None else check_nonnegative_int("--steps", args.steps, minimum=1)
+    if args.which == "core":
+        bench.bench_core()
+    elif args.which == "robot":
+        bench.bench_robot()
+    elif args.which == "ensemble":
+        batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
+        bench.bench_ensemble(batch=batch, steps=steps or 26000)
+    elif args.which == "dimension":
+        bench.bench_dimension(steps=steps)
+    else:
+        bench.bench_longrun(steps=steps or 1_000_000)
+    return 0
+
+
 def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
+COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce, "verify": _verify,
+            "sweep": _sweep, "bench": _bench}
+
+
 def main(argv=None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
+    """Run ``occ`` with ``argv`` (default: the command line) and return its exit code (argparse's 2 for a
+    malformed command line, 0 after ``--help``/``--version``)."""
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "compare":
-            from .compare import compare, markdown_table
-            from .runner import resolve_method
-            from .validation import check_nonnegative_int
-
-            seeds = range(check_nonnegative_int("--seeds", args.seeds, minimum=1))
-            methods = None if args.method is None else [resolve_method(m) for m in args.method]
-            for scenario in args.scenario or ["paper", "episodic"]:
-                print(f"\n{scenario} scenario, seeds 0-{len(seeds) - 1}, S1 = 1, R1 = 0.2, each method's defaults\n")
-                print(markdown_table(compare(scenario, seeds, methods)), flush=True)
-            return 0
-        if args.command == "reproduce":
-            from .report.reproduce import reproduce
-
-            report = reproduce(args.out, show_progress=not args.no_progress)
-            for c in report["checks"]:
-                print(f"{'PASS' if c['passed'] else 'FAIL'}: {c['check']}")
-            print(f"wrote {len(report['figures'])} figures, report.md and report.json to {args.out} "
-                  f"in {report['wall_s']:.1f} s")
-            return 0
-        if args.command == "verify":
-            return _verify(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "bench":
-            from . import bench
-            from .validation import check_nonnegative_int
-
-            steps = None if args.steps is None else check_nonnegative_int("--steps", args.steps, minimum=1)
-            if args.which == "core":
-                bench.bench_core()
-            elif args.which == "robot":
-                bench.bench_robot()
-            elif args.which == "ensemble":
-                batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
-                bench.bench_ensemble(batch=batch, steps=steps or 26000)
-            elif args.which == "dimension":
-                bench.bench_dimension(steps=steps)
-            else:
-                bench.bench_longrun(steps=steps or 1_000_000)
-            return 0
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        return COMMANDS[args.command](args)
     except InputError as exc:
         print(f"occ: error: {exc}", file=sys.stderr)
         return 2
@@ -269,14 +342,12 @@ def main(argv=None) -> int:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
     except RuntimeError as exc:
-        from .sweep import ChunkError
+        from .study.sweep import ChunkError
 
         if not isinstance(exc, ChunkError):
             raise
         print(f"occ: {exc}; the finished chunks are saved: run the same command again to resume", file=sys.stderr)
         return 1
-    parser.error(f"unknown command {args.command!r}")
-    return 2
 
 
 if __name__ == "__main__":

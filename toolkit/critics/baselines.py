@@ -2,49 +2,116 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+from numba import njit
 
-from ..riccati import frozen_dare
+from ..engine.config import JIT
+from ..engine.linalg import all_finite
+from ..engine.protocol import CriticKernel, register
+from ..truth.riccati import frozen_dare
 from ..validation import check_in_open_closed, check_positive
-from .base import Method
+from . import ewrls
+from .base import CompiledMethod, Method, refuse_measurement
 
-__all__ = ["LQRMethod", "TimeInvariantMethod", "IndirectMethod"]
+__all__ = ["ScheduleState", "LQRMethod", "TimeInvariantMethod", "IndirectMethod"]
 
 
-class LQRMethod(Method):
+class ScheduleState(NamedTuple):
+    """A gain schedule: every run applies ``K[k]`` (m, l) at step k, and learns nothing."""
+
+    K: np.ndarray
+
+
+class ScheduleSettings(NamedTuple):
+    pass
+
+
+@njit(**JIT)
+def _no_workspace(state, settings, l, m):
+    return 0
+
+
+@njit(**JIT)
+def _no_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
+    return
+
+
+SCHEDULE = register(CriticKernel("schedule", ScheduleState, ScheduleSettings, _no_step, _no_workspace, None,
+                                 schedule=True))
+
+
+class _Schedule(CompiledMethod):
+    kernel = SCHEDULE
+
+    def __init__(self, K: np.ndarray, batch: int):
+        super().__init__(ScheduleState(K=np.ascontiguousarray(K, dtype=float)), ScheduleSettings(), batch)
+
+    def gain(self, k):
+        return self.state.K[k:k + 1]  # batch axis of size 1: every run applies the same gain
+
+    def observe(self, k, eta, f, g, eta_next, valid):
+        """Model-based: the data are not used."""
+
+
+class LQRMethod(_Schedule):
     """``lqr``: the backward-Riccati gains (9), (16) of the true environment: the ground truth."""
 
     name = "lqr"
 
     def __init__(self, K_opt: np.ndarray, batch: int = 1):
-        self.K_opt, self.batch = np.ascontiguousarray(K_opt[:, None]), batch  # batch axis of size 1
-
-    def gain(self, k):
-        return self.K_opt[k]
+        super().__init__(K_opt, batch)
 
 
-class TimeInvariantMethod(Method):
+class TimeInvariantMethod(_Schedule):
     """``time-invariant``: the DARE gain of the initial frozen environment, kept for the whole run (Section IV-B)."""
 
     name = "time-invariant"
 
-    def __init__(self, A0: np.ndarray, B0: np.ndarray, S: np.ndarray, R: np.ndarray, batch: int = 1):
-        self.K = np.ascontiguousarray(frozen_dare(A0, B0, S, R).K[None])  # batch axis of size 1
-        self.batch = batch
+    def __init__(self, A0: np.ndarray, B0: np.ndarray, S: np.ndarray, R: np.ndarray, steps: int, batch: int = 1):
+        K = frozen_dare(A0, B0, S, R).K
+        super().__init__(np.broadcast_to(K, (steps,) + K.shape), batch)
+        self._K = np.ascontiguousarray(K[None])
 
     def gain(self, k):
-        return self.K
+        return self._K  # the same gain at every step
+
+@njit(**JIT)
+def _identify(eta, f, g, eta_next, n, lam, Theta, W, Wphi, Wcopy, phi):
+    """One EWRLS step (40)-(41) of ``x(k+1)' = [x(k); f(k)]' Theta`` for every run of the batch (the n
+    outputs share the covariance); False (and no step) when a measurement is not finite."""
+    if not all_finite(eta, f, g, eta_next):
+        return False
+    B = eta.shape[0]
+    m = f.shape[1]
+    for b in range(B):
+        for i in range(n):
+            phi[i] = eta[b, i]  # the regressor [x(k); f(k)]
+        for i in range(m):
+            phi[n + i] = f[b, i]
+        denom = ewrls.gain(W, b, phi, lam, Wphi)  # (41)
+        for j in range(n):
+            pred = 0.0
+            for i in range(n + m):
+                pred += phi[i] * Theta[b, i, j]
+            resid = eta_next[b, j] - pred  # x(k+1) - [x; f]' Theta
+            for i in range(n + m):
+                Theta[b, i, j] += Wphi[i] / denom * resid  # (40)
+        ewrls.covariance(W, b, Wphi, denom, lam, Wcopy)  # (41)
+    return True
 
 
 class IndirectMethod(Method):
     """``indirect``: identify ``Ae``, ``Be`` by recursive least squares with forgetting, then certainty equivalence.
 
     The alternative the paper's introduction dismisses ([9]): at every valid transition the
-    regression ``x(k+1) = [Ae Be] [x(k); f(k)]`` is updated by EWRLS (one covariance shared by the
-    n outputs), and the gain is the frozen-time DARE gain of the estimated augmented system
-    ``diag(Ae_hat, U)``, ``[Be_hat; 0]`` (the reference generator is known by design). Where the
-    estimate has no stabilising DARE solution the previous gain is kept (counted in the summary).
-    The initial estimate is ``Ae_hat = 0``, ``Be_hat = 0`` (gain 0).
+    regression ``x(k+1) = [Ae Be] [x(k); f(k)]`` is updated by EWRLS (40)-(41) (one covariance shared
+    by the n outputs; the same compiled step as the paper's critic, :mod:`toolkit.critics.ewrls`), and
+    the gain is the frozen-time DARE gain of the estimated augmented system ``diag(Ae_hat, U)``,
+    ``[Be_hat; 0]`` (the reference generator is known by design). Where the estimate has no
+    stabilising DARE solution the previous gain is kept (counted in the summary). The initial
+    estimate is ``Ae_hat = 0``, ``Be_hat = 0`` (gain 0).
     """
 
     name = "indirect"
@@ -58,6 +125,7 @@ class IndirectMethod(Method):
         r = n + m
         self.Theta = np.zeros((batch, r, n))  # x(k+1)' = [x; f]' Theta
         self.W = np.broadcast_to(check_positive("rho0", rho0) * np.eye(r), (batch, r, r)).copy()
+        self._work = (np.empty(r), np.empty((r, r)), np.empty(r))
         l = n + U.shape[0]
         self.K = np.zeros((batch, m, l))
         self.rejected = np.zeros(batch, dtype=np.int64)
@@ -69,18 +137,12 @@ class IndirectMethod(Method):
     def observe(self, k, eta, f, g, eta_next, valid):
         if not valid:
             return
-        self.check_measurement(k, eta, f, g, eta_next)
-        n, lam = self.n, self.forgetting
-        phi = np.concatenate([eta[:, :n], f], axis=-1)
-        Wphi = np.einsum("bij,bj->bi", self.W, phi)
-        F = Wphi / (lam + np.einsum("bi,bi->b", phi, Wphi))[:, None]
-        residual = eta_next[:, :n] - np.einsum("bi,bij->bj", phi, self.Theta)
-        self.Theta += F[:, :, None] * residual[:, None, :]
-        W = (self.W - F[:, :, None] * Wphi[:, None, :]) / lam
-        self.W = 0.5 * (W + np.swapaxes(W, -1, -2))
+        if not _identify(eta, f, g, eta_next, self.n, self.forgetting, self.Theta, self.W, *self._work):
+            refuse_measurement(k, eta, f, g, eta_next)
+        n = self.n
         Ae_hat = np.swapaxes(self.Theta[:, :n, :], -1, -2)
         Be_hat = np.swapaxes(self.Theta[:, n:, :], -1, -2)
-        l, q = self.K.shape[-1], self.U.shape[0]
+        l = self.K.shape[-1]
         A = np.zeros((self.batch, l, l))
         A[:, :n, :n] = Ae_hat
         A[:, n:, n:] = self.U

@@ -13,8 +13,11 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
-__all__ = ["QuadraticBasis"]
+from ..engine.config import INLINE, JIT
+
+__all__ = ["QuadraticBasis", "indices", "h_from_theta_into"]
 
 
 @dataclass(frozen=True)
@@ -50,7 +53,8 @@ class QuadraticBasis:
         return np.where(self.rows == self.cols, 1.0, 0.5)
 
     def features(self, z: np.ndarray) -> np.ndarray:
-        """``phi(z)`` (38) for ``z`` of shape (..., d): shape (..., size)."""
+        """``phi(z)`` (38) for ``z`` of shape (..., d): shape (..., size); ``phi(z)' theta`` is the
+        Q-function (19) ``z' H z`` in the form (35)."""
         return z[..., self.rows] * z[..., self.cols]
 
     def theta_from_h(self, H: np.ndarray) -> np.ndarray:
@@ -64,14 +68,27 @@ class QuadraticBasis:
         H = half.reshape(theta.shape[:-1] + (self.d, self.d))
         return H + np.swapaxes(np.triu(H, 1), -1, -2)
 
-    def next_features_map(self, K: np.ndarray) -> np.ndarray:
-        """``T(K)`` (..., size, l*l) with ``phi([eta; -K eta]) = T(K) (eta (x) eta)``.
 
-        This is the linear map that takes the outer product of the next state to the features of
-        the next state-action pair under the policy ``f = -K eta`` (the ``z(k+1)`` of (36)).
-        """
-        l, d = self.l, self.d
-        lead = K.shape[:-2]
-        M = np.concatenate([np.broadcast_to(np.eye(l), lead + (l, l)), -K], axis=-2)  # (..., d, l)
-        MM = (M[..., :, None, :, None] * M[..., None, :, None, :]).reshape(lead + (d * d, l * l))
-        return MM[..., self._flat, :]
+@njit(**JIT)
+def indices(d):
+    """The monomials' row and column indices ``(i, j), i <= j`` in the order of ``np.triu_indices(d)``."""
+    p = d * (d + 1) // 2
+    rows, cols = np.empty(p, np.int64), np.empty(p, np.int64)
+    a = 0
+    for i in range(d):
+        for j in range(i, d):
+            rows[a], cols[a] = i, j
+            a += 1
+    return rows, cols
+
+
+@njit(**INLINE)
+def h_from_theta_into(theta, b, rows, cols, H):
+    """(35)/(37): the symmetric ``H`` (d, d) of run b's ``theta[b]``, so that ``z' H z = phi(z)' theta``."""
+    for i in range(rows.shape[0]):
+        r, c = rows[i], cols[i]
+        if r == c:
+            H[r, r] = theta[b, i]
+        else:
+            H[r, c] = 0.5 * theta[b, i]
+            H[c, r] = 0.5 * theta[b, i]

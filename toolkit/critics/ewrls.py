@@ -1,45 +1,67 @@
-"""Exponentially weighted recursive least squares (39)-(41) with the covariance reset (42)."""
+"""Exponentially weighted recursive least squares (39)-(41) with the covariance reset (42), compiled,
+for one estimator (run b) at a time: the paper's critic and the ``indirect`` baseline both call it.
+
+EWRLS minimises ``E(theta, k) = 1/2 sum_i lambda^(k-i) (d(i) - theta' phi(i))^2`` (39) recursively;
+from ``W(0) = rho0 I`` and without resets it equals the batch solution of the regularised problem
+``lambda^k/rho0 |theta - theta0|^2 + sum_i lambda^(k-i) (...)^2`` (tests/reference.py has a NumPy
+version the tests compare with). The update is split where its users differ: :func:`gain` (41),
+then the caller's parameter step (40) (a scalar target for the critic, one target per output for
+the identification of ``[Ae Be]``), then :func:`covariance` (41) and :func:`reset` (42).
+"""
 
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
-from ..validation import check_in_open_closed, check_positive
+from ..engine.config import INLINE
+from ..engine.linalg import is_pd
 
-__all__ = ["EWRLS"]
+__all__ = ["gain", "covariance", "reset"]
 
 
-class EWRLS:
-    """Batched EWRLS: ``theta`` (B, p) and ``W`` (B, p, p) for B independent estimators.
+@njit(**INLINE)
+def gain(W, b, phi, lam, Wphi):
+    """(41) ``F = W phi (lambda + phi' W phi)^-1``: writes ``Wphi = W[b] phi`` and returns the
+    denominator ``lambda + phi' W phi``, so that ``F = Wphi / denominator``."""
+    p = phi.shape[0]
+    denom = lam
+    for i in range(p):
+        s = 0.0
+        for j in range(p):
+            s += W[b, i, j] * phi[j]  # W phi
+        Wphi[i] = s
+        denom += phi[i] * s  # lambda + phi' W phi
+    return denom
 
-    Minimises ``E(theta, k) = 1/2 sum_i lambda^(k-i) (d(i) - theta' phi(i))^2`` (39) recursively.
-    Starting from ``W(0) = rho0 I`` and ``theta(0) = theta0``, without resets it equals the batch
-    solution of the regularised problem ``lambda^k/rho0 |theta - theta0|^2 + sum_i lambda^(k-i) (...)^2``.
-    ``resets`` counts, per estimator, how often (42) fired.
-    """
 
-    def __init__(self, theta0: np.ndarray, forgetting: float, rho0: float, rho1: float | None = None):
-        self.forgetting = check_in_open_closed("forgetting", forgetting, 0.0, 1.0)
-        self.rho0 = check_positive("rho0", rho0)
-        self.rho1 = None if rho1 is None else check_positive("rho1", rho1)
-        theta0 = np.atleast_2d(np.asarray(theta0, dtype=float))
-        self.theta = theta0.copy()
-        B, p = theta0.shape
-        self._eye = np.eye(p)
-        self.W = np.broadcast_to(self.rho0 * self._eye, (B, p, p)).copy()
-        self.resets = np.zeros(B, dtype=np.int64)
+@njit(**INLINE)
+def covariance(W, b, Wphi, denom, lam, Wcopy):
+    """(41) ``W = (I - F phi') W / lambda = (W - Wphi Wphi' / denominator) / lambda``, kept exactly
+    symmetric (the upper triangle is computed and mirrored); a copy goes into ``Wcopy`` (p, p)."""
+    p = Wphi.shape[0]
+    for i in range(p):
+        for j in range(i, p):
+            w = (W[b, i, j] - Wphi[i] * Wphi[j] / denom) / lam  # (41)
+            W[b, i, j] = w
+            W[b, j, i] = w
+            Wcopy[i, j] = w
+            Wcopy[j, i] = w
 
-    def update(self, phi: np.ndarray, d: np.ndarray) -> None:
-        """One step of (40)-(41) for regressors ``phi`` (B, p) and targets ``d`` (B,), then (42)."""
-        lam = self.forgetting
-        Wphi = np.einsum("bij,bj->bi", self.W, phi)
-        F = Wphi / (lam + np.einsum("bi,bi->b", phi, Wphi))[:, None]  # (41) F = W phi (lambda + phi' W phi)^-1
-        residual = d - np.einsum("bi,bi->b", phi, self.theta)
-        self.theta += F * residual[:, None]  # (40)
-        W = (self.W - F[:, :, None] * Wphi[:, None, :]) / lam  # (41) W = (I - F phi') W / lambda
-        self.W = 0.5 * (W + np.swapaxes(W, -1, -2))
-        if self.rho1 is not None:
-            low = np.linalg.eigvalsh(self.W)[:, 0] <= self.rho1  # (42) sigma_min(W) <= rho1
-            if np.any(low):
-                self.W[low] = self.rho0 * self._eye  # (42) W = rho0 I
-                self.resets += low
+
+@njit(**INLINE)
+def reset(W, b, Wcopy, rho0, rho1, info_bound, resets, L):
+    """(42) ``W = rho0 I if sigma_min(W) <= rho1``, tested exactly (a Cholesky factorisation of
+    ``W - rho1 I`` in ``Wcopy``'s workspace ``L``, O(p^3)) only when it can fire: (41) is
+    ``W^-1 <- lambda W^-1 + phi phi'``, so by Weyl's inequality ``sigma_max(W^-1) <= info_bound[b]``
+    (the caller updates it to ``lambda * bound + |phi|^2``); while ``info_bound[b] < 1/rho1``,
+    ``sigma_min(W) > rho1`` for certain and the factorisation is skipped (a step then costs O(p^2),
+    as (41) does). Returns True when it reset."""
+    if info_bound[b] * rho1 >= 1.0 and not is_pd(Wcopy, rho1, L):  # (42): sigma_min(W) <= rho1
+        p = Wcopy.shape[0]
+        for i in range(p):
+            for j in range(p):
+                W[b, i, j] = rho0 if i == j else 0.0  # (42) W = rho0 I
+        resets[b] += 1
+        info_bound[b] = 1.0 / rho0
+        return True
+    return False

@@ -2,17 +2,154 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+from numba import njit
 
+from ..engine.config import JIT
+from ..engine.linalg import all_finite, solve
+from ..engine.protocol import CriticKernel, register
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_positive, check_symmetric_pd
-from .base import GainGuard, Method
-from .basis import QuadraticBasis
-from .. import kernels
+from .base import CompiledMethod
+from .basis import QuadraticBasis, h_from_theta_into, indices
+from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
 
-__all__ = ["LSTDQCritic"]
+__all__ = ["LSTDQState", "LSTDQSettings", "LSTDQCritic", "KERNEL"]
 
 
-class LSTDQCritic(Method):
+class LSTDQState(NamedTuple):
+    """Per run b: the gain ``K[b]`` (m, l), the parameters ``theta[b]`` (p,) of (37), the weighted sums
+    ``stats[b]`` (p, p + r + 1) = ``sum_i lambda^(k-i) phi_i [phi_i', chi_i', g_i]``, the initial gain
+    ``K0[b]`` and the guard's record."""
+
+    K: np.ndarray
+    theta: np.ndarray
+    stats: np.ndarray
+    K0: np.ndarray
+    guard: np.ndarray
+
+
+class LSTDQSettings(NamedTuple):
+    forgetting: float  # lambda of (39): the memory is about 1 / (1 - lambda) samples
+    reg: float  # Tikhonov weight towards the previous estimate, times trace / p
+    gain_limit: float
+    max_gain_step: float
+    require_h_pd: bool
+    watchdog: float
+
+
+class LSTDQWorkspace(NamedTuple):
+    rows: np.ndarray
+    cols: np.ndarray
+    z: np.ndarray
+    phi: np.ndarray
+    lhs: np.ndarray
+    rhs: np.ndarray
+    M: np.ndarray
+    H: np.ndarray
+    Msolve: np.ndarray
+    T: np.ndarray
+    gw: GainWorkspace
+
+
+@njit(**JIT)
+def workspace(state, settings, l, m):
+    d = l + m
+    p = d * (d + 1) // 2
+    r = l * (l + 1) // 2
+    rows, cols = indices(d)
+    return LSTDQWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty((p, p)), np.empty((p, 1)), np.zeros((d, l)),
+                          np.empty((d, d)), np.empty((p, p + l)), np.empty((p, r)), gain_workspace(l, m))
+
+
+@njit(**JIT)
+def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
+    """One step of the exponentially weighted LSTD-Q critic for run b, whose data are row ``r0`` of
+    ``eta``, ``f``, ``eta_next``: the weighted sums, policy evaluation (21) in closed form
+    ``(sum phi (phi - T(K) chi)' + mu I) theta = sum phi g + mu theta_prev`` (``psi = phi([eta+; -K eta+])
+    = T(K) chi``), and policy improvement (22)/(52)."""
+    if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
+        return
+    lam, reg = se.forgetting, se.reg
+    stats, theta, K = st.stats, st.theta, st.K
+    rows, cols, z, phi, lhs, rhs, M, T = ws.rows, ws.cols, ws.z, ws.phi, ws.lhs, ws.rhs, ws.M, ws.T
+    l = eta.shape[1]
+    m = f.shape[1]
+    p = rows.shape[0]
+    r = T.shape[1]
+    for i in range(l):
+        z[i] = eta[r0, i]  # (23) z(k) = [xi(k); u(k)]
+    for i in range(m):
+        z[l + i] = f[r0, i]
+    for i in range(p):
+        phi[i] = z[rows[i]] * z[cols[i]]  # (38) phi(k), distinct monomials
+    for a in range(p):
+        pa = phi[a]
+        for j in range(p + r + 1):
+            stats[b, a, j] *= lam  # (39) exponential weighting lambda^(k-i)
+        for j in range(p):
+            stats[b, a, j] += pa * phi[j]  # sum phi phi'
+        j = p
+        for c in range(l):
+            for e in range(c, l):
+                stats[b, a, j] += pa * (eta_next[r0, c] * eta_next[r0, e])  # sum phi chi(eta(k+1))'
+                j += 1
+        stats[b, a, p + r] += pa * g  # sum phi g, g of (51)
+    # M = [I; -K]: the next state-action under the policy being evaluated, z(k+1) = M eta(k+1)   (23)
+    for i in range(l):
+        for j in range(l):
+            M[i, j] = 1.0 if i == j else 0.0
+    for i in range(m):
+        for j in range(l):
+            M[l + i, j] = -K[b, i, j]
+    for i in range(p):  # T(K): phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
+        ri, ci = rows[i], cols[i]
+        j = 0
+        for c in range(l):
+            T[i, j] = M[ri, c] * M[ci, c]
+            j += 1
+            for e in range(c + 1, l):
+                T[i, j] = M[ri, c] * M[ci, e] + M[ri, e] * M[ci, c]
+                j += 1
+    trace = 0.0
+    for a in range(p):
+        trace += stats[b, a, a]
+    mu = reg * trace / p + 1e-300
+    for a in range(p):
+        for i in range(p):
+            s = stats[b, a, i]
+            for j in range(r):
+                s -= stats[b, a, p + j] * T[i, j]  # sum phi (phi - T(K) chi)'
+            lhs[a, i] = s
+        lhs[a, a] += mu
+        rhs[a, 0] = stats[b, a, p + r] + mu * theta[b, a]
+    if solve(lhs, rhs, rhs, ws.Msolve):  # (21) policy evaluation in closed form
+        for a in range(p):
+            theta[b, a] = rhs[a, 0]
+    h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H from theta
+    gw = ws.gw
+    improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
+            ws.Msolve)  # (22)/(52) K = H_ff^-1 H_f_eta
+
+
+@njit(**JIT)
+def observe(k, eta, f, g, eta_next, state, settings):
+    """The per-step entry (:mod:`toolkit.engine.protocol`): :func:`step` for every run of the batch;
+    False (and no step) when a measurement is not finite."""
+    if not all_finite(eta, f, g, eta_next):
+        return False
+    st, se = LSTDQState(*state), LSTDQSettings(*settings)
+    ws = workspace(st, se, eta.shape[1], f.shape[1])
+    for b in range(eta.shape[0]):
+        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
+    return True
+
+
+KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, observe))
+
+
+class LSTDQCritic(CompiledMethod):
     """Exponentially weighted least-squares temporal-difference Q-learning (LSTD-Q) with policy iteration.
 
     The paper's critic fits ``theta`` to targets that contain its own previous estimate, so each
@@ -26,11 +163,12 @@ class LSTDQCritic(Method):
 
     The next-step features are linear in the monomials ``chi`` of ``eta(i+1)`` (its ``l(l+1)/2``
     products ``eta_c eta_e``, c <= e) for any policy K (``psi_i = T(K) chi_i``), so three running sums
-    (``sum phi phi'``, ``sum phi chi'``, ``sum phi g``) re-evaluate *all* the weighted past data under the current policy at every step.
-    Each step then does one policy evaluation (a (size x size) solve) and one improvement (52):
-    policy iteration with one iteration per sample, which converges quadratically where the
-    paper's scheme converges linearly. Tikhonov regularisation ``reg * trace/size`` pulls the
-    solution towards the previous estimate in directions the data do not excite (``p -> 0``).
+    (``sum phi phi'``, ``sum phi chi'``, ``sum phi g``) re-evaluate *all* the weighted past data under the
+    current policy at every step. Each step then does one policy evaluation (a (size x size) solve)
+    and one improvement (52): policy iteration with one iteration per sample, which converges
+    quadratically where the paper's scheme converges linearly. Tikhonov regularisation
+    ``reg * trace/size`` pulls the solution towards the previous estimate in directions the data do
+    not excite (``p -> 0``).
 
     ``forgetting`` sets the memory (about ``1/(1 - lambda)`` samples); there is no measurement noise in
     (1), so the estimate of a frozen system is exact once the data excite every monomial, and the
@@ -38,38 +176,30 @@ class LSTDQCritic(Method):
     """
 
     name = "lstdq"
+    kernel = KERNEL
 
     def __init__(self, l: int, m: int, batch: int = 1, forgetting: float = 0.9, reg: float = 1e-6,
                  H0=None, gain_limit: float = 1e3,
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = 0.5):
         self.basis = QuadraticBasis(l, m)
-        self.batch, self.l, self.m = batch, l, m
-        self.forgetting = check_in_open_closed("forgetting", forgetting, 0.0, 1.0)
-        self.reg = check_nonnegative("reg", reg)
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
+        settings = LSTDQSettings(forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
+                                 reg=check_nonnegative("reg", reg), gain_limit=check_positive("gain_limit", gain_limit),
+                                 max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
+                                 require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
         p = self.basis.size
-        self.theta = np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy()
-        self.stats = np.zeros((batch, p, p + l * (l + 1) // 2 + 1))  # [sum phi phi' | sum phi chi(eta+)' | sum phi g]
-        self.gain_limit = check_positive("gain_limit", gain_limit)
-        self.require_h_pd = bool(require_h_pd)
-        self.max_gain_step = check_positive("max_gain_step", max_gain_step, allow_inf=True)
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])
-        self.K = np.broadcast_to(K0, (batch, m, l)).copy()
-        self.guard = GainGuard(batch, l, self.gain_limit, self.max_gain_step, K0=self.K.copy(),
-                               watchdog_factor=check_positive("watchdog", watchdog))
-        self.settings = kernels.critic_settings(self.forgetting, self.gain_limit, self.max_gain_step, self.require_h_pd,
-                                                self.guard.watchdog_factor, reg=self.reg)
+        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model
+        state = LSTDQState(
+            K=np.broadcast_to(K0, (batch, m, l)).copy(),
+            theta=np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy(),  # (37) theta(0) from H0
+            stats=np.zeros((batch, p, p + l * (l + 1) // 2 + 1)),
+            K0=np.broadcast_to(K0, (batch, m, l)).copy(),
+            guard=new_guard(batch))
+        super().__init__(state, settings, batch)
 
-    def gain(self, k: int) -> np.ndarray:
-        return self.K
-
-    def observe(self, k, eta, f, g, eta_next, valid):
-        if not valid:
-            return
-        self.check_measurement(k, eta, f, g, eta_next)
-        guard = self.guard
-        kernels.lstdq_observe(k, eta, f, g, eta_next, self.stats, self.theta, self.K, self.settings, self.basis.rows,
-                              self.basis.cols, guard.counters, guard.K0, guard.limit)
+    @property
+    def theta(self) -> np.ndarray:
+        return self.state.theta
 
     def diagnostics(self):
-        return [self.guard.report(b) for b in range(self.batch)]
+        return [report(self.state.guard, b, self.settings.watchdog) for b in range(self.batch)]

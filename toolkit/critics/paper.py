@@ -1,27 +1,137 @@
-"""The paper's critic as it states it: Q-learning approximation (Algorithm 1) solved online by EWRLS (39)-(42)."""
+"""The paper's critic as it states it: Q-learning approximation (Algorithm 1) solved online by EWRLS
+(39)-(42), the exploration (43), and the impedance law (52)."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+from numba import njit
 
-from ..validation import as_matrix, check_positive, check_symmetric_pd
-from .base import GainGuard, Method
-from .basis import QuadraticBasis
-from .ewrls import EWRLS
-from .. import kernels
+from ..engine.config import JIT
+from ..engine.linalg import all_finite
+from ..engine.protocol import CriticKernel, register
+from ..validation import as_matrix, check_in_open_closed, check_positive, check_symmetric_pd
+from . import ewrls
+from .base import CompiledMethod
+from .basis import QuadraticBasis, h_from_theta_into, indices
+from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
 
-__all__ = ["PaperCritic"]
+__all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
 
 
-class PaperCritic(Method):
+class PaperState(NamedTuple):
+    """Per run b: the gain ``K[b]`` (m, l), the parameters ``theta[b]`` (p,) of (37), the covariance
+    ``W[b]`` (p, p) of (41), the resets of (42) and the bound ``info_bound[b] >= sigma_max(W^-1)``
+    (:func:`toolkit.critics.ewrls.reset`), the initial gain ``K0[b]`` and the guard's record."""
+
+    K: np.ndarray
+    theta: np.ndarray
+    W: np.ndarray
+    resets: np.ndarray
+    info_bound: np.ndarray
+    K0: np.ndarray
+    guard: np.ndarray
+
+
+class PaperSettings(NamedTuple):
+    forgetting: float  # lambda of (39)
+    rho0: float  # the reset value of (42)
+    rho1: float  # the reset threshold of (42)
+    gain_limit: float
+    max_gain_step: float
+    require_h_pd: bool
+    watchdog: float
+
+
+class PaperWorkspace(NamedTuple):
+    rows: np.ndarray
+    cols: np.ndarray
+    z: np.ndarray
+    zn: np.ndarray
+    phi: np.ndarray
+    Wphi: np.ndarray
+    H: np.ndarray
+    Wb: np.ndarray
+    Lw: np.ndarray
+    gw: GainWorkspace
+
+
+@njit(**JIT)
+def workspace(state, settings, l, m):
+    d = l + m
+    p = d * (d + 1) // 2
+    rows, cols = indices(d)
+    return PaperWorkspace(rows, cols, np.empty(d), np.empty(d), np.empty(p), np.empty(p), np.empty((d, d)),
+                          np.empty((p, p)), np.empty((p, p)), gain_workspace(l, m))
+
+
+@njit(**JIT)
+def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
+    """One step of the paper's critic for run b, whose data are row ``r0`` of ``eta``, ``f``, ``eta_next``:
+    the next action under the current policy, the temporal-difference target (38)-(39), one EWRLS
+    step (40)-(41) on ``phi(z(k))`` with the reset (42), and the impedance law (52)."""
+    if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
+        return
+    lam = se.forgetting
+    theta, K = st.theta, st.K
+    rows, cols, z, zn, phi, Wphi = ws.rows, ws.cols, ws.z, ws.zn, ws.phi, ws.Wphi
+    l = eta.shape[1]
+    m = f.shape[1]
+    p = rows.shape[0]
+    for i in range(l):
+        z[i] = eta[r0, i]  # (23) z(k) = [xi(k); u(k)]
+        zn[i] = eta_next[r0, i]
+    for i in range(m):
+        z[l + i] = f[r0, i]
+        s = 0.0
+        for j in range(l):
+            s -= K[b, i, j] * eta_next[r0, j]
+        zn[l + i] = s  # (21)/(23) u(k+1) = v_j(xi(k+1)) = -K eta(k+1)
+    target = g
+    pred = 0.0
+    for i in range(p):
+        phi[i] = z[rows[i]] * z[cols[i]]  # (38) phi(k) = z(k) (x) z(k), distinct monomials
+        target += theta[b, i] * zn[rows[i]] * zn[cols[i]]  # (39) d(k) = g + h_j(k+1)' (z(k+1) (x) z(k+1))
+        pred += theta[b, i] * phi[i]
+    denom = ewrls.gain(st.W, b, phi, lam, Wphi)  # (41) F = W phi / (lambda + phi' W phi)
+    resid = target - pred  # (40) d - phi' theta
+    phi2 = 0.0
+    for i in range(p):
+        theta[b, i] += Wphi[i] / denom * resid  # (40) theta += F (d - phi' theta)
+        phi2 += phi[i] * phi[i]
+    st.info_bound[b] = lam * st.info_bound[b] + phi2  # >= sigma_max(W^-1) after (41)
+    ewrls.covariance(st.W, b, Wphi, denom, lam, ws.Wb)  # (41)
+    ewrls.reset(st.W, b, ws.Wb, se.rho0, se.rho1, st.info_bound, st.resets, ws.Lw)  # (42)
+    h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H(k) from theta
+    gw = ws.gw
+    improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
+            gw.Msolve)  # (52) K = H_ff^-1 H_f_eta
+
+
+@njit(**JIT)
+def observe(k, eta, f, g, eta_next, state, settings):
+    """The per-step entry (:mod:`toolkit.engine.protocol`): :func:`step` for every run of the batch;
+    False (and no step) when a measurement is not finite."""
+    if not all_finite(eta, f, g, eta_next):
+        return False
+    st, se = PaperState(*state), PaperSettings(*settings)
+    ws = workspace(st, se, eta.shape[1], f.shape[1])
+    for b in range(eta.shape[0]):
+        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
+    return True
+
+
+KERNEL = register(CriticKernel("paper", PaperState, PaperSettings, step, workspace, observe))
+
+
+class PaperCritic(CompiledMethod):
     """Algorithm 2 with the critic of Section III-B, step by step as written.
 
-    At each valid transition ``eta(k), f(k) -> eta(k+1)``:
-
-    * the next action under the current policy, ``u(k+1) = -K eta(k+1)`` (``L_j(k+1)`` of (23));
-    * the temporal-difference target ``d = g(k) + theta' phi(z(k+1))`` (38)-(39);
-    * one EWRLS step (40)-(41) on the regressor ``phi(z(k))`` with the reset (42);
-    * the impedance law (52) from the new estimate: ``K = H_ff^{-1} H_f_eta``.
+    At each valid transition ``eta(k), f(k) -> eta(k+1)``: the next action under the current policy,
+    ``u(k+1) = -K eta(k+1)`` (``L_j(k+1)`` of (23)); the temporal-difference target
+    ``d = g(k) + theta' phi(z(k+1))`` (38)-(39); one EWRLS step (40)-(41) on the regressor ``phi(z(k))``
+    with the reset (42); the impedance law (52) from the new estimate: ``K = H_ff^{-1} H_f_eta``.
 
     Choices the paper leaves open (documented in the README): the next action in the target uses
     the policy of the estimate before the update; ``H0`` defaults to the identity (positive
@@ -30,38 +140,30 @@ class PaperCritic(Method):
     """
 
     name = "paper"
+    kernel = KERNEL
 
     def __init__(self, l: int, m: int, batch: int = 1, forgetting: float = 0.99, rho0: float = 100.0,
                  rho1: float = 1e-3, H0=None, gain_limit: float = 1e3,
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = float("inf")):
         self.basis = QuadraticBasis(l, m)
-        self.batch, self.l = batch, l
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
-        theta0 = np.broadcast_to(self.basis.theta_from_h(H0), (batch, self.basis.size))
-        self.estimator = EWRLS(theta0, forgetting=forgetting, rho0=rho0, rho1=rho1)
-        self.gain_limit = check_positive("gain_limit", gain_limit)
-        self.require_h_pd = bool(require_h_pd)
-        self.max_gain_step = check_positive("max_gain_step", max_gain_step, allow_inf=True)
+        settings = PaperSettings(forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
+                                 rho0=check_positive("rho0", rho0), rho1=check_positive("rho1", rho1),
+                                 gain_limit=check_positive("gain_limit", gain_limit),
+                                 max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
+                                 require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
+        p = self.basis.size
         K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model psi(0)
-        self.K = np.broadcast_to(K0, (batch, m, l)).copy()
-        self.guard = GainGuard(batch, l, self.gain_limit, self.max_gain_step, K0=self.K.copy(),
-                               watchdog_factor=check_positive("watchdog", watchdog))
-        est = self.estimator
-        self.info_bound = np.full(batch, 1.0 / est.rho0)  # >= sigma_max(W^-1), see kernels._paper_one
-        self.settings = kernels.critic_settings(est.forgetting, self.gain_limit, self.max_gain_step, self.require_h_pd,
-                                                self.guard.watchdog_factor, rho0=est.rho0, rho1=est.rho1)
-
-    def gain(self, k: int) -> np.ndarray:
-        return self.K
-
-    def observe(self, k, eta, f, g, eta_next, valid):
-        if not valid:
-            return
-        self.check_measurement(k, eta, f, g, eta_next)
-        est, guard = self.estimator, self.guard
-        kernels.paper_observe(k, eta, f, g, eta_next, est.theta, est.W, self.K, self.settings, self.basis.rows,
-                              self.basis.cols, est.resets, self.info_bound, guard.counters, guard.K0, guard.limit)
+        state = PaperState(
+            K=np.broadcast_to(K0, (batch, m, l)).copy(),
+            theta=np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy(),  # (37) theta(0) from H0
+            W=np.broadcast_to(settings.rho0 * np.eye(p), (batch, p, p)).copy(),  # (42) W(0) = rho0 I
+            resets=np.zeros(batch, dtype=np.int64),
+            info_bound=np.full(batch, 1.0 / settings.rho0),
+            K0=np.broadcast_to(K0, (batch, m, l)).copy(),
+            guard=new_guard(batch))
+        super().__init__(state, settings, batch)
 
     def diagnostics(self):
-        return [dict(self.guard.report(b), covariance_resets=int(self.estimator.resets[b]))
+        return [dict(report(self.state.guard, b, self.settings.watchdog), covariance_resets=int(self.state.resets[b]))
                 for b in range(self.batch)]

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..environment import Environment
+from ..model.environment import Environment
 from ..errors import InputError
 
 __all__ = ["SpringDamper", "spring_damper", "loop_matrix", "AdmittanceStability", "admittance_stability"]

@@ -108,7 +108,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     DivergenceError
         where the arm's state or torque becomes non-finite.
     """
-    from ..simulate import Trace
+    from ..engine.stepwise import Trace
 
     N, B, m = noise.shape
     if B != 1:

@@ -1,18 +1,5 @@
-"""``occ verify``: learned against optimal gains, case by case, against written tolerances.
-
-A case is a scenario, a weight pair, seeds and a method; it passes when every tolerance holds:
-
-* ``K1_median`` 0.01: the median over seeds of each seed's median K1 relative error after the warm-up;
-* ``K1_p95`` 0.05: the largest over seeds of each seed's 95th percentile;
-* ``subopt_p95`` 0.005: the largest over seeds of the frozen-time suboptimality's 95th percentile;
-* ``unstable`` 0: frozen closed-loop unstable steps after the warm-up, all seeds together (the
-  warm-up is left out as for every other statistic: it is the learning transient; the table also
-  reports ``unstable_all``, the count over every step, which has no tolerance. Measured: one step,
-  step 5 of seed 18 in ``paper_S1-1_R1-0.01``);
-* ``settle`` 50 (``paper`` cases only): the settle step of the median seed.
-
-These are the targets of issue 2 (Core), applied to every weight case of Section IV.
-"""
+"""``occ verify``: learned against optimal gains, case by case, against the written tolerances of
+:mod:`toolkit.study.checks` (a case: a scenario, a weight pair, seeds and a method)."""
 
 from __future__ import annotations
 
@@ -20,13 +7,10 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
+from .checks import TOLERANCES, case_statistics, within_tolerance
 
-__all__ = ["Case", "CASES", "TOLERANCES", "load_cases", "verify_case", "verify"]
-
-TOLERANCES = {"K1_median": 0.01, "K1_p95": 0.05, "subopt_p95": 0.005, "unstable": 0, "settle": 50}
+__all__ = ["Case", "CASES", "load_cases", "verify_case", "verify", "table"]
 
 
 @dataclass(frozen=True)
@@ -85,28 +69,18 @@ def load_cases(path) -> dict:
 
 
 def verify_case(case: Case) -> dict:
-    """Run the case and compare each statistic with its tolerance."""
-    from ..metrics import across_seeds
-    from ..runner import run
-    from ..scenarios import build_scenario
+    """Run the case (without traces) and compare each statistic with its tolerance."""
+    from ..model.scenarios import build_scenario
     from ..validation import check_nonnegative_int
+    from .run import run
 
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
-    res = run(sc, case.method, seeds=seeds, params=dict(case.params))
-    M = res.metrics
-    agg = across_seeds(M)
-    stats = {
-        "K1_median": agg["K1_relerr_median"],
-        "K1_p95": agg["K1_relerr_p95_worst"],
-        "subopt_p95": agg["frozen_subopt_p95_worst"],
-        "unstable": int(sum(np.sum(~np.isfinite(m["_frozen_subopt"][sc.spec.warmup:])) for m in M)),
-        "unstable_all": agg["unstable_steps"],
-        "settle": agg["settle_step_median"],
-    }
+    res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
+    stats = case_statistics(res)
     tol = case.tolerance()
-    checks = {k: bool(stats[k] <= tol[k]) for k in tol}
-    return {"case": case.name, "method": res.method, "seeds": len(M), "stats": stats, "tolerance": tol,
+    checks = within_tolerance(stats, tol)
+    return {"case": case.name, "method": res.method, "seeds": len(res.metrics), "stats": stats, "tolerance": tol,
             "checks": checks, "passed": all(checks.values()), "wall_s": res.wall_s}
 
 
@@ -115,7 +89,7 @@ def verify(cases) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle")
+    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "diverged")
     head = "| case | method | seeds | " + " | ".join(f"{k} (tol)" for k in keys) + " | unstable_all | result |"
     lines = [head, "|" + "---|" * (len(keys) + 5)]
     for r in rows:

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..output import _json_safe
 from ..progress import Progress
-from . import figures
+from . import checks, figures
+from .output import _json_safe
 
 __all__ = ["WEIGHT_CASES", "reproduce"]
 
@@ -36,14 +36,10 @@ def _label(S1, R1) -> str:
 
 
 def _row(case: str, res) -> dict:
-    from ..metrics import across_seeds
+    from .metrics import across_seeds
 
     return {"case": case, "method": res.method, "seeds": len(res.metrics), **across_seeds(res.metrics),
             "wall_s": res.wall_s}
-
-
-def _rms(a) -> float:
-    return float(np.sqrt(np.mean(np.square(a))))
 
 
 def _fmt(key, v) -> str:
@@ -57,10 +53,10 @@ def _fmt(key, v) -> str:
 
 
 def reproduce(out, show_progress: bool = True) -> dict:
+    from ..model.scenarios import build_scenario
     from ..robot import RobotOptions, load_robot
-    from ..runner import run
-    from ..scenarios import build_scenario
-    from ..stability import spectral_radius
+    from ..truth.stability import spectral_radius
+    from .run import run
 
     out = Path(out)
     try:
@@ -71,7 +67,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     t_start = time.perf_counter()
     tasks = len(WEIGHT_CASES) * 2 + (len(COMPARED) - 2) + len(COMPARED) - 1 + 2
     bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
-    rows, checks, files = [], [], []
+    rows, files = [], []
     try:
         # --- paper scenario, the three weight cases (Figs. 2-10) ---------------------------------
         dt = build_scenario("paper").spec.sample_time
@@ -89,22 +85,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
             rows.append(_row(f"paper_{lab}", res))
             by_case[(S1, R1)] = res
         # the expected qualitative results of §IV-A
-        def perf(res):
-            tr = res.lqr_trace
-            return _rms(tr.x[:, :, 0] - tr.xd[:, None, 0]), _rms(tr.f), \
-                _rms(res.trace.x[:, :, 0] - res.trace.xd[:, None, 0]), _rms(res.trace.f - res.trace.e)
         base, stiff, soft = by_case[(1.0, 0.2)], by_case[(1.0, 0.01)], by_case[(0.5, 0.2)]
-        pb_, ps_, pso = perf(base), perf(stiff), perf(soft)
-        checks.append({
-            "check": "a larger S1/R1 (1/0.01 against 1/0.2) gives a smaller tracking error and a larger force",
-            "passed": bool(ps_[0] < pb_[0] and ps_[1] > pb_[1] and ps_[2] < pb_[2] and ps_[3] > pb_[3]),
-            "numbers": {"lqr_rms_error_m": [pb_[0], ps_[0]], "lqr_rms_force_N": [pb_[1], ps_[1]],
-                        "critic_rms_error_m": [pb_[2], ps_[2]], "critic_rms_impedance_force_N": [pb_[3], ps_[3]]}})
-        checks.append({
-            "check": "a smaller S1/R1 (0.5/0.2 against 1/0.2) gives a larger tracking error and a smaller force",
-            "passed": bool(pso[0] > pb_[0] and pso[1] < pb_[1] and pso[2] > pb_[2] and pso[3] < pb_[3]),
-            "numbers": {"lqr_rms_error_m": [pb_[0], pso[0]], "lqr_rms_force_N": [pb_[1], pso[1]],
-                        "critic_rms_error_m": [pb_[2], pso[2]], "critic_rms_impedance_force_N": [pb_[3], pso[3]]}})
+        expected = [checks.weights_effect(base, stiff, True, "1/0.01 against 1/0.2"),
+                   checks.weights_effect(base, soft, False, "0.5/0.2 against 1/0.2")]
         # --- methods compared on paper, S1 = 1, R1 = 0.2 (Figs. 11, 12) ----------------------------
         sc = build_scenario("paper")
         methods = {"critic": base}
@@ -137,21 +120,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
         cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "lstdq")
         first = min((m["first_unstable_step"] for m in epi["time-invariant"].metrics
                      if m["first_unstable_step"] is not None), default=None)
-        checks.append({
-            "check": "the time-invariant gains lose optimality as the environment changes (episodic)",
-            "passed": bool(ti["unstable_steps"] > 0 or ti["frozen_subopt_p95_worst"] > 0.01),
-            "numbers": {"time_invariant_unstable_steps": ti["unstable_steps"], "first_unstable_step": first,
-                        "time_invariant_subopt_p95_worst": ti["frozen_subopt_p95_worst"],
-                        "critic_subopt_p95_worst": cr["frozen_subopt_p95_worst"]}})
+        expected.append(checks.time_invariant_loses_optimality(ti, cr, first))
         crit = [r for r in rows if r["method"] == "lstdq"]
-        checks.append({
-            "check": "the critic converges to the LQR gains (K1 median error <= 1 %) in every case",
-            "passed": all(r["K1_relerr_median"] <= 0.01 for r in crit),
-            "numbers": {r["case"]: r["K1_relerr_median"] for r in crit}})
-        checks.append({
-            "check": "stability: the critic's gains keep every frozen closed loop stable (all cases, all seeds)",
-            "passed": all(r["unstable_steps"] == 0 for r in crit),
-            "numbers": {r["case"]: r["unstable_steps"] for r in crit}})
+        expected += [checks.critic_converges(crit), checks.critic_stable(crit)]
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
@@ -164,12 +135,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
         files += [figures.robot_joints(rres, dt, tmp / "robot_joints_torques_tracking.png"),
                   figures.robot_arm(rres, robot, (0, 20, 60, 150, 499), dt, tmp / "robot_arm_in_the_plane.png")]
         bar.advance()
-        checks.append({
-            "check": "robot in the loop: Cartesian tracking error below 1e-4 m RMS with the exact model",
-            "passed": bool(rres.robot.tracking_rms_m < 1e-4),
-            "numbers": {"tracking_rms_m": rres.robot.tracking_rms_m, "torque_peak_Nm": rres.robot.torque_peak_Nm}})
+        expected.append(checks.robot_tracks(rres.robot.tracking_rms_m, rres.robot.torque_peak_Nm))
         wall = time.perf_counter() - t_start
-        report = {"rows": rows, "checks": checks, "figures": [f.name for f in files], "wall_s": wall,
+        report = {"rows": rows, "checks": expected, "figures": [f.name for f in files], "wall_s": wall,
                   "seeds": list(SEEDS)}
         (tmp / "report.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
         (tmp / "report.md").write_text(_markdown(report))

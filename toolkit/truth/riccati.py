@@ -11,10 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .augmented import AugmentedProblem
-from .errors import InputError
+from ..errors import InputError
+from ..model.augmented import AugmentedProblem
 
 __all__ = [
+    "cost_to_go",
+    "q_value",
     "RiccatiSolution",
     "DareSolution",
     "q_matrix",
@@ -77,8 +79,19 @@ def gain_from_q(H: np.ndarray, l: int) -> np.ndarray:
     return np.linalg.solve(H[..., l:, l:], H[..., l:, :l])
 
 
+def cost_to_go(P: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """(12) the optimal cost-to-go ``V*(xi) = xi' P xi`` for states ``xi`` (..., l)."""
+    return np.einsum("...i,...ij,...j->...", xi, P, xi)  # (12)
+
+
+def q_value(H: np.ndarray, xi: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(19) the Q-function ``Q(xi, u) = [xi; u]' H [xi; u]``; at ``u = L xi`` it is ``V*(xi)`` (17)."""
+    z = np.concatenate([xi, u], axis=-1)
+    return np.einsum("...i,...ij,...j->...", z, H, z)  # (19)
+
+
 def value_from_q(H: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(18): ``P = [I  L'] H [I  L']'`` with ``L = -K``."""
+    """(18), from (17): ``P = [I  L'] H [I  L']'`` with ``L = -K``."""
     l = K.shape[-1]
     M = np.concatenate([np.broadcast_to(np.eye(l), K.shape[:-2] + (l, l)), -K], axis=-2)
     return _sym(_T(M) @ H @ M)
@@ -95,7 +108,7 @@ def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = 
     The update is evaluated in the equivalent symmetric form ``S + K'RK + (A-BK)' P (A-BK)``.
     """
     A, B, S, R = problem.A, problem.B, problem.S, problem.R
-    N, l, m = problem.steps, problem.l, problem.m
+    N, l = problem.steps, problem.l
     if P_terminal is None:
         P_terminal = frozen_dare(A[-1], B[-1], S, R).P
     P_terminal = np.asarray(P_terminal, dtype=float)
@@ -103,7 +116,7 @@ def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = 
         raise InputError(f"P_terminal: expected shape ({l}, {l}), got {P_terminal.shape}")
     P = np.empty((N + 1, l, l))
     P[N] = P_terminal
-    At, Bt = _T(A), _T(B)
+    Bt = _T(B)
     for k in range(N - 1, -1, -1):
         PA = P[k + 1] @ A[k]
         PB = P[k + 1] @ B[k]

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .runner import RunResult
-from .scenarios import Scenario
-from .stability import spectral_radius
+from ..errors import InputError
+from ..model.scenarios import Scenario
+from ..truth.stability import spectral_radius
+from .run import RunResult
 
 __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",
            "write_inner_log"]
@@ -73,7 +73,7 @@ def _json_safe(value):
 def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
     """The summary of run b of a batch: the keys of :data:`SUMMARY_KEYS` first, then settings and diagnostics."""
     spec = scenario.spec
-    metrics = {k: v for k, v in result.metrics[b].items() if not k.startswith("_")}
+    metrics = result.metrics[b]
     out = {
         "method": result.method,
         "scenario": spec.name,
@@ -132,7 +132,7 @@ def write_trace(path: Path, result: RunResult, scenario: Scenario, b: int = 0) -
     K_opt = result.truth.K_opt
     t = np.arange(N) * scenario.spec.sample_time
     rho = spectral_radius(pb.A - pb.B @ K)
-    sub = result.metrics[b]["_frozen_subopt"]
+    sub = result.scores[b].frozen_subopt
     blocks = [
         (["k"], np.arange(N)[:, None]),
         (["t"], t[:, None]),

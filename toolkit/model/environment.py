@@ -9,8 +9,8 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import InputError
-from .validation import check_finite, check_nonnegative_int
+from ..errors import InputError
+from ..validation import check_finite, check_nonnegative_int
 
 __all__ = ["Environment", "paper_profile", "constant_environment", "from_callables", "from_csv"]
 

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .validation import as_matrix, check_nonnegative_int, check_observable
+from ..errors import InputError
+from ..validation import as_matrix, check_nonnegative_int, check_observable
 
 __all__ = ["Reference"]
 

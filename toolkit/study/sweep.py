@@ -1,6 +1,6 @@
 """Parameter sweeps: a grid of settings x seeds, run in chunks on local processes or a Dask cluster.
 
-The sweep file (TOML)::
+The sweep file (TOML, read and checked by :mod:`toolkit.study.sweep_config`)::
 
     scenario = "episodic"          # paper | episodic
     method = "critic"              # any method of occ simulate (or a grid column)
@@ -34,23 +34,13 @@ import json
 import math
 import os
 import time
-import tomllib
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import InputError
+from ..errors import InputError
+from .sweep_config import Cell, SweepConfig
 
-__all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "ChunkError", "load_config", "plan", "run_sweep",
-           "run_chunk", "read_metrics"]
-
-SCENARIO_GRID_NAMES = ("S1", "R1", "x0", "p0", "U", "retrigger", "warmup", "steps")
-"""Fields of :class:`toolkit.scenarios.ScenarioSpec` a grid may vary."""
-
-GRID_NAMES = ("method", "noise", "env") + SCENARIO_GRID_NAMES
-"""Grid columns besides the methods' own parameters."""
-
-TOP_LEVEL = ("scenario", "method", "steps", "seeds", "block", "params", "grid")
+__all__ = ["ChunkError", "plan", "run_sweep", "run_chunk", "write_metrics", "read_metrics", "connect"]
 
 
 class ChunkError(RuntimeError):
@@ -60,125 +50,6 @@ class ChunkError(RuntimeError):
     def __init__(self, chunk: dict, exc: BaseException):
         super().__init__(f"the chunk of cell {chunk['values']} (seeds {chunk['seeds'][0]}..{chunk['seeds'][-1]}) "
                          f"failed: {type(exc).__name__}: {exc}")
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One setting of the grid: its values by column, and what a chunk needs to run it."""
-
-    index: int
-    values: dict
-    method: str
-    noise: float | None
-    scenario_overrides: dict
-    params: dict
-    key: str
-
-
-@dataclass(frozen=True)
-class SweepConfig:
-    path: Path
-    scenario: str
-    seeds: tuple
-    block: int
-    grid: dict
-    cells: tuple = field(default_factory=tuple)
-
-    @property
-    def columns(self) -> list[str]:
-        return list(self.grid)
-
-
-def load_config(path) -> SweepConfig:
-    """Read and check a sweep file; every cell is built once (scenario and method) so that a bad value
-    fails here, before any work, with an :class:`InputError` naming it."""
-    from .ensemble import DEFAULT_BLOCK
-    from .runner import check_method_params, resolve_method
-    from .scenarios import SCENARIOS, build_scenario
-    from .validation import check_nonnegative, check_nonnegative_int
-
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise InputError(f"--config: cannot read {str(path)!r} ({exc.strerror})") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"--config {path}: not a valid TOML file ({exc})") from exc
-    unknown = set(raw) - set(TOP_LEVEL)
-    if unknown:
-        raise InputError(f"{path}: unknown keys {sorted(unknown)}; expected some of {list(TOP_LEVEL)}")
-    scenario = raw.get("scenario", "episodic")
-    if scenario not in SCENARIOS:
-        raise InputError(f"{path}: scenario: expected one of {sorted(SCENARIOS)}, got {scenario!r}")
-    seeds = raw.get("seeds", 10)
-    if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
-        raise InputError(f"{path}: seeds: expected a list of seeds or a count, got {seeds!r}")
-    if isinstance(seeds, int):
-        seeds = list(range(check_nonnegative_int("seeds", seeds, minimum=1)))
-    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
-        raise InputError(f"{path}: seeds: expected non-negative integers, got {seeds!r}")
-    if len(set(seeds)) != len(seeds):
-        raise InputError(f"{path}: seeds: expected each seed once, got {seeds!r}")
-    block = check_nonnegative_int("block", raw.get("block", DEFAULT_BLOCK), minimum=1)
-    params = raw.get("params", {})
-    grid = raw.get("grid", {})
-    for name, table in (("params", params), ("grid", grid)):
-        if not isinstance(table, dict):
-            raise InputError(f"{path}: [{name}]: expected a table, got {table!r}")
-    for name, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise InputError(f"{path}: grid.{name}: expected a non-empty list of values, got {values!r}")
-    base = {"method": raw.get("method", "critic")}
-    if "steps" in raw:
-        base["steps"] = raw["steps"]
-    methods = [resolve_method(m) for m in grid.get("method", [base["method"]])]
-    method_names = set().union(*(_method_param_names(m) for m in methods))
-    allowed = set(GRID_NAMES) | method_names
-    bad = [name for name in grid if name not in allowed]
-    if bad:
-        raise InputError(f"{path}: grid: unknown parameters {bad}; expected some of {sorted(allowed)}")
-    for name in params:
-        if name in grid:
-            raise InputError(f"{path}: {name!r} is both in [params] and in [grid]")
-    cells = []
-    names = list(grid)
-    built = {}
-    for index, combo in enumerate(itertools.product(*(grid[n] for n in names))):
-        values = dict(zip(names, combo))
-        merged = {**base, **values}
-        method = resolve_method(merged["method"])
-        noise = merged.get("noise")
-        if noise is not None:
-            if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not noise >= 0:
-                raise InputError(f"{path}: noise: expected a number >= 0, got {noise!r}")
-            noise = check_nonnegative("noise", noise)
-        overrides = {k: merged[k] for k in SCENARIO_GRID_NAMES if k in merged}
-        env = merged.get("env", "paper")
-        if env != "paper":
-            file = Path(env) if Path(env).is_absolute() else (path.parent / env)
-            overrides["env_file"] = str(file)
-        cell_params = {**params, **{k: v for k, v in values.items() if k not in GRID_NAMES}}
-        foreign = sorted(set(cell_params) - _method_param_names(method))
-        if foreign:
-            raise InputError(f"{path}: method {method!r} has no parameters {foreign} (cell {values})")
-        skey = json.dumps(overrides, sort_keys=True)
-        try:
-            if skey not in built:
-                built[skey] = build_scenario(scenario, **overrides)
-            check_method_params(method, built[skey], cell_params)
-        except InputError as exc:
-            raise InputError(f"{path}: cell {values}: {exc}") from None
-        key = hashlib.sha1(json.dumps({"scenario": scenario, "method": method, "noise": noise, "overrides": overrides,
-                                       "params": cell_params}, sort_keys=True, default=str).encode()).hexdigest()[:16]
-        cells.append(Cell(index=index, values=values, method=method, noise=noise, scenario_overrides=overrides,
-                          params=cell_params, key=key))
-    return SweepConfig(path=path, scenario=scenario, seeds=tuple(seeds), block=block, grid=grid, cells=tuple(cells))
-
-
-def _method_param_names(method: str) -> set:
-    from .runner import METHOD_DEFAULTS
-
-    return set(METHOD_DEFAULTS[method]) - {"noise"}
 
 
 def done_seeds(config: SweepConfig, out: Path) -> dict:
@@ -201,7 +72,7 @@ def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]
 
 @lru_cache(maxsize=4)
 def _scenario(name: str, overrides_json: str):
-    from .scenarios import build_scenario
+    from ..model.scenarios import build_scenario
 
     return build_scenario(name, **json.loads(overrides_json))
 
@@ -209,28 +80,28 @@ def _scenario(name: str, overrides_json: str):
 def run_chunk(chunk: dict) -> dict:
     """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
     processes and Dask workers alike (plain data in, plain data out)."""
-    from .ensemble import run_ensemble
+    from .run import run
 
     threads = chunk.get("threads")
     if threads is None:
-        threads = _dask_worker_threads()  # a Dask worker's tasks take turns (run_ensemble) on its threads
+        threads = _dask_worker_threads()
     scenario = _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True))
-    result = run_ensemble(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
-                          block=len(chunk["seeds"]), threads=threads)
+    result = run(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
+                 traces=False, block=len(chunk["seeds"]), threads=threads)
     rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
     return {"cell": chunk["cell"], "values": chunk["values"], "rows": rows, "wall_s": result.wall_s,
             "seed_steps": len(result.seeds) * scenario.steps}
 
 
 def _dask_worker_threads():
+    """1 inside a Dask worker (its own threads run several chunks at once), else None (one per core)."""
     try:
         from distributed import get_worker
 
-        worker = get_worker()
+        get_worker()
     except (ImportError, ValueError):
         return None
-    state = getattr(worker, "state", None)
-    return getattr(state, "nthreads", None) or getattr(worker, "nthreads", None)
+    return 1
 
 
 def _cell_dir(out: Path, key: str) -> Path:
@@ -291,9 +162,9 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     Chunks run on ``workers`` local processes (default: one per core; 1 runs in this process), or on
     the Dask cluster at ``scheduler`` (or an existing ``client``). Returns a small summary.
     """
+    from ..progress import Progress
+    from ..validation import check_nonnegative_int
     from .output import prepare_out_dir
-    from .progress import Progress
-    from .validation import check_nonnegative_int
 
     out = prepare_out_dir(out)
     cores = _cores()
@@ -346,17 +217,12 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def _init_worker(threads: int) -> None:
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
-
-
 def _on_processes(chunks: list[dict], workers: int, threads: int):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_init_worker,
-                             initargs=(threads,)) as pool:
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx) as pool:
         futures = {pool.submit(run_chunk, dict(c, threads=threads)): c for c in chunks}
         try:
             for fut in as_completed(futures):
@@ -390,7 +256,7 @@ def _on_dask(client, chunks: list[dict]):
 
 
 def _metric_keys() -> tuple:
-    from .ensemble import METRIC_KEYS
+    from .metrics import METRIC_KEYS
 
     return METRIC_KEYS
 
@@ -466,7 +332,7 @@ PLOTTED = (("K1_relerr_median", "K1 relative error, median over steps"),
 def write_figures(config: SweepConfig, rows: list[dict], folder: Path) -> list[str]:
     """Metric against each grid column (median across seeds, 95 % bootstrap band of the median), and a
     heatmap of the median over each pair of columns. Returns the files written."""
-    from .report.figures import sweep_heatmap, sweep_lines
+    from .figures import sweep_heatmap, sweep_lines
 
     folder.mkdir(parents=True, exist_ok=True)
     for row in rows:

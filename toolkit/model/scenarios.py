@@ -6,11 +6,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..errors import InputError
+from ..validation import as_matrix, check_nonnegative_int, check_positive
 from .augmented import AugmentedProblem, Weights, augment
 from .environment import Environment, from_csv, paper_profile
-from .errors import InputError
 from .reference import Reference
-from .validation import as_matrix, check_nonnegative_int, check_positive
 
 __all__ = ["ScenarioSpec", "Scenario", "SCENARIOS", "build_scenario"]
 
@@ -59,19 +59,21 @@ class Scenario:
         return self.env.steps
 
 
-def build_scenario(name: str, **overrides) -> Scenario:
-    """The named scenario with any field of :class:`ScenarioSpec` overridden (``None`` keeps the default).
+def build_scenario(name: str, *, steps: int | None = None, env_file: str | None = None, S1=None, R1=None,
+                   x0=None, p0=None, U=None, G=None, sample_time: float | None = None, retrigger: int | None = None,
+                   warmup: int | None = None) -> Scenario:
+    """The named scenario (:data:`SCENARIOS`) with any of its :class:`ScenarioSpec` fields replaced;
+    ``None`` keeps the scenario's value.
 
-    With ``env_file`` the file's rows replace the environment and set the number of steps; the
-    scenario keeps the rest (reference, re-triggering, initial state).
+    With ``env_file`` (a CSV, :func:`toolkit.model.environment.from_csv`) the file's rows replace the
+    environment and set the number of steps; the scenario keeps the rest (reference, re-triggering,
+    initial state). ``S1``, ``R1``, ``x0``, ``p0``, ``U``, ``G`` take numbers or nested lists (matrices).
     """
     if name not in SCENARIOS:
         raise InputError(f"scenario: expected one of {sorted(SCENARIOS)}, got {name!r}")
-    fields = {k: v for k, v in overrides.items() if v is not None}
-    unknown = set(fields) - set(ScenarioSpec.__dataclass_fields__)
-    if unknown:
-        raise InputError(f"scenario overrides: unknown fields {sorted(unknown)}")
-    spec = replace(SCENARIOS[name], **fields)
+    given = dict(steps=steps, env_file=env_file, S1=S1, R1=R1, x0=x0, p0=p0, U=U, G=G, sample_time=sample_time,
+                 retrigger=retrigger, warmup=warmup)
+    spec = replace(SCENARIOS[name], **{k: v for k, v in given.items() if v is not None})
     check_positive("sample_time", spec.sample_time)
     if spec.env_file is not None:
         env = from_csv(spec.env_file)

@@ -32,18 +32,20 @@ def _rss_mb() -> float:
 
 
 def bench_core(repeats: int = 3) -> None:
-    from .runner import METHOD_DEFAULTS, make_method, truth_for
-    from .scenarios import build_scenario
-    from .simulate import exploration_noise, simulate
+    from ..critics import registry
+    from ..engine.noise import exploration_noise
+    from ..engine.stepwise import simulate
+    from ..model.scenarios import build_scenario
+    from ..truth.ground_truth import cached_ground_truth
 
     sc = build_scenario("episodic")
-    truth = truth_for(sc)
+    truth = cached_ground_truth(sc.problem)
     dt = sc.spec.sample_time
-    for name in METHOD_DEFAULTS:
-        e = exploration_noise([0], sc.steps, sc.problem.m, METHOD_DEFAULTS[name]["noise"])
+    for name, spec in registry.METHODS.items():
+        e = exploration_noise([0], sc.steps, sc.problem.m, spec.default_noise).transpose(1, 0, 2)
         best = np.inf
         for _ in range(repeats if name != "indirect" else 1):
-            method = make_method(name, sc, truth, 1, {})
+            method = registry.make(name, sc, truth, 1, {})
             t0 = time.perf_counter()
             simulate(sc.problem, sc.env, sc.ref, method, sc.x0, e)
             best = min(best, time.perf_counter() - t0)
@@ -67,16 +69,16 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
     The reference for the gain error is the frozen-time DARE (the backward recursion needs the
     whole horizon); metrics are accumulated per chunk, nothing of the trace is kept.
     """
-    from .environment import paper_profile
+    from ..critics import registry
+    from ..engine.stepwise import simulate_chunks
+    from ..model.environment import paper_profile
+    from ..model.scenarios import build_scenario
+    from ..truth.riccati import frozen_dare
     from .metrics import relative_error
-    from .riccati import frozen_dare
-    from .runner import METHOD_DEFAULTS, make_method
-    from .scenarios import build_scenario
-    from .simulate import simulate_chunks
 
     sc = build_scenario("episodic", steps=chunk)
-    method = make_method("critic", sc, None, 1, {})
-    sigma = METHOD_DEFAULTS["lstdq"]["noise"]
+    method = registry.make("critic", sc, None, 1, {})
+    sigma = registry.spec("critic").default_noise
     n = sc.problem.n
     rss0 = _rss_mb()
     t0 = time.perf_counter()
@@ -110,20 +112,21 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
 
 def bench_robot(repeats: int = 2) -> None:
     """The critic with the planar2 arm in the loop on ``paper``: 50 s simulated at the 1 kHz inner rate."""
-    from .robot import RobotOptions, load_robot
-    from .robot.loop import simulate_robot
-    from .runner import METHOD_DEFAULTS, make_method, truth_for
-    from .scenarios import build_scenario
-    from .simulate import exploration_noise
+    from ..critics import registry
+    from ..engine.noise import exploration_noise
+    from ..model.scenarios import build_scenario
+    from ..robot import RobotOptions, load_robot
+    from ..robot.loop import simulate_robot
+    from ..truth.ground_truth import cached_ground_truth
 
     sc = build_scenario("paper")
-    truth = truth_for(sc)
+    truth = cached_ground_truth(sc.problem)
     robot = load_robot("planar2")
     options = RobotOptions()
-    e = exploration_noise([0], sc.steps, 1, METHOD_DEFAULTS["lstdq"]["noise"])
+    e = exploration_noise([0], sc.steps, 1, registry.spec("lstdq").default_noise).transpose(1, 0, 2)
     best = np.inf
     for _ in range(repeats):
-        method = make_method("lstdq", sc, truth, 1, {})
+        method = registry.make("lstdq", sc, truth, 1, {})
         t0 = time.perf_counter()
         simulate_robot(sc, method, robot, options, e)
         best = min(best, time.perf_counter() - t0)
@@ -152,19 +155,19 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
         return
     import numba
 
-    from .ensemble import run_ensemble
-    from .runner import truth_for
-    from .scenarios import build_scenario
+    from ..model.scenarios import build_scenario
+    from ..truth.ground_truth import cached_ground_truth
+    from .run import run
 
     sc = build_scenario("episodic", steps=steps)
     t0 = time.perf_counter()
-    truth_for(sc)
+    cached_ground_truth(sc.problem)
     truth_s = time.perf_counter() - t0
-    run_ensemble(build_scenario("episodic", steps=50), "critic", seeds=range(2))  # load the compiled kernel
+    run(build_scenario("episodic", steps=50), "critic", seeds=range(2), traces=False)  # load the compiled kernel
     best, result = np.inf, None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result = run_ensemble(sc, "critic", seeds=range(batch))
+        result = run(sc, "critic", seeds=range(batch), traces=False)
         best = min(best, time.perf_counter() - t0)
     summary = result.across_seeds()
     _emit({"bench": "ensemble", "method": "lstdq", "scenario": "episodic", "batch": batch, "steps": steps,
@@ -182,10 +185,10 @@ def dimension_scenario(n: int, steps: int):
     re-triggered every 300 steps: l = 2n, and the Q-function has (3n)(3n+1)/2 parameters."""
     from dataclasses import replace
 
-    from .augmented import Weights, augment
-    from .environment import Environment, paper_profile
-    from .reference import Reference
-    from .scenarios import SCENARIOS, Scenario
+    from ..model.augmented import Weights, augment
+    from ..model.environment import Environment, paper_profile
+    from ..model.reference import Reference
+    from ..model.scenarios import SCENARIOS, Scenario
 
     base = paper_profile(steps)
     eye = np.eye(n)
@@ -207,8 +210,10 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2)
     best of five."""
     import numba
 
-    from .ensemble import _fused, _Shared
-    from .runner import METHOD_DEFAULTS, make_method, truth_for
+    from ..critics import registry
+    from ..engine.noise import exploration_noise
+    from ..truth.ground_truth import cached_ground_truth
+    from .run import engine_inputs, fused_block
 
     numba.set_num_threads(1)  # one critic on one core
     fits = {}
@@ -216,18 +221,17 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2)
         d = 3 * n
         n_steps = steps or max(300, 60000 // (d * (d + 1) // 2))
         sc = dimension_scenario(n, n_steps)
-        truth = truth_for(sc)
-        sh = _Shared.of(sc, truth)
+        truth = cached_ground_truth(sc.problem)
+        inputs, scoring = engine_inputs(sc, truth)
         for name in ("lstdq", "paper"):
-            noise = METHOD_DEFAULTS[name]["noise"] * np.stack(
-                [np.random.default_rng(s).standard_normal((n_steps, sc.problem.m)) for s in range(batch)])
-            _fused(name, make_method(name, sc, truth, batch, {}), sh, np.ascontiguousarray(noise[:, :5]), 1e100,
-                   score=False)  # compile
+            noise = exploration_noise(range(batch), n_steps, sc.problem.m, registry.spec(name).default_noise)
+            fused_block(registry.make(name, sc, truth, batch, {}), inputs, scoring, np.ascontiguousarray(noise[:, :5]),
+                        1e100, score=False, reference=False)  # compile
             best = np.inf
             for _ in range(5):
-                runner = make_method(name, sc, truth, batch, {})
+                runner = registry.make(name, sc, truth, batch, {})
                 t0 = time.perf_counter()
-                _fused(name, runner, sh, noise, 1e100, score=False)
+                fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)
                 best = min(best, time.perf_counter() - t0)
             us = best / (batch * n_steps) * 1e6
             p = runner.basis.size

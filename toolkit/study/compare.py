@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
-from .metrics import across_seeds
-from .runner import METHOD_DEFAULTS, run
-from .scenarios import build_scenario
+from ..critics import registry
+from ..model.scenarios import build_scenario
+from .run import run
 
 __all__ = ["compare", "markdown_table"]
 
@@ -31,12 +31,12 @@ COLUMNS = (
 def compare(scenario: str, seeds, methods=None) -> list[dict]:
     sc = build_scenario(scenario)
     rows = []
-    for name in methods or tuple(METHOD_DEFAULTS):
+    for name in methods or tuple(registry.METHODS):
         t0 = time.perf_counter()
         res = run(sc, name, seeds=seeds)
         wall = time.perf_counter() - t0
         M = res.metrics
-        agg = across_seeds(M)
+        agg = res.across_seeds()
         firsts = [m["first_unstable_step"] for m in M if m["first_unstable_step"] is not None]
         rows.append({
             "scenario": scenario, "method": name, "noise": res.noise_sigma, "seeds": len(M),

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
-from .augmented import AugmentedProblem
+from ..model.augmented import AugmentedProblem
 from .riccati import DareSolution, RiccatiSolution, backward_riccati, frozen_dare
 from .stability import gain_cost
 
-__all__ = ["GroundTruth", "ground_truth"]
+__all__ = ["GroundTruth", "ground_truth", "cached_ground_truth"]
 
 
 @dataclass(frozen=True)
@@ -33,3 +35,24 @@ def ground_truth(problem: AugmentedProblem) -> GroundTruth:
     backward = backward_riccati(problem, P_terminal=frozen.P[-1])
     cost = gain_cost(problem.A, problem.B, problem.S, problem.R, frozen.K)
     return GroundTruth(backward=backward, frozen=frozen, frozen_cost=cost)
+
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 8
+
+
+def cached_ground_truth(problem: AugmentedProblem) -> GroundTruth:
+    """:func:`ground_truth`, kept for the last eight problems of the process (it depends on the problem's
+    arrays, not on the seed or the method), keyed by a hash of ``A``, ``B``, ``S``, ``R``."""
+    digest = hashlib.sha256()
+    for a in (problem.A, problem.B, problem.S, problem.R):
+        digest.update(str(a.shape).encode())
+        digest.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    key = digest.digest()
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    truth = _CACHE[key] = ground_truth(problem)
+    if len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return truth

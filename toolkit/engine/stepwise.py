@@ -1,4 +1,6 @@
-"""Algorithm 2: the loop that joins an environment (1), the reference (46) and a method, for a batch of runs."""
+"""The per-step driver of Algorithm 2: the loop that joins an environment (1), the reference (46) and a
+method, for a batch of runs, one compiled closed-loop step (:func:`toolkit.engine.loop.closed_loop_step`)
+and one method step per time step, keeping the trace."""
 
 from __future__ import annotations
 
@@ -6,15 +8,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
-from .augmented import AugmentedProblem
-from .critics.base import Method
-from .environment import Environment
-from .errors import DivergenceError
-from .progress import Progress
-from .reference import Reference
+from ..errors import DivergenceError
+from ..model.augmented import AugmentedProblem, augment
+from ..model.environment import Environment
+from ..model.reference import Reference
+from ..progress import Progress
+from .loop import closed_loop_step
+from .noise import NoiseStream
 
-__all__ = ["Trace", "exploration_noise", "simulate", "simulate_chunks"]
+__all__ = ["Trace", "simulate", "simulate_chunks"]
 
 
 @dataclass(frozen=True)
@@ -40,19 +42,11 @@ class Trace:
         return self.x.shape[0]
 
 
-def exploration_noise(seeds, steps: int, m: int, sigma: float) -> np.ndarray:
-    """(43) ``e(k) ~ N(0, sigma^2)`` of shape (steps, B, m); each seed its own generator, so run b of a
-    batch sees the same numbers as a run of that seed alone."""
-    e = np.empty((steps, len(seeds), m))
-    for b, seed in enumerate(seeds):
-        e[:, b, :] = sigma * np.random.default_rng(seed).standard_normal((steps, m))
-    return e
-
-
-def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method: Method, x0: np.ndarray,
+def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method, x0: np.ndarray,
              noise: np.ndarray, divergence_bound: float = 1e100, progress: Progress | None = None,
              start: int = 0, p_start: np.ndarray | None = None) -> Trace:
-    """Run ``method`` on the environment for ``noise.shape[0]`` steps, for a batch of ``noise.shape[1]`` runs.
+    """Run ``method`` (a :class:`toolkit.critics.base.Method`) on the environment for ``noise.shape[0]``
+    steps, for a batch of ``noise.shape[1]`` runs (``noise``: the exploration (43), (N, B, m)).
 
     Each step k: the method's gain ``K(k)``; the impedance law (50)/(52) ``f = -K eta + e``; the
     environment (1); the utility (51) ``g = eta' S eta + f' R f``; the method observes the
@@ -77,7 +71,7 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     eta, eta_next = np.empty((B, l)), np.empty((B, l))
     f, g = np.empty((B, m)), np.empty(B)
     Ae, Be = np.ascontiguousarray(env.Ae, dtype=float), np.ascontiguousarray(env.Be, dtype=float)
-    step = kernels.closed_loop_step
+    step = closed_loop_step
     check_every = 256
     for k in range(N):
         K = method.gain(k)
@@ -92,22 +86,20 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=noise, x_last=x, p_last=p[N])
 
 
-def simulate_chunks(make_env, ref: Reference, weights, method: Method, x0: np.ndarray, steps: int, seeds,
+def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, steps: int, seeds,
                     sigma: float, chunk: int = 10000):
     """Yield ``(start, env_chunk, problem_chunk, trace_chunk)`` of one long run, ``chunk`` steps at a time.
 
     ``make_env(start, n)`` returns the environment of steps ``start .. start+n-1``. Memory stays
     that of one chunk whatever ``steps`` is; the noise streams from one generator per seed.
     """
-    from .augmented import augment
-
-    gens = [np.random.default_rng(s) for s in seeds]
+    noise = NoiseStream(seeds, sigma)
     x, p_start = np.asarray(x0, dtype=float), None
     for start in range(0, steps, chunk):
         n = min(chunk, steps - start)
         env = make_env(start, n)
         problem = augment(env, ref, weights)
-        e = np.stack([sigma * g.standard_normal((n, env.m)) for g in gens], axis=1)
+        e = noise.next(n, env.m)
         tr = simulate(problem, env, ref, method, x, e, start=start, p_start=p_start)
         x, p_start = tr.x_last, tr.p_last
         yield start, env, problem, tr

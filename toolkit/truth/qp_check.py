@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .augmented import AugmentedProblem
+from ..model.augmented import AugmentedProblem
 from .riccati import RiccatiSolution
 
 __all__ = ["LQTrajectory", "riccati_rollout", "solve_tracking_qp"]

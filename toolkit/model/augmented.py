@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+from ..validation import as_matrix, check_symmetric_pd, check_symmetric_psd
 from .environment import Environment
-from .errors import InputError
 from .reference import Reference
-from .validation import as_matrix, check_symmetric_pd, check_symmetric_psd
 
 __all__ = ["Weights", "AugmentedProblem", "augment"]
 

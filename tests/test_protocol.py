@@ -1,0 +1,39 @@
+"""Adding a method: one module (tests/copy_critic.py) and one registry entry; the per-step path and
+the fused ensemble then agree on it, as on the package's own critics."""
+
+import numpy as np
+import pytest
+
+from toolkit.critics import registry
+from toolkit.engine.protocol import kernel_of
+from toolkit.model.scenarios import build_scenario
+from toolkit.study.run import run
+
+
+@pytest.fixture
+def copy_registered(monkeypatch):
+    import copy_critic
+
+    spec = registry.MethodSpec("lstdq-copy", "the LSTD-Q critic under another name",
+                               lambda sc, truth, batch, params: copy_critic.CopyCritic(sc.problem.l, sc.problem.m,
+                                                                                       batch=batch, **params),
+                               registry.defaults("lstdq"), 0.1, True, ("H0",))
+    monkeypatch.setitem(registry.METHODS, "lstdq-copy", spec)
+    return copy_critic
+
+
+def test_an_added_critic_runs_in_both_drivers_and_they_agree(copy_registered):
+    sc = build_scenario("episodic", steps=1500)
+    crit = registry.make("lstdq-copy", sc, None, 1, {})
+    assert kernel_of(crit.state).name == "lstdq-copy"
+    traced = run(sc, "lstdq-copy", seeds=(0, 1, 2))
+    fused = run(sc, "lstdq-copy", seeds=(0, 1, 2), traces=False, block=2)
+    original = run(sc, "lstdq", seeds=(0, 1, 2))
+    for a, b, c in zip(traced.metrics, fused.metrics, original.metrics):
+        for key, value in a.items():
+            if isinstance(value, float):
+                assert b[key] == pytest.approx(value, rel=1e-12, abs=0.0), key
+                assert c[key] == value, key  # the copy is the same critic
+            else:
+                assert b[key] == value == c[key], key
+    np.testing.assert_array_equal(traced.trace.K, original.trace.K)

@@ -1,0 +1,114 @@
+"""The methods by name: how each is built, its parameters and their defaults, and the exploration
+noise its runs use by default. Adding a method is its module plus one entry of :data:`METHODS`."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ..errors import InputError
+from .base import Method
+from .baselines import IndirectMethod, LQRMethod, TimeInvariantMethod
+from .lstdq import LSTDQCritic
+from .paper import PaperCritic
+
+__all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "resolve", "spec", "defaults", "check_params", "make"]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """``build(scenario, truth, batch, params)`` makes the method for a batch of runs (``truth`` is the
+    scenario's :class:`toolkit.truth.ground_truth.GroundTruth`, needed by the model-based ones only);
+    ``defaults`` are its parameters; ``default_noise`` is the standard deviation of (43) its runs use
+    when the run does not set one (the noise is a setting of the run, never of the method)."""
+
+    name: str
+    summary: str
+    build: Callable
+    defaults: dict
+    default_noise: float
+    learns: bool
+    matrix_params: tuple = field(default=())
+
+    @property
+    def parameters(self) -> set:
+        return set(self.defaults) | set(self.matrix_params)
+
+
+def _signature_defaults(cls) -> dict:
+    skip = {"self", "l", "m", "n", "batch", "H0", "U", "S", "R", "K_opt", "A0", "B0", "steps"}
+    return {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
+            if k not in skip and p.default is not inspect.Parameter.empty}
+
+
+def _critic(cls):
+    return lambda sc, truth, batch, params: cls(sc.problem.l, sc.problem.m, batch=batch, **params)
+
+
+METHODS: dict[str, MethodSpec] = {s.name: s for s in (
+    MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
+               _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",)),
+    MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
+               _critic(PaperCritic), _signature_defaults(PaperCritic), 0.3, True, ("H0",)),
+    MethodSpec("lqr", "the time-varying optimum, model known: backward Riccati (9) gains",
+               lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False),
+    MethodSpec("time-invariant", "gains from the DARE of the initial environment, fixed (Section IV-B)",
+               lambda sc, truth, batch, params: TimeInvariantMethod(sc.problem.A[0], sc.problem.B[0], sc.problem.S,
+                                                                    sc.problem.R, sc.steps, batch=batch),
+               {}, 0.0, False),
+    MethodSpec("indirect", "recursive least squares of [Ae Be] with forgetting, and the DARE gain of the estimate",
+               lambda sc, truth, batch, params: IndirectMethod(sc.problem.n, sc.problem.m, sc.ref.U, sc.problem.S,
+                                                               sc.problem.R, batch=batch, **params),
+               _signature_defaults(IndirectMethod), 0.1, True),
+)}
+"""The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
+model-based methods need no exploration."""
+
+ALIASES = {"critic": "lstdq"}
+"""``critic`` is the project's recommended model-free critic."""
+
+NAMES = tuple(METHODS) + tuple(ALIASES)
+
+
+def resolve(name: str) -> str:
+    """The method's own name (aliases resolved), or an :class:`InputError` listing the methods."""
+    real = ALIASES.get(name, name)
+    if real not in METHODS:
+        raise InputError(f"method: expected one of {list(NAMES)}, got {name!r}")
+    return real
+
+
+def spec(name: str) -> MethodSpec:
+    return METHODS[resolve(name)]
+
+
+def defaults(name: str) -> dict:
+    """The method's parameters with their defaults (not the noise: a setting of the run)."""
+    return dict(spec(name).defaults)
+
+
+def _check_names(name: str, params: dict) -> None:
+    s = spec(name)
+    if "noise" in params:
+        raise InputError("noise: the exploration noise (43) is a setting of the run (occ simulate --noise, a sweep's "
+                         f"noise column), not a parameter of the method {s.name!r}")
+    unknown = set(params) - s.parameters
+    if unknown:
+        raise InputError(f"method {s.name!r}: unknown parameters {sorted(unknown)}; expected some of "
+                         f"{sorted(s.parameters) or 'none'}")
+
+
+def check_params(name: str, scenario, params: dict) -> None:
+    """Raise :class:`InputError` unless the method can be built with ``params`` for ``scenario`` (names
+    and ranges), without the ground truth or any run."""
+    _check_names(name, params)
+    if spec(name).learns:
+        make(name, scenario, None, 1, params)
+
+
+def make(name: str, scenario, truth, batch: int, params: dict) -> Method:
+    """The method ``name`` for a batch of ``batch`` runs, its defaults filled in."""
+    _check_names(name, params)
+    s = spec(name)
+    return s.build(scenario, truth, batch, {**s.defaults, **params})

@@ -1,0 +1,127 @@
+"""How a method plugs into the compiled engine: one small protocol, one registry entry.
+
+A compiled method is a :class:`CriticKernel`:
+
+* ``state``: a ``NamedTuple`` class of the arrays one batch of runs owns (batch axis first), with a
+  field ``K``: the gains, (B, m, l) for a learner (run b applies ``K[b]``), or (N, m, l) for a
+  schedule (every run applies ``K[k]`` at step k: ``schedule=True``);
+* ``settings``: a ``NamedTuple`` class of its scalar settings;
+* ``step(b, r, k, eta, f, g, eta_next, state, settings, ws)``: one learning step of run b on the
+  valid transition ``eta(k), f(k) -> eta(k+1)`` with utility ``g`` (row ``r`` of the arrays), in the
+  workspace ``ws``;
+* ``workspace(state, settings, l, m)``: allocates that workspace (once per run in the ensemble,
+  once per step call in the per-step path);
+* ``inline``: whether the fused driver inlines ``step`` (faster per step, longer to compile);
+* ``observe``: the per-step entry, ``observe(k, eta, f, g, eta_next, state_tuple, settings_tuple)``
+  for a whole batch, returning False for a non-finite measurement. It takes plain tuples (Numba types
+  a plain tuple of arrays in C, a named one in Python: 2 µs against 4.5 per call) and rebuilds the
+  named ones inside.
+
+:func:`register` records a kernel under its ``state`` class. The drivers call
+:func:`critic_step`, :func:`critic_workspace` and :func:`gain_row`, which Numba resolves at compile
+time from the type of ``state`` to the registered functions (``numba.extending.overload``), so the
+fused ensemble (:mod:`toolkit.engine.fused`) runs any registered method without knowing it, and the
+step is inlined there. Adding a method is one module that defines these and calls :func:`register`
+(one defined outside the package runs in an uncached copy of the driver:
+:func:`toolkit.engine.fused.driver_for`).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+from numba import njit
+from numba.extending import overload
+
+from .config import INLINE
+
+__all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row"]
+
+
+class CriticKernel(NamedTuple):
+    name: str
+    state: type
+    settings: type
+    step: Callable
+    workspace: Callable
+    observe: Callable | None
+    schedule: bool = False
+    inline: bool = True
+
+
+_KERNELS: dict[type, CriticKernel] = {}
+_INLINE_STEPS: dict[type, Callable] = {}
+
+
+def register(kernel: CriticKernel) -> CriticKernel:
+    """Record ``kernel`` for its state class (again for the same class: the newer one)."""
+    if "K" not in getattr(kernel.state, "_fields", ()):
+        raise TypeError(f"{kernel.name}: the state {kernel.state.__name__} needs a field K (the gains)")
+    _KERNELS[kernel.state] = kernel
+    # inlined into the fused driver (faster per step, longer to compile), or called
+    _INLINE_STEPS[kernel.state] = njit(**INLINE)(kernel.step.py_func) if kernel.inline else kernel.step
+    return kernel
+
+
+def kernel_of(state) -> CriticKernel:
+    """The registered kernel of a state (a ``NamedTuple`` instance of a registered class)."""
+    try:
+        return _KERNELS[type(state)]
+    except KeyError:
+        raise TypeError(f"no compiled kernel is registered for the state {type(state).__name__}") from None
+
+
+def _registered(state_type):
+    cls = getattr(state_type, "instance_class", None)
+    return cls if cls in _KERNELS else None
+
+
+def critic_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
+    """The registered ``step`` of ``state``'s method (resolved when a driver is compiled)."""
+    raise NotImplementedError("critic_step runs inside compiled drivers only")
+
+
+def critic_workspace(state, settings, l, m):
+    """The registered ``workspace`` of ``state``'s method (resolved when a driver is compiled)."""
+    raise NotImplementedError("critic_workspace runs inside compiled drivers only")
+
+
+def gain_row(state, b, k):
+    """The row of ``state.K`` run b applies at step k: ``b`` for a learner, ``k`` for a schedule."""
+    raise NotImplementedError("gain_row runs inside compiled drivers only")
+
+
+@overload(critic_step, inline="always")
+def _critic_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
+    cls = _registered(state)
+    if cls is None:
+        return None
+    step = _INLINE_STEPS[cls]
+
+    def impl(b, r, k, eta, f, g, eta_next, state, settings, ws):
+        step(b, r, k, eta, f, g, eta_next, state, settings, ws)
+
+    return impl
+
+
+@overload(critic_workspace, inline="always")
+def _critic_workspace(state, settings, l, m):
+    cls = _registered(state)
+    if cls is None:
+        return None
+    workspace = _KERNELS[cls].workspace
+
+    def impl(state, settings, l, m):
+        return workspace(state, settings, l, m)
+
+    return impl
+
+
+@overload(gain_row, inline="always")
+def _gain_row(state, b, k):
+    cls = _registered(state)
+    if cls is None:
+        return None
+    if _KERNELS[cls].schedule:
+        return lambda state, b, k: k
+    return lambda state, b, k: b

@@ -1,0 +1,201 @@
+"""Run a named method on a scenario for one or more seeds and score it against the ground truth: the
+one run path of the toolkit, with traces (``occ simulate``, the figures) or without (ensembles, sweeps).
+
+* ``traces=True``: the per-step path (:func:`toolkit.engine.stepwise.simulate`) for the seeds as one
+  batch, then the ``lqr`` reference run under the same noise; each seed's gains are scored after
+  the run (:func:`toolkit.study.metrics.step_scores`). With ``robot`` the arm is in the loop.
+* ``traces=False``: blocks of ``block`` seeds; a compiled method runs in the fused ensemble
+  (:func:`toolkit.engine.fused.run_block`: all steps of a block in one call, the seeds across threads,
+  scored on the fly, no trace kept), any other method through the per-step path, its traces dropped
+  once scored. A seed that diverges stops; its metrics are ``None`` and ``diverged_step`` says where.
+
+Both score with the same compiled functions and draw the noise (43) per seed from the same
+generator, so seed s gives the same metrics whichever path runs it (tests/test_ensemble.py, 1e-12).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..critics import registry
+from ..critics.base import CompiledMethod
+from ..critics.baselines import LQRMethod
+from ..engine import fused
+from ..engine.noise import exploration_noise
+from ..engine.stepwise import Trace, simulate
+from ..errors import InputError
+from ..model.scenarios import Scenario
+from ..progress import Progress
+from ..truth.ground_truth import GroundTruth, cached_ground_truth
+from ..validation import check_nonnegative, check_nonnegative_int
+from .metrics import (METRIC_KEYS, SETTLE_THRESHOLD, across_seeds, quantile_ranks, score_truth,
+                      scored_steps, step_scores, summarise_scores, summary_rows, tracking_cost)
+
+__all__ = ["DEFAULT_BLOCK", "RunResult", "run", "engine_inputs", "fused_block"]
+
+DEFAULT_BLOCK = 128
+"""Seeds per fused call without traces (the noise of 128 seeds x 26000 steps is 27 MB)."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One method on one scenario for ``seeds``: per seed the metrics (the keys of
+    :data:`toolkit.study.metrics.METRIC_KEYS` and more) and the method's diagnostics; with traces, the
+    trace, the ``lqr`` reference trace and the per-step scores of each seed."""
+
+    method: str
+    seeds: tuple
+    noise_sigma: float
+    params: dict
+    truth: GroundTruth
+    metrics: list = field(default_factory=list)
+    diagnostics: list = field(default_factory=list)
+    wall_s: float = 0.0
+    trace: Trace | None = None
+    lqr_trace: Trace | None = None
+    scores: list | None = None
+    robot: object = None           # robot.RobotTrace when the robot was in the loop
+    robot_settings: dict | None = None
+
+    def across_seeds(self) -> dict:
+        """:func:`toolkit.study.metrics.across_seeds` over the seeds that did not diverge."""
+        ok = [m for m in self.metrics if m["diverged_step"] is None]
+        out = across_seeds(ok) if ok else {}
+        out["diverged_seeds"] = len(self.metrics) - len(ok)
+        return out
+
+
+def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None, noise: float | None = None, *,
+        traces: bool = True, block: int = DEFAULT_BLOCK, threads: int | None = None,
+        progress: Progress | None = None, divergence_bound: float = 1e100, robot=None,
+        robot_options=None) -> RunResult:
+    """``method`` on ``scenario`` for every seed, scored against the ground truth.
+
+    ``noise`` is the standard deviation of (43) (default: the method's, :data:`toolkit.critics.registry.METHODS`).
+    ``threads`` sets Numba's thread count for the fused calls (default: one per core). With ``robot`` (a
+    :class:`toolkit.robot.Robot`) and ``robot_options`` the method runs with the robot in the loop
+    (one seed, traces); the ``lqr`` reference stays the ideal loop.
+    """
+    start = time.perf_counter()
+    name = registry.resolve(method)
+    params = dict(params or {})
+    sigma = registry.spec(name).default_noise if noise is None else check_nonnegative("noise", noise)
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise InputError("seeds: expected at least one seed, got none")
+    registry.check_params(name, scenario, params)  # bad parameters fail before any work
+    truth = cached_ground_truth(scenario.problem)
+    common = dict(method=name, seeds=seeds, noise_sigma=sigma, params={**registry.defaults(name), **params},
+                  truth=truth)
+    if traces or robot is not None:
+        if robot is not None and len(seeds) != 1:
+            raise InputError(f"seeds: the robot loop runs one seed at a time, got {len(seeds)}")
+        out = _traced(scenario, name, truth, seeds, params, sigma, progress, robot, robot_options)
+        robot_settings = None if robot is None else {"robot": robot.name, **asdict(robot_options)}
+        return RunResult(**common, **out, wall_s=time.perf_counter() - start, robot_settings=robot_settings)
+    block = check_nonnegative_int("block", block, minimum=1)
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(min(check_nonnegative_int("threads", threads, minimum=1), numba.config.NUMBA_NUM_THREADS))
+    inputs, scoring = engine_inputs(scenario, truth)
+    metrics, diagnostics = [], []
+    for i in range(0, len(seeds), block):
+        chunk = seeds[i:i + block]
+        noise_b = exploration_noise(chunk, scenario.steps, scenario.problem.m, sigma)
+        runner = registry.make(name, scenario, truth, len(chunk), params)
+        if isinstance(runner, CompiledMethod):
+            with fused.KERNEL_LOCK:
+                rows, cost, cost_lqr, diverged = fused_block(runner, inputs, scoring, noise_b, divergence_bound,
+                                                             reference=name != "lqr")
+            if name == "lqr":
+                cost_lqr = cost
+        else:
+            rows, cost, cost_lqr, diverged = _stepwise_block(scenario, truth, runner, noise_b, divergence_bound)
+        for b, row in enumerate(rows):
+            row.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None)
+            if diverged[b] >= 0:
+                row = {key: None for key in (*row, *METRIC_KEYS)}
+                row["diverged_step"] = int(diverged[b])
+            metrics.append(row)
+        diagnostics.extend(runner.diagnostics())
+        if progress is not None:
+            progress.advance(len(chunk) * scenario.steps)
+    return RunResult(**common, metrics=metrics, diagnostics=diagnostics, wall_s=time.perf_counter() - start)
+
+
+def _traced(scenario, name, truth, seeds, params, sigma, progress, robot, robot_options) -> dict:
+    """The per-step path for the seeds as one batch, the ``lqr`` reference run, and the scores."""
+    pb, spec = scenario.problem, scenario.spec
+    batch = len(seeds)
+    e = np.ascontiguousarray(exploration_noise(seeds, scenario.steps, pb.m, sigma).transpose(1, 0, 2))
+    runner = registry.make(name, scenario, truth, batch, params)
+    robot_trace = None
+    if robot is not None:
+        from ..robot.loop import simulate_robot
+
+        trace, robot_trace = simulate_robot(scenario, runner, robot, robot_options, e, progress=progress)
+    else:
+        trace = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, progress=progress)
+    lqr_trace = trace if name == "lqr" else simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, batch),
+                                                     scenario.x0, e, progress=progress)
+    S1, R1 = scenario.weights.S1, scenario.weights.R1
+    cost = tracking_cost(trace.x, trace.xd, trace.f, S1, R1)
+    cost_lqr = tracking_cost(lqr_trace.x, lqr_trace.xd, lqr_trace.f, S1, R1)
+    scores = [step_scores(pb, truth, trace.K[:, b]) for b in range(batch)]
+    after, excited = scored_steps(trace.p, scenario.ref.p0, spec.warmup)
+    metrics = summarise_scores(scores, after, excited)
+    for b, m in enumerate(metrics):
+        m.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None)
+    return dict(trace=trace, lqr_trace=lqr_trace, scores=scores, metrics=metrics, diagnostics=runner.diagnostics(),
+                robot=robot_trace)
+
+
+def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInputs, tuple]:
+    """What every seed of the scenario shares, as the contiguous arrays of the fused driver: the loop's
+    inputs, and the ground truth with the steps the statistics count."""
+    c = np.ascontiguousarray
+    pb, ref = scenario.problem, scenario.ref
+    N, n = scenario.steps, pb.n
+    p, valid = ref.states(N)
+    after, excited = scored_steps(p[:N], ref.p0, scenario.spec.warmup)
+    tr = score_truth(pb, truth)
+    inputs = fused.LoopInputs(x0=c(scenario.x0.reshape(1, n), dtype=float), P=c(p[:N]), UP=c(p[:N] @ ref.U.T),
+                              valid=c(valid), Ae=tr.Ae, Be=tr.Be, S=c(pb.S), R=c(pb.R), xd=c(p[:N] @ ref.G.T),
+                              S1=c(scenario.weights.S1), R1=c(scenario.weights.R1))
+    scoring = fused.Scoring(after=c(after), scored2=c(after & excited), ranks=quantile_ranks(after, excited),
+                            threshold=SETTLE_THRESHOLD)
+    return inputs, (tr, scoring)
+
+
+def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple, noise: np.ndarray,
+                bound: float, score: bool = True, reference: bool = True):
+    """One call of :func:`toolkit.engine.fused.run_block` for the block (with the ``lqr`` reference run
+    in the same pass when ``reference``); the runner's state is updated in place. Returns the rows, the
+    costs, the reference costs (NaN without) and the divergence steps."""
+    B = noise.shape[0]
+    x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
+    out, cost, diverged = fused.new_outputs(B)
+    cost_ref = np.full(B, np.nan)
+    truth, steps = scoring
+    driver = fused.driver_for(runner.state)
+    driver(runner.state, runner.settings, inputs._replace(x0=x0), noise, float(bound), truth if score else None, steps,
+           truth.K_opt if reference else None, out, cost, cost_ref, diverged)
+    return summary_rows(out, int(np.sum(steps.scored2))), cost, cost_ref, diverged
+
+
+def _stepwise_block(scenario: Scenario, truth: GroundTruth, runner, noise: np.ndarray, bound: float):
+    """A block through the per-step path (a method without a compiled kernel); its trace is dropped once scored."""
+    pb = scenario.problem
+    e = np.ascontiguousarray(noise.transpose(1, 0, 2))
+    tr = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, divergence_bound=bound)
+    lqr = simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, e.shape[1]), scenario.x0, e)
+    scores = [step_scores(pb, truth, tr.K[:, b]) for b in range(e.shape[1])]
+    after, excited = scored_steps(tr.p, scenario.ref.p0, scenario.spec.warmup)
+    S1, R1 = scenario.weights.S1, scenario.weights.R1
+    cost, cost_lqr = tracking_cost(tr.x, tr.xd, tr.f, S1, R1), tracking_cost(lqr.x, lqr.xd, lqr.f, S1, R1)
+    return summarise_scores(scores, after, excited), cost, cost_lqr, np.full(e.shape[1], -1)
+

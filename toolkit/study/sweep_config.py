@@ -1,0 +1,162 @@
+"""The sweep file: a grid of settings x seeds, read and checked before any work (:func:`load_config`).
+
+The sweep file (TOML)::
+
+    scenario = "episodic"          # paper | episodic
+    method = "critic"              # any method of occ simulate (or a grid column)
+    steps = 2600                   # optional: the scenario's own length by default
+    seeds = [0, 1, 2, 3]           # a list, or a count N meaning 0 .. N-1
+    block = 128                    # optional: seeds per chunk (one kernel call)
+    [params]                       # optional: method parameters fixed for the whole sweep
+    reg = 1e-6
+    [grid]                         # every combination of these values is a cell
+    forgetting = [0.95, 0.98]
+    noise = [0.1, 0.3]
+
+Grid columns (:data:`GRID_NAMES`): ``method``; ``noise`` (the standard deviation of (43)); ``env``
+(``"paper"`` for the profile (53), or the path of an environment CSV, relative to the sweep file);
+the scenario fields ``S1``, ``R1`` (numbers or matrices), ``x0``, ``p0``, ``U``, ``retrigger``, ``warmup``,
+``steps``; and every parameter of the grid's methods (``forgetting``, ``reg``, ``rho0``, ``rho1``,
+``max_gain_step``, ... as ``occ simulate --param`` takes them). Every cell is checked (the scenario
+built, the method constructed) before any work starts; an error names the key and the value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import InputError
+
+__all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "load_config"]
+
+SCENARIO_GRID_NAMES = ("S1", "R1", "x0", "p0", "U", "retrigger", "warmup", "steps")
+"""Fields of :class:`toolkit.scenarios.ScenarioSpec` a grid may vary."""
+
+GRID_NAMES = ("method", "noise", "env") + SCENARIO_GRID_NAMES
+"""Grid columns besides the methods' own parameters."""
+
+TOP_LEVEL = ("scenario", "method", "steps", "seeds", "block", "params", "grid")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One setting of the grid: its values by column, and what a chunk needs to run it."""
+
+    index: int
+    values: dict
+    method: str
+    noise: float | None
+    scenario_overrides: dict
+    params: dict
+    key: str
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    path: Path
+    scenario: str
+    seeds: tuple
+    block: int
+    grid: dict
+    cells: tuple = field(default_factory=tuple)
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.grid)
+
+
+def load_config(path) -> SweepConfig:
+    """Read and check a sweep file; every cell is built once (scenario and method) so that a bad value
+    fails here, before any work, with an :class:`InputError` naming it."""
+    from ..critics import registry
+    from ..model.scenarios import SCENARIOS, build_scenario
+    from ..validation import check_nonnegative, check_nonnegative_int
+    from .run import DEFAULT_BLOCK
+
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"--config: cannot read {str(path)!r} ({exc.strerror})") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"--config {path}: not a valid TOML file ({exc})") from exc
+    unknown = set(raw) - set(TOP_LEVEL)
+    if unknown:
+        raise InputError(f"{path}: unknown keys {sorted(unknown)}; expected some of {list(TOP_LEVEL)}")
+    scenario = raw.get("scenario", "episodic")
+    if scenario not in SCENARIOS:
+        raise InputError(f"{path}: scenario: expected one of {sorted(SCENARIOS)}, got {scenario!r}")
+    seeds = raw.get("seeds", 10)
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
+        raise InputError(f"{path}: seeds: expected a list of seeds or a count, got {seeds!r}")
+    if isinstance(seeds, int):
+        seeds = list(range(check_nonnegative_int("seeds", seeds, minimum=1)))
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise InputError(f"{path}: seeds: expected non-negative integers, got {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise InputError(f"{path}: seeds: expected each seed once, got {seeds!r}")
+    block = check_nonnegative_int("block", raw.get("block", DEFAULT_BLOCK), minimum=1)
+    params = raw.get("params", {})
+    grid = raw.get("grid", {})
+    for name, table in (("params", params), ("grid", grid)):
+        if not isinstance(table, dict):
+            raise InputError(f"{path}: [{name}]: expected a table, got {table!r}")
+    for name, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise InputError(f"{path}: grid.{name}: expected a non-empty list of values, got {values!r}")
+    base = {"method": raw.get("method", "critic")}
+    if "steps" in raw:
+        base["steps"] = raw["steps"]
+    methods = [registry.resolve(m) for m in grid.get("method", [base["method"]])]
+    method_names = set().union(*(_method_param_names(m) for m in methods))
+    allowed = set(GRID_NAMES) | method_names
+    bad = [name for name in grid if name not in allowed]
+    if bad:
+        raise InputError(f"{path}: grid: unknown parameters {bad}; expected some of {sorted(allowed)}")
+    for name in params:
+        if name in grid:
+            raise InputError(f"{path}: {name!r} is both in [params] and in [grid]")
+    cells = []
+    names = list(grid)
+    built = {}
+    for index, combo in enumerate(itertools.product(*(grid[n] for n in names))):
+        values = dict(zip(names, combo))
+        merged = {**base, **values}
+        method = registry.resolve(merged["method"])
+        noise = merged.get("noise")
+        if noise is not None:
+            if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not noise >= 0:
+                raise InputError(f"{path}: noise: expected a number >= 0, got {noise!r}")
+            noise = check_nonnegative("noise", noise)
+        overrides = {k: merged[k] for k in SCENARIO_GRID_NAMES if k in merged}
+        env = merged.get("env", "paper")
+        if env != "paper":
+            file = Path(env) if Path(env).is_absolute() else (path.parent / env)
+            overrides["env_file"] = str(file)
+        cell_params = {**params, **{k: v for k, v in values.items() if k not in GRID_NAMES}}
+        foreign = sorted(set(cell_params) - _method_param_names(method))
+        if foreign:
+            raise InputError(f"{path}: method {method!r} has no parameters {foreign} (cell {values})")
+        skey = json.dumps(overrides, sort_keys=True)
+        try:
+            if skey not in built:
+                built[skey] = build_scenario(scenario, **overrides)
+            registry.check_params(method, built[skey], cell_params)
+        except InputError as exc:
+            raise InputError(f"{path}: cell {values}: {exc}") from None
+        key = hashlib.sha1(json.dumps({"scenario": scenario, "method": method, "noise": noise, "overrides": overrides,
+                                       "params": cell_params}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        cells.append(Cell(index=index, values=values, method=method, noise=noise, scenario_overrides=overrides,
+                          params=cell_params, key=key))
+    return SweepConfig(path=path, scenario=scenario, seeds=tuple(seeds), block=block, grid=grid, cells=tuple(cells))
+
+
+def _method_param_names(method: str) -> set:
+    from ..critics import registry
+
+    return set(registry.defaults(method))
