@@ -181,8 +181,11 @@ def test_too_light_admittance_fails_with_a_clear_error():
     from toolkit.runner import run
     from toolkit.scenarios import build_scenario
     sc = build_scenario("paper", steps=40)
+    # without the acceleration limit: the linear loop is unstable (poles outside the unit circle) and diverges;
+    # with it the saturation bounds the oscillation (the admittance chatters instead), so the poles are the check
     with pytest.raises((DivergenceError, WorkspaceError), match="step"):
-        run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(admittance_mass=2e-4))
+        run(sc, "critic", seeds=(0,), robot=load_robot("planar2"),
+            robot_options=RobotOptions(admittance_mass=2e-4, accel_limit=math.inf))
 
 
 def test_paper_offset_runs_into_the_base_singularity():

@@ -33,7 +33,8 @@ import numpy as np
 from ..environment import Environment
 from ..errors import InputError
 
-__all__ = ["SpringDamper", "spring_damper", "loop_matrix", "AdmittanceStability", "admittance_stability"]
+__all__ = ["SpringDamper", "spring_damper", "force_ramp", "loop_matrix", "loop_input", "AdmittanceStability",
+           "admittance_stability"]
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,23 @@ def spring_damper(env: Environment, sample_time: float) -> SpringDamper:
     return SpringDamper(stiffness=a / b, damping=-1.0 / b)
 
 
+def force_ramp(n_inner: int, dt: float, ramp_s: float) -> np.ndarray:
+    r"""The share ``h_i`` of the new target in the force reference at inner step ``i = 0..n_inner-1``:
+
+    .. math:: f_{ref,i} = f^*(k-1) + h_i \, (f^*(k) - f^*(k-1)),\quad
+              h_i = \tfrac12 \left(1 - \cos \frac{\pi t_i}{t_r}\right) \text{ for } t_i = (i+1)\,dt < t_r,\ 1 \text{ after.}
+
+    A raised-cosine transition of length ``ramp_s`` (``t_r``) at the start of each outer step in place of
+    the jump of ``f*``: the force rate is at most ``π Δf* / (2 t_r)`` and continuous, so the arm's
+    acceleration ``s̈ ≈ -ḟ/c`` is bounded and continuous. ``ramp_s = 0`` is the held (zero-order hold) ``f*``.
+    The map from ``(f*(k-1), f*(k))`` to the reference is linear, so the loop stays linear (``plant.py``).
+    """
+    t = (np.arange(n_inner) + 1.0) * dt
+    if ramp_s <= 0:
+        return np.ones(n_inner)
+    return np.where(t < ramp_s, 0.5 * (1.0 - np.cos(np.pi * np.minimum(t, ramp_s) / ramp_s)), 1.0)
+
+
 def loop_matrix(damping: float, stiffness: float, admittance_mass: float, kp: float, kd: float, dt: float) -> np.ndarray:
     """The (4, 4) state matrix of the inner-rate loop, state ``(s, ṡ, x_r, v_r)``, as ``simulate_robot`` steps it:
 
@@ -75,6 +93,14 @@ def loop_matrix(damping: float, stiffness: float, admittance_mass: float, kp: fl
     sd_new = np.array([0.0, 1.0, 0.0, 0.0]) + h * sdd
     s_new = np.array([1.0, 0.0, 0.0, 0.0]) + h * sd_new
     return np.vstack([s_new, sd_new, xr_new, vr_new])
+
+
+def loop_input(admittance_mass: float, dt: float) -> np.ndarray:
+    """The (4,) input column of :func:`loop_matrix` for the force reference: ``x+ = A x + b f_ref``
+    (``a_r = (f - f_ref)/m_v`` enters ``v_r``, ``x_r`` and, through the feedforward of computed torque, ``s̈``)."""
+    h, m = dt, admittance_mass
+    ar = -1.0 / m
+    return np.array([h * h * ar, h * ar, h * h * ar, h * ar])
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import InputError
 from .model import Robot, planar_ik
 
-__all__ = ["WorkspaceError", "inverse_kinematics", "reference_motion"]
+__all__ = ["WorkspaceError", "JointLimitError", "inverse_kinematics", "planar_reference", "reference_motion"]
 
 
 class WorkspaceError(InputError):
@@ -20,6 +20,15 @@ class WorkspaceError(InputError):
         self.step, self.point = step, np.asarray(point, dtype=float)
         where = "" if step is None else f" at step {step}"
         super().__init__(f"workspace{where}: the point {self.point.round(6).tolist()} m {reason}")
+
+
+class JointLimitError(InputError):
+    """A joint that left its limits during a run: the outer step, the inner step and the joint are named."""
+
+    def __init__(self, step: int, inner_step: int, joint: str, value: float, lower: float, upper: float):
+        self.step, self.inner_step, self.joint = step, inner_step, joint
+        super().__init__(f"joint limit at step {step} (inner step {inner_step}): joint {joint} at {value:.4f} rad, "
+                         f"outside its limits [{lower:.4f}, {upper:.4f}] rad")
 
 
 def inverse_kinematics(robot: Robot, target: np.ndarray, q_guess: np.ndarray, elbow: int = -1,
@@ -35,13 +44,8 @@ def inverse_kinematics(robot: Robot, target: np.ndarray, q_guess: np.ndarray, el
     if robot.closed_form_ik:
         l1, l2 = robot.lengths
         r = math.hypot(target[0], target[1])
-        lo, hi = abs(l1 - l2) + margin, l1 + l2 - margin
-        if r > hi:
-            raise WorkspaceError(step, target, f"is out of reach: radius {r:.4f} m > {hi:.4f} m "
-                                               f"(l1 + l2 = {l1 + l2:.3f} m less the margin {margin} m)")
-        if r < lo:
-            raise WorkspaceError(step, target, f"is too close to the base (the folded singularity): radius {r:.4f} m "
-                                               f"< {lo:.4f} m (|l1 - l2| plus the margin {margin} m)")
+        if not (abs(l1 - l2) + margin <= r <= l1 + l2 - margin):
+            inverse_kinematics_planar_error(l1, l2, margin, target, step)
         return planar_ik(target, l1, l2, elbow)
     target = np.asarray(target, dtype=float)
     q = np.array(q_guess, dtype=float)
@@ -62,24 +66,55 @@ def inverse_kinematics(robot: Robot, target: np.ndarray, q_guess: np.ndarray, el
     return q
 
 
+def planar_reference(l1: float, l2: float, elbow: int, margin: float, x: float, y: float, vx: float, vy: float,
+                     ax: float, ay: float, step) -> tuple:
+    """The joint reference of a planar 2R arm at the origin, in floats (the inner loop's hot path):
+    ``q_r = φ⁻¹(x_r)`` (:func:`toolkit.robot.model.planar_ik`, the annulus check of :func:`inverse_kinematics`),
+    ``q̇_r = J⁻¹ ẋ_r``, ``q̈_r = J⁻¹ (ẍ_r - J̇ q̇_r)``. Returns ``(q1, q2, dq1, dq2, ddq1, ddq2)``."""
+    r2 = x * x + y * y
+    lo, hi = abs(l1 - l2) + margin, l1 + l2 - margin
+    if not (lo * lo <= r2 <= hi * hi):
+        inverse_kinematics_planar_error(l1, l2, margin, (x, y), step)
+    c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    q2 = elbow * math.acos(min(1.0, max(-1.0, c2)))
+    s2 = math.sin(q2)
+    q1 = math.atan2(y, x) - math.atan2(l2 * s2, l1 + l2 * math.cos(q2))
+    s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q1 + q2), math.cos(q1 + q2)
+    J00, J01, J10, J11 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
+    det = J00 * J11 - J01 * J10
+    dq1, dq2 = (J11 * vx - J01 * vy) / det, (J00 * vy - J10 * vx) / det  # J⁻¹ ẋ_r (Cramer)
+    w1, w12 = dq1, dq1 + dq2
+    b0 = ax + l1 * c1 * w1 * w1 + l2 * c12 * w12 * w12  # ẍ_r - J̇ q̇_r
+    b1 = ay + l1 * s1 * w1 * w1 + l2 * s12 * w12 * w12
+    return q1, q2, dq1, dq2, (J11 * b0 - J01 * b1) / det, (J00 * b1 - J10 * b0) / det
+
+
+def inverse_kinematics_planar_error(l1: float, l2: float, margin: float, target, step) -> None:
+    """Raise the WorkspaceError :func:`inverse_kinematics` raises for a point outside the 2R annulus."""
+    r = math.hypot(target[0], target[1])
+    hi = l1 + l2 - margin
+    if r > hi:
+        raise WorkspaceError(step, target, f"is out of reach: radius {r:.4f} m > {hi:.4f} m "
+                                           f"(l1 + l2 = {l1 + l2:.3f} m less the margin {margin} m)")
+    raise WorkspaceError(step, target, f"is too close to the base (the folded singularity): radius {r:.4f} m "
+                                       f"< {abs(l1 - l2) + margin:.4f} m (|l1 - l2| plus the margin {margin} m)")
+
+
 def reference_motion(robot: Robot, kin: Robot, target: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
                      q_guess: np.ndarray, elbow: int, margin: float, step) -> tuple:
     """Joint reference ``(q_r, q̇_r, q̈_r)`` of a plane-point reference and its derivatives:
     ``q_r = φ⁻¹(x_r)``, ``q̇_r = J⁻¹ ẋ_r``, ``q̈_r = J⁻¹ (ẍ_r - J̇ q̇_r)`` (``kin``: a robot copy whose
     data this may use). Closed form for the planar 2-link arm, Pinocchio otherwise."""
-    qr = inverse_kinematics(kin, target, q_guess, elbow, margin, step)
     if robot.closed_form_ik:
         l1, l2 = robot.lengths
-        s1, c1 = math.sin(qr[0]), math.cos(qr[0])
-        s12, c12 = math.sin(qr[0] + qr[1]), math.cos(qr[0] + qr[1])
-        J = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
-        dq = _solve2(J, velocity[0], velocity[1])
-        w1, w12 = dq[0], dq[0] + dq[1]
-        drift = (-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12)
-    else:
-        J = kin.jacobian(qr)
-        dq = _solve2(J, velocity[0], velocity[1])
-        drift = kin.drift(qr, dq)
+        q1, q2, dq1, dq2, ddq1, ddq2 = planar_reference(l1, l2, elbow, margin, float(target[0]), float(target[1]),
+                                                        float(velocity[0]), float(velocity[1]),
+                                                        float(acceleration[0]), float(acceleration[1]), step)
+        return np.array([q1, q2]), np.array([dq1, dq2]), np.array([ddq1, ddq2])
+    qr = inverse_kinematics(kin, target, q_guess, elbow, margin, step)
+    J = kin.jacobian(qr)
+    dq = _solve2(J, velocity[0], velocity[1])
+    drift = kin.drift(qr, dq)
     ddq = _solve2(J, acceleration[0] - drift[0], acceleration[1] - drift[1])
     return qr, dq, ddq
 

@@ -1,9 +1,15 @@
 """Algorithm 2 with the robot in the loop: the impedance law realised by an admittance virtual
-trajectory, a computed-torque inner loop at the inner rate, Pinocchio's forward dynamics with the
-contact force at the end-effector (see ``contact.py`` for the model and its equations).
+trajectory, an inner loop at the inner rate (computed torque, adaptive computed torque, or for the
+Panda task-space inverse dynamics), Pinocchio's forward dynamics with the contact force at the
+end-effector (see ``contact.py`` for the model and its equations).
 
 The method learns only from what a real robot measures: the end-effector position from the joint
 encoders through forward kinematics, and the force sensor (its mean over the outer step).
+
+Per outer step k the force reference of the admittance moves from ``f*(k-1)`` to ``f*(k)`` along the
+raised cosine of ``contact.force_ramp`` (``force_ramp_s``) instead of jumping: a jump of ``f*`` asks
+the massless contact for a jump of velocity, which a light virtual mass turns into a spike of
+acceleration and torque.
 """
 
 from __future__ import annotations
@@ -12,31 +18,50 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from ..critics.base import Method
 from ..errors import DivergenceError, InputError
 from ..progress import Progress
 from ..validation import check_nonnegative, check_positive
-from .contact import spring_damper
-from .kinematics import inverse_kinematics, reference_motion
+from .contact import force_ramp, spring_damper
+from .kinematics import JointLimitError, WorkspaceError, inverse_kinematics, planar_reference, reference_motion
 from .model import Robot
 
-__all__ = ["RobotOptions", "RobotTrace", "simulate_robot"]
+__all__ = ["INNER_LOOPS", "RobotOptions", "RobotTrace", "simulate_robot"]
+
+INNER_LOOPS = ("computed-torque", "adaptive")
+"""``--inner-loop``: computed torque on the controller's (possibly wrong) model, or the adaptive
+computed torque of ``adaptive.py`` that learns the inertial parameters on line."""
 
 
 @dataclass(frozen=True)
 class RobotOptions:
     """What the robot brings, with the defaults this toolkit chose (the paper leaves them open).
 
-    * ``inner_rate_hz`` 1000: computed torque at 1 kHz, a multiple of the outer rate ``1/sample_time``.
-    * ``kp`` 400 1/s², ``kd`` 40 1/s: the joint PD of computed torque (critically damped, 20 rad/s).
+    * ``inner_rate_hz`` 1000: the inner loop at 1 kHz, a multiple of the outer rate ``1/sample_time``.
+    * ``kp`` 400 1/s², ``kd`` 40 1/s: the PD of the inner loop (critically damped, 20 rad/s); joint space
+      for the planar arms, task space for the Panda.
     * ``admittance_mass`` 0.002 kg: the virtual mass of the admittance (``contact.py``); the loop is
       stable for the (53) profile above about 0.0011 kg at 1 kHz.
-    * ``offset`` (0, 0.3) m: where the environment's origin sits in the arm's base frame. The
-      reference (46) decays toward ``x = 0``; with the paper's ``(0, 0)`` that is the arm's base, the
-      folded singularity, and the run stops with a workspace error. ``y`` (interaction-free) is held
-      at ``offset[1]``.
-    * ``mass_scale`` 1: the controller's model has every link mass and inertia times this (1.2: +20 %).
+    * ``accel_limit`` 20 m/s²: the admittance's virtual acceleration is saturated at ``±a_max`` (the torque
+      budget: ``contact.torque_budget``). A jump ``Δf*`` of the target then takes ``|Δf*| / (c a_max)`` instead of
+      a few ``m_v / c``: small jumps stay fast, large ones are spread just enough (inf: no limit).
+    * ``force_ramp_s`` 0 s: a raised-cosine transition of the force reference between outer steps
+      (``contact.force_ramp``; 0: the held ``f*`` of the ideal loop). Off by default: a fixed ramp long
+      enough for the torque budget leaves a memory of ``f*(k-1)`` in the plant that biases the critic
+      (``plant.py``; README "Robot in the loop").
+    * ``offset`` (0, 0.3) m: where the environment's origin sits in the arm's base frame (the Panda: a
+      3-vector in the world frame). The reference (46) decays toward ``x = 0``; with the paper's ``(0, 0)``
+      that is the arm's base, the folded singularity, and the run stops with a workspace error.
+      The interaction-free directions are held at the offset's other coordinates.
+    * ``mass_scale`` 1: the controller's model has every link mass and inertia times this (1.3: +30 %);
+      with ``inner_loop="adaptive"`` this is the initial estimate of the inertial parameters.
+    * ``inner_loop``: one of :data:`INNER_LOOPS`; ``adaptation_gain`` γ of the adaptive law
+      (``adaptive.py``, > 0).
+    * ``q_start``: the joint configuration the inverse kinematics of ``x(0)`` starts from (None: the
+      robot's); for the Panda also the posture of the null-space task. Must lie within the joint limits.
+    * ``posture_kp`` 25 1/s², ``posture_kd`` 10 1/s: the Panda's null-space posture task.
     * ``encoder_noise`` rad, ``velocity_noise`` rad/s, ``force_noise`` N: standard deviations of
       white sensor noise, drawn from ``sensor_seed``; ``torque_limit`` N m per joint.
     * ``margin`` 0.02 m: the workspace margin of ``kinematics.inverse_kinematics``; ``elbow`` -1.
@@ -47,8 +72,15 @@ class RobotOptions:
     kp: float = 400.0
     kd: float = 40.0
     admittance_mass: float = 0.002
+    accel_limit: float = 20.0
+    force_ramp_s: float = 0.0
     offset: tuple = (0.0, 0.3)
     mass_scale: float = 1.0
+    inner_loop: str = "computed-torque"
+    adaptation_gain: float = 1.0
+    q_start: tuple | None = None
+    posture_kp: float = 25.0
+    posture_kd: float = 10.0
     encoder_noise: float = 0.0
     velocity_noise: float = 0.0
     force_noise: float = 0.0
@@ -58,33 +90,57 @@ class RobotOptions:
     sensor_seed: int = 0
     inner_log: bool = False
 
-    def validated(self, sample_time: float) -> tuple["RobotOptions", int]:
-        """Checked options and the number of inner steps per outer step."""
+    def validated(self, sample_time: float, robot=None) -> tuple["RobotOptions", int]:
+        """Checked options and the number of inner steps per outer step (with ``robot``, also the
+        options that depend on it: the offset's length, the start configuration against the joint limits)."""
         rate = check_positive("inner_rate", self.inner_rate_hz)
         ratio = rate * sample_time
         n_inner = int(round(ratio))
         if n_inner < 1 or abs(ratio - n_inner) > 1e-9 * max(1.0, ratio):
             raise InputError(f"inner_rate: expected a multiple of the outer rate 1/sample_time = {1 / sample_time:g} Hz, "
                              f"got {rate:g} Hz")
-        for name in ("kp", "kd", "encoder_noise", "velocity_noise", "force_noise"):
+        for name in ("kp", "kd", "encoder_noise", "velocity_noise", "force_noise", "posture_kp", "posture_kd"):
             check_nonnegative(name, getattr(self, name))
         check_positive("admittance_mass", self.admittance_mass)
+        check_positive("accel_limit", self.accel_limit, allow_inf=True)
+        ramp = check_nonnegative("force_ramp", self.force_ramp_s)
+        if ramp > sample_time:
+            raise InputError(f"force_ramp: expected at most the sample time {sample_time:g} s, got {ramp:g} s")
         check_positive("mass_scale", self.mass_scale)
         check_positive("torque_limit", self.torque_limit, allow_inf=True)
         check_nonnegative("margin", self.margin)
-        off = np.asarray(self.offset, dtype=float)
-        if off.shape != (2,) or not np.all(np.isfinite(off)):
-            raise InputError(f"offset: expected two finite numbers (m), got {self.offset!r}")
+        if self.inner_loop not in INNER_LOOPS:
+            raise InputError(f"inner_loop: expected one of {', '.join(INNER_LOOPS)}, got {self.inner_loop!r}")
+        check_positive("adaptation_gain", self.adaptation_gain)
         if self.elbow not in (-1, 1):
             raise InputError(f"elbow: expected -1 or 1, got {self.elbow!r}")
+        off = np.asarray(self.offset, dtype=float)
+        dim = 2 if robot is None else robot.task_dim
+        if off.ndim != 1 or off.shape[0] not in ((2, 3) if robot is None else (dim,)) or not np.all(np.isfinite(off)):
+            raise InputError(f"offset: expected {dim} finite numbers (m), got {self.offset!r}")
+        if robot is not None:
+            if self.inner_loop == "adaptive" and not robot.joint_space_control:
+                raise InputError(f"inner_loop: 'adaptive' needs a joint-space arm (planar2, double_pendulum, a planar "
+                                 f"URDF); {robot.name!r} uses task-space control")
+            if self.q_start is not None:
+                robot.check_configuration("q_start", self.q_start)
         return self, n_inner
 
 
 @dataclass(frozen=True)
 class RobotTrace:
     """The robot's side of a run, at the outer rate (row k: the start of step k): joint angles ``q``,
-    rates ``dq``, torques ``tau`` (N, nv); end-effector ``x_ee`` (N, 2) in the base frame; and over the
-    whole run, the Cartesian tracking error ``|x_ee - x_r|`` (RMS and max, m) and the peak torque."""
+    rates ``dq``, torques ``tau`` (N, nv); end-effector ``x_ee`` (N, d) in the base frame (d = 2 in the
+    plane, 3 for the Panda); and over the whole run, the Cartesian tracking error ``|x_ee - x_r|`` (RMS
+    and max, m), the peak torque and the inner steps at the torque limit.
+
+    ``torque_peak_per_joint_Nm`` (nv,) and ``effort_limit_Nm`` (nv,) the model's limits (the Panda's
+    datasheet values), ``torque_peak_ratio`` the largest peak over limit; ``inner_loop`` its name.
+    The adaptive inner loop adds ``param_error_initial`` / ``param_error_final``: the relative error
+    ``|θ̂ - θ| / |θ|`` of all inertial parameters; ``base_param_error_initial`` / ``_final``: the same
+    for the identifiable part (the projection onto the regressor's row space, ``adaptive.py``); and
+    ``lyapunov_margin_min``: the smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
+    """
 
     q: np.ndarray
     dq: np.ndarray
@@ -95,6 +151,205 @@ class RobotTrace:
     torque_peak_Nm: float
     torque_limited_steps: int
     inner: dict = field(default_factory=dict)
+    torque_peak_per_joint_Nm: np.ndarray | None = None
+    effort_limit_Nm: np.ndarray | None = None
+    torque_peak_ratio: float | None = None
+    inner_loop: str = "computed-torque"
+    param_error_initial: float | None = None
+    param_error_final: float | None = None
+    base_param_error_initial: float | None = None
+    base_param_error_final: float | None = None
+    lyapunov_margin_min: float | None = None
+    joint_names: tuple = ()
+    x_r: np.ndarray | None = None
+
+
+class _Stats:
+    """Running totals of one run (tracking error, torque peaks, limited steps, the inner-rate log)."""
+
+    def __init__(self, nv: int, log: bool, axes: tuple):
+        self.sq_err, self.max_err, self.count, self.limited = 0.0, 0.0, 0, 0
+        self.tau_peak = np.zeros(nv)
+        self.log = {k: [] for k in ("t", *axes, "x_r", "f", "f_target", *(f"tau{j + 1}" for j in range(nv)))} \
+            if log else {}
+
+
+class _Sensors:
+    """White sensor noise from one seeded generator (``sensor_seed``)."""
+
+    def __init__(self, options: RobotOptions, nv: int):
+        self.rng = np.random.default_rng(options.sensor_seed)
+        self.enc, self.vel, self.fno, self.nv = options.encoder_noise, options.velocity_noise, options.force_noise, nv
+        self.noisy = self.enc > 0 or self.vel > 0
+
+    def joints(self, q, v):
+        qm = q + self.enc * self.rng.standard_normal(self.nv) if self.enc > 0 else q
+        vm = v + self.vel * self.rng.standard_normal(self.nv) if self.vel > 0 else v
+        return qm, vm
+
+    def force(self, f: float) -> float:
+        return f + self.fno * self.rng.standard_normal() if self.fno > 0 else f
+
+
+def _planar_kinematics(l1: float, l2: float, q1: float, q2: float) -> tuple:
+    """``x, y`` and the Jacobian ``J00, J01, J10, J11`` of a planar 2R arm at the origin (closed form,
+    checked against Pinocchio in the tests)."""
+    c1, s1, c12, s12 = math.cos(q1), math.sin(q1), math.cos(q1 + q2), math.sin(q1 + q2)
+    return (l1 * c1 + l2 * c12, l1 * s1 + l2 * s12, -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12)
+
+
+class _PlanarArm:
+    """A 2-joint arm in its plane: the admittance, the joint reference from the inverse kinematics, the
+    inner-loop controller (computed torque or adaptive), Pinocchio's ABA with the contact force."""
+
+    def __init__(self, robot: Robot, options: RobotOptions, n_inner: int, dt: float, contact, stats: _Stats,
+                 sensors: _Sensors):
+        if robot.nv != 2:
+            raise InputError(f"robot: the planar loop needs a 2-joint arm for the 2 plane coordinates, got nv = {robot.nv}")
+        self.robot, self.o, self.n, self.dt, self.contact, self.st, self.sens = robot, options, n_inner, dt, contact, stats, sensors
+        self.ctrl = robot.scaled(options.mass_scale)  # the controller's model, on its own data
+        self.kin = robot.copy()                        # the reference's kinematics on their own data
+        self.off = tuple(float(v) for v in options.offset)
+        self.lower, self.upper = robot.model.lowerPositionLimit.copy(), robot.model.upperPositionLimit.copy()
+        self.adaptive = None
+        if options.inner_loop == "adaptive":
+            from .adaptive import AdaptiveComputedTorque
+
+            self.adaptive = AdaptiveComputedTorque(robot, self.ctrl, options.kp, options.kd, options.adaptation_gain)
+
+    def start(self, s0: float) -> None:
+        guess = np.zeros(2) if self.o.q_start is None else np.asarray(self.o.q_start, dtype=float)
+        elbow = self.o.elbow if self.o.q_start is None or guess[1] == 0 else int(np.sign(guess[1]))
+        self.elbow = elbow
+        self.q = inverse_kinematics(self.robot, np.add(self.off, (s0, 0.0)), guess, elbow, self.o.margin, step=0)
+        self.robot.check_configuration("q_start", self.q, what="the start configuration (the inverse kinematics of x(0))")
+        if self.adaptive is not None:
+            self.adaptive.set_start(self.q)
+        self.v = np.zeros(2)
+        self.qr = self.q.copy()
+        self.xr, self.vr = s0, 0.0
+        x, y, J00, J01, J10, J11 = self.kinematics(self.q)
+        self.kin_now = (x, y, J00, J01, J10, J11)
+        self.f_true = -(self.contact.stiffness[0] * (x - self.off[0]))  # at rest
+        self.f_meas = self.sens.force(self.f_true)
+        self.tau0 = np.zeros(2)
+
+    def kinematics(self, q) -> tuple:
+        if self.robot.closed_form_ik:
+            return _planar_kinematics(*self.robot.lengths, float(q[0]), float(q[1]))
+        x_ee, J = self.robot.fk_and_jacobian(np.asarray(q, dtype=float))
+        return float(x_ee[0]), float(x_ee[1]), float(J[0, 0]), float(J[0, 1]), float(J[1, 0]), float(J[1, 1])
+
+    def measured_position(self) -> float:
+        qm, _ = self.sens.joints(self.q, self.v)
+        return float(self.kinematics(qm)[0] - self.off[0])
+
+    def snapshot(self) -> tuple:
+        x, y = self.kin_now[0], self.kin_now[1]
+        return self.q.copy(), self.v.copy(), np.array([x, y]), self.xr
+
+    def _reference(self, k: int, xr: float, vr: float, ar: float) -> tuple:
+        """``q_r = φ⁻¹(x_r)``, ``q̇_r = J⁻¹ẋ_r``, ``q̈_r = J⁻¹(ẍ_r - J̇q̇_r)`` (closed form for the 2R arm)."""
+        off, robot = self.off, self.robot
+        if robot.closed_form_ik:
+            l1, l2 = robot.lengths
+            return planar_reference(l1, l2, self.elbow, self.o.margin, off[0] + xr, off[1], vr, 0.0, ar, 0.0, k)
+        qr, dqr, ddqr = reference_motion(robot, self.kin, (off[0] + xr, off[1]), (vr, 0.0), (ar, 0.0), self.qr,
+                                         self.elbow, self.o.margin, k)
+        self.qr = qr
+        return float(qr[0]), float(qr[1]), float(dqr[0]), float(dqr[1]), float(ddqr[0]), float(ddqr[1])
+
+    def outer_step(self, k: int, f_prev: float, f_star: float, ramp: np.ndarray) -> float:
+        """The ``n_inner`` inner steps of outer step k; returns the mean measured force over ``(kT, (k+1)T]``.
+
+        The state is kept in Python floats and only the Pinocchio calls see arrays (a NumPy operation on a
+        2-vector costs about 1 µs, the arithmetic nothing): about 20 µs an inner step in all."""
+        o, st, sens, dt = self.o, self.st, self.sens, self.dt
+        model, data = self.robot.model, self.robot.data
+        cm, cd = self.ctrl.model, self.ctrl.data
+        c, kst = float(self.contact.damping[k]), float(self.contact.stiffness[k])
+        offx, offy = float(self.off[0]), float(self.off[1])
+        mv, kp, kd, tlim, amax = o.admittance_mass, o.kp, o.kd, o.torque_limit, o.accel_limit
+        lo0, lo1, hi0, hi1 = self.lower[0], self.lower[1], self.upper[0], self.upper[1]
+        q1, q2, v1, v2 = float(self.q[0]), float(self.q[1]), float(self.v[0]), float(self.v[1])
+        xr, vr, fm, f_true = self.xr, self.vr, self.f_meas, self.f_true
+        x, y, J00, J01, J10, J11 = self.kin_now
+        adaptive, log, noisy = self.adaptive, st.log, sens.noisy
+        peak0, peak1 = st.tau_peak[0], st.tau_peak[1]
+        sq_err, max_err, limited = st.sq_err, st.max_err, st.limited
+        f_sum = 0.0
+        for i in range(self.n):
+            fr = f_prev + (f_star - f_prev) * ramp[i]  # contact.force_ramp: the (optionally smoothed) f*
+            ex, ey = x - offx - xr, y - offy
+            e2 = ex * ex + ey * ey
+            sq_err += e2
+            if e2 > max_err:
+                max_err = e2
+            ar = (fm - fr) / mv  # the admittance: m_v ẍ_r = f_meas - f_ref, |ẍ_r| <= a_max  (contact.py)
+            if ar > amax:
+                ar = amax
+            elif ar < -amax:
+                ar = -amax
+            q1r, q2r, dq1r, dq2r, ddq1r, ddq2r = self._reference(k, xr, vr, ar)
+            qa, va = np.array((q1, q2)), np.array((v1, v2))
+            if noisy:
+                qm, vm = sens.joints(qa, va)
+                _, _, M00, M01, _, _ = self.kinematics(qm)
+                qm1, qm2, vm1, vm2 = float(qm[0]), float(qm[1]), float(vm[0]), float(vm[1])
+            else:
+                qm, vm, M00, M01, qm1, qm2, vm1, vm2 = qa, va, J00, J01, q1, q2, v1, v2
+            if adaptive is None:
+                # computed torque on the controller's model: τ = M̂(q̈_r + k_d ė + k_p e) + n̂ - Jᵀ f_meas  (RNEA)
+                a = np.array((ddq1r + kd * (dq1r - vm1) + kp * (q1r - qm1), ddq2r + kd * (dq2r - vm2) + kp * (q2r - qm2)))
+                tau = pin.rnea(cm, cd, qm, vm, a)
+            else:
+                tau = adaptive.torque(qm, vm, np.array((q1r, q2r)), np.array((dq1r, dq2r)), (ddq1r, ddq2r), dt)
+            t1, t2 = float(tau[0]) - M00 * fm, float(tau[1]) - M01 * fm
+            if tlim < math.inf and (abs(t1) > tlim or abs(t2) > tlim):
+                t1, t2 = min(max(t1, -tlim), tlim), min(max(t2, -tlim), tlim)
+                limited += 1
+            if abs(t1) > peak0:
+                peak0 = abs(t1)
+            if abs(t2) > peak1:
+                peak1 = abs(t2)
+            if i == 0:
+                self.tau0 = np.array((t1, t2))
+            if log:
+                for key, val in (("t", (k * self.n + i) * dt), ("x_ee", x), ("y_ee", y), ("x_r", offx + xr),
+                                 ("f", fm), ("f_target", fr), ("tau1", t1), ("tau2", t2)):
+                    log[key].append(float(val))
+            # the arm: Pinocchio's ABA, the contact force at the end-effector as the joint torque Jᵀ f
+            # (equal to ABA with the spatial force on the last joint: Robot.forward_dynamics, tested)
+            ddq = pin.aba(model, data, qa, va, np.array((t1 + J00 * f_true, t2 + J01 * f_true)))
+            v1 += dt * float(ddq[0])  # semi-implicit Euler
+            v2 += dt * float(ddq[1])
+            q1 += dt * v1
+            q2 += dt * v2
+            vr += dt * ar
+            xr += dt * vr
+            if not (lo0 <= q1 <= hi0 and lo1 <= q2 <= hi1):
+                self.robot.joint_limit_error(k, i, np.array((q1, q2)))
+            # the force of step k: the sensor's samples at the end of each inner step, (k T, (k+1) T]
+            x, y, J00, J01, J10, J11 = self.kinematics((q1, q2))
+            f_true = -(c * (J00 * v1 + J01 * v2) + kst * (x - offx))  # c ṡ + k s = -f
+            fm = sens.force(f_true)
+            f_sum += fm
+        self.q, self.v = np.array((q1, q2)), np.array((v1, v2))
+        if adaptive is not None:
+            adaptive.outer_check(self.q, self.v)
+        if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(f_sum)):
+            raise DivergenceError(k, f"the arm's state is non-finite (q = {[q1, q2]}); the inner loop is unstable")
+        self.xr, self.vr, self.f_meas, self.f_true = xr, vr, fm, f_true
+        self.kin_now = (x, y, J00, J01, J10, J11)
+        st.tau_peak[0], st.tau_peak[1] = peak0, peak1
+        st.sq_err, st.max_err, st.limited = sq_err, max_err, limited
+        st.count += self.n
+        return f_sum / self.n
+
+    def finish(self) -> dict:
+        if self.adaptive is None:
+            return {}
+        return self.adaptive.report()
 
 
 def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions, noise: np.ndarray,
@@ -105,6 +360,8 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     ------
     WorkspaceError (an InputError)
         where the virtual trajectory leaves the workspace (the step and the point are named).
+    JointLimitError (an InputError)
+        where a joint leaves its limits (the step, the inner step and the joint are named).
     DivergenceError
         where the arm's state or torque becomes non-finite.
     """
@@ -115,103 +372,46 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         raise InputError(f"robot: the robot loop runs one seed at a time, got a batch of {B}")
     spec, env, ref, pb = scenario.spec, scenario.env, scenario.ref, scenario.problem
     T = spec.sample_time
-    options, n_inner = options.validated(T)
+    options, n_inner = options.validated(T, robot)
     dt = 1.0 / options.inner_rate_hz
     contact = spring_damper(env, T)
     nv = robot.nv
-    if nv != 2:
-        raise InputError(f"robot: the robot loop needs a 2-joint arm for the 2 plane coordinates, got nv = {nv}")
-    ctrl = robot.scaled(options.mass_scale)  # the controller's model, on its own data
-    ref_kin = robot.copy()  # the reference's kinematics on their own data
-    rng = np.random.default_rng(options.sensor_seed)
-    off = np.asarray(options.offset, dtype=float)
+    stats = _Stats(nv, options.inner_log, robot.axis_names)
+    sensors = _Sensors(options, nv)
+    if robot.joint_space_control:
+        arm = _PlanarArm(robot, options, n_inner, dt, contact, stats, sensors)
+    else:
+        from .panda import TaskSpaceArm
+
+        arm = TaskSpaceArm(robot, options, n_inner, dt, contact, stats, sensors)
+    ramp = force_ramp(n_inner, dt, options.force_ramp_s)
     S, R = pb.S, pb.R
     l = pb.l
     p, valid = ref.states(N)
     Up = p[:N] @ ref.U.T
-    kp, kd, mv = options.kp, options.kd, options.admittance_mass
-    tlim = options.torque_limit
 
     s0 = float(np.asarray(scenario.x0).ravel()[0])
-    q = inverse_kinematics(robot, off + [s0, 0.0], np.zeros(nv), options.elbow, options.margin, step=0)
-    v = np.zeros(nv)
-    qr = q.copy()
-    xr, vr = s0, 0.0
+    arm.start(s0)
     X, F = np.empty((N, 1, 1)), np.empty((N, 1, 1))
     Ks = np.empty((N, 1, m, l))
-    Qs, DQs, TAUs, XEE = np.empty((N, nv)), np.empty((N, nv)), np.zeros((N, nv)), np.empty((N, 2))
+    d = len(robot.axis_names)
+    Qs, DQs, TAUs, XEE, XR = np.empty((N, nv)), np.empty((N, nv)), np.zeros((N, nv)), np.empty((N, d)), np.empty(N)
     eta, eta_next = np.empty((1, l)), np.empty((1, l))
     f_out, g_out = np.empty((1, m)), np.empty(1)
-    inner = {"t": [], "x_ee": [], "y_ee": [], "x_r": [], "f": [], "f_target": [], "tau1": [], "tau2": []} \
-        if options.inner_log else {}
-    sq_err, max_err, tau_peak, limited = 0.0, 0.0, 0.0, 0
-    enc, vel, fno = options.encoder_noise, options.velocity_noise, options.force_noise
-
-    def measure(q_true, v_true):
-        qm = q_true + enc * rng.standard_normal(nv) if enc > 0 else q_true
-        vm = v_true + vel * rng.standard_normal(nv) if vel > 0 else v_true
-        return qm, vm
-
-
-    def force_sample(q_, v_, k_):
-        x_ee_, J_ = robot.fk_and_jacobian(q_)
-        s_ = x_ee_[0] - off[0]
-        f_ = -(contact.damping[k_] * float(J_[0] @ v_) + contact.stiffness[k_] * s_)  # the spring-damper on the robot
-        return x_ee_, J_, s_, f_, (f_ + fno * rng.standard_normal() if fno > 0 else f_)
-
-    qm, vm = measure(q, v)
-    s_meas = robot.fk(qm)[0] - off[0]
+    s_meas = arm.measured_position()
+    f_prev = arm.f_meas  # the force at rest: the first ramp starts from it
     for k in range(N):
         X[k, 0, 0] = s_meas
         eta[0, 0] = s_meas
         eta[0, 1:] = p[k]
         K = method.gain(k)
         Ks[k, 0] = K[0]
-        f_target = float(noise[k, 0, 0] - K[0, 0] @ eta[0])  # (50)/(43): the force the robot should feel
-        x_ee, J, s, f_true, f_meas = force_sample(q, v, k)
-        Qs[k], DQs[k], XEE[k] = q, v, x_ee
-        f_sum = 0.0
-        for i in range(n_inner):
-            err = math.hypot(s - xr, x_ee[1] - off[1])
-            sq_err += err * err
-            max_err = max(max_err, err)
-            # the admittance virtual trajectory: m_v a_r = f_meas - f*  (contact.py)
-            ar = (f_meas - f_target) / mv
-            qr, dqr, ddqr = reference_motion(robot, ref_kin, (off[0] + xr, off[1]), (vr, 0.0), (ar, 0.0), qr,
-                                             options.elbow, options.margin, k)
-            # computed torque on the controller's model at the measured state, the measured force compensated
-            if enc > 0 or vel > 0:
-                qm, vm = measure(q, v)
-                Jm = ctrl.jacobian(qm)
-            else:
-                qm, vm, Jm = q, v, J
-            tau = ctrl.mass_matrix(qm) @ (ddqr + kd * (dqr - vm) + kp * (qr - qm)) + ctrl.nonlinear(qm, vm) \
-                - Jm[0] * f_meas
-            if tlim < math.inf and (abs(tau[0]) > tlim or abs(tau[1]) > tlim):
-                tau = np.clip(tau, -tlim, tlim)
-                limited += 1
-            tau_peak = max(tau_peak, abs(tau[0]), abs(tau[1]))
-            if i == 0:
-                TAUs[k] = tau
-            if inner:
-                for key, val in (("t", (k * n_inner + i) * dt), ("x_ee", x_ee[0]), ("y_ee", x_ee[1]),
-                                 ("x_r", off[0] + xr), ("f", f_meas), ("f_target", f_target),
-                                 ("tau1", tau[0]), ("tau2", tau[1])):
-                    inner[key].append(float(val))
-            # the arm: Pinocchio's ABA with the contact force at the end-effector; semi-implicit Euler
-            ddq = robot.forward_dynamics(q, v, tau, (f_true, 0.0), kinematics_done=True)
-            v = v + dt * ddq
-            q = q + dt * v
-            vr += dt * ar
-            xr += dt * vr
-            # the force of step k: the sensor's samples at the end of each inner step, (k T, (k+1) T]
-            x_ee, J, s, f_true, f_meas = force_sample(q, v, k)
-            f_sum += f_meas
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and math.isfinite(f_sum)):
-            raise DivergenceError(k, f"the arm's state is non-finite (q = {q.tolist()}); the inner loop is unstable")
-        qm, vm = measure(q, v)
-        s_meas = robot.fk(qm)[0] - off[0]
-        f_mean = f_sum / n_inner
+        f_star = float(noise[k, 0, 0] - K[0, 0] @ eta[0])  # (50)/(43): the force the robot should feel
+        Qs[k], DQs[k], XEE[k], XR[k] = arm.snapshot()
+        f_mean = arm.outer_step(k, f_prev, f_star, ramp)
+        TAUs[k] = arm.tau0
+        f_prev = f_star
+        s_meas = arm.measured_position()
         F[k, 0, 0] = f_mean
         f_out[0, 0] = f_mean
         eta_next[0, 0] = s_meas
@@ -221,8 +421,14 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         if progress is not None:
             progress.advance(1)
     trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=noise)
-    n_total = N * n_inner
-    rtrace = RobotTrace(q=Qs, dq=DQs, tau=TAUs, x_ee=XEE, tracking_rms_m=math.sqrt(sq_err / n_total),
-                        tracking_max_m=max_err, torque_peak_Nm=tau_peak, torque_limited_steps=limited,
-                        inner={k2: np.asarray(v2) for k2, v2 in inner.items()})
+    limits = np.asarray(robot.effort_limit, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = float(np.max(stats.tau_peak / limits)) if np.all(limits > 0) else None
+    rtrace = RobotTrace(q=Qs, dq=DQs, tau=TAUs, x_ee=XEE, tracking_rms_m=math.sqrt(stats.sq_err / stats.count),
+                        tracking_max_m=math.sqrt(stats.max_err), torque_peak_Nm=float(stats.tau_peak.max()),
+                        torque_limited_steps=stats.limited,
+                        inner={k2: np.asarray(v2) for k2, v2 in stats.log.items()},
+                        torque_peak_per_joint_Nm=stats.tau_peak.copy(), effort_limit_Nm=limits,
+                        torque_peak_ratio=ratio, inner_loop=options.inner_loop, joint_names=robot.joint_names,
+                        x_r=XR, **arm.finish())
     return trace, rtrace

@@ -78,6 +78,35 @@ class Robot:
         self._fvec = pin.StdVec_Force()
         for _ in range(model.njoints):
             self._fvec.append(pin.Force.Zero())
+        self.joint_names = tuple(model.names[j] for j in range(1, model.njoints))
+        self.effort_limit = np.asarray(model.effortLimit, dtype=float).copy()
+
+    # the loop's view of the robot (the Panda of panda.py answers the same questions)
+    task_dim = 2                    # the offset and the end-effector position: plane coordinates
+    axis_names = ("x_ee", "y_ee")   # columns of trace.csv / inner.csv
+    joint_space_control = True      # the inner loop tracks a joint reference from the inverse kinematics
+
+    def check_configuration(self, name: str, q, what: str | None = None) -> np.ndarray:
+        """``q`` as an (nv,) array within the model's joint limits; otherwise an InputError naming ``name``
+        and the first joint outside."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nv,) or not np.all(np.isfinite(q)):
+            raise InputError(f"{name}: expected {self.nv} finite joint angles (rad) for {self.name!r}, got {q.tolist()}")
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        bad = np.flatnonzero((q < lo) | (q > hi))
+        if bad.size:
+            j = int(bad[0])
+            raise InputError(f"{name}: {what or 'the configuration'} puts joint {self.joint_names[j]} at {q[j]:.4f} rad, "
+                             f"outside its limits [{lo[j]:.4f}, {hi[j]:.4f}] rad")
+        return q
+
+    def joint_limit_error(self, step: int, inner_step: int, q) -> None:
+        """Raise the JointLimitError of the first joint of ``q`` outside its limits."""
+        from .kinematics import JointLimitError
+
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        j = int(np.flatnonzero((q < lo) | (q > hi))[0])
+        raise JointLimitError(step, inner_step, self.joint_names[j], float(q[j]), float(lo[j]), float(hi[j]))
 
     # --- kinematics -------------------------------------------------------------------------------
     def _planar_lengths(self) -> tuple[float, float]:
