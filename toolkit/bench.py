@@ -108,30 +108,11 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
            "diagnostics": method.diagnostics()[0]})
 
 
-def bench_robot(repeats: int = 2) -> None:
-    """The critic with the planar2 arm in the loop on ``paper``: 50 s simulated at the 1 kHz inner rate."""
-    from .robot import RobotOptions, load_robot
-    from .robot.loop import simulate_robot
-    from .runner import METHOD_DEFAULTS, make_method, truth_for
-    from .scenarios import build_scenario
-    from .simulate import exploration_noise
+def bench_robot(repeats: int = 2, robot: str = "planar2") -> None:
+    """The critic with an arm in the loop on ``paper``: 50 s simulated at the 1 kHz inner rate (robot/bench.py)."""
+    from .robot.bench import bench_robot as run_bench
 
-    sc = build_scenario("paper")
-    truth = truth_for(sc)
-    robot = load_robot("planar2")
-    options = RobotOptions()
-    e = exploration_noise([0], sc.steps, 1, METHOD_DEFAULTS["lstdq"]["noise"])
-    best = np.inf
-    for _ in range(repeats):
-        method = make_method("lstdq", sc, truth, 1, {})
-        t0 = time.perf_counter()
-        simulate_robot(sc, method, robot, options, e)
-        best = min(best, time.perf_counter() - t0)
-    simulated = sc.steps * sc.spec.sample_time
-    inner = int(sc.steps * sc.spec.sample_time * options.inner_rate_hz)
-    _emit({"bench": "robot", "robot": "planar2", "method": "lstdq", "simulated_s": simulated,
-           "inner_rate_hz": options.inner_rate_hz, "inner_steps": inner, "wall_s": round(best, 3),
-           "us_per_inner_step": round(best / inner * 1e6, 2), "real_time_factor": round(simulated / best, 1)})
+    _emit(run_bench(robot, repeats))
 
 
 def _peak_rss_mb() -> float:

@@ -45,24 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--retrigger", type=int, default=None, help="reset p to p(0) every N steps")
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="any other method parameter (e.g. reg=1e-6, max_gain_step=0.5)")
-    rob = sim.add_argument_group("robot in the loop (issue 3; see toolkit/robot/contact.py for the model)")
-    rob.add_argument("--robot", default=None, help="planar2, double_pendulum or a path to a URDF file")
-    rob.add_argument("--ee-frame", default=None, help="end-effector frame (default: the robot's)")
-    rob.add_argument("--gravity", default="vertical", help="vertical (default), horizontal or none")
-    rob.add_argument("--com-distance", type=float, default=None, help="planar2: joint to centre of mass, m (0.2)")
-    rob.add_argument("--inner-rate", type=float, default=1000.0, help="computed-torque rate, Hz (1000)")
-    rob.add_argument("--kp", type=float, default=400.0, help="computed-torque P gain, 1/s^2 (400)")
-    rob.add_argument("--kd", type=float, default=40.0, help="computed-torque D gain, 1/s (40)")
-    rob.add_argument("--admittance-mass", type=float, default=0.002, help="virtual mass of the admittance, kg")
-    rob.add_argument("--env-offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
-                     help="the environment's origin in the arm's plane, m (planar2: 0 0.3)")
-    rob.add_argument("--mass-mismatch", type=float, default=0.0,
-                     help="relative error of the controller's link masses (0.2: +20 %%)")
-    rob.add_argument("--encoder-noise", type=float, default=0.0, help="joint angle noise, rad (std)")
-    rob.add_argument("--velocity-noise", type=float, default=0.0, help="joint rate noise, rad/s (std)")
-    rob.add_argument("--force-noise", type=float, default=0.0, help="force sensor noise, N (std)")
-    rob.add_argument("--torque-limit", type=float, default=float("inf"), help="per joint, N m")
-    rob.add_argument("--inner-log", action="store_true", help="also write DIR/inner.csv at the inner rate")
+    from .robot.cli_args import add_arguments as add_robot_arguments  # cheap: no Pinocchio
+
+    add_robot_arguments(sim.add_argument_group("robot in the loop (see toolkit/robot/ for the model)"))
     sim.add_argument("--out", required=True, help="output directory")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
     cmp_ = sub.add_parser("compare", help="every method on a scenario over seeds: a markdown table")
@@ -91,6 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=None,
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
+    bench.add_argument("--robot", default="planar2", help="robot: planar2 (default), double_pendulum or panda")
     return parser
 
 
@@ -119,25 +105,14 @@ def _simulate(args) -> int:
     method = resolve_method(args.method)
     robot, options, x0, p0 = None, None, args.x0, args.p0
     if args.robot is not None:
-        from .robot import RobotOptions, load_robot
+        from .robot.cli_args import from_args
 
-        robot = load_robot(args.robot, ee_frame=args.ee_frame, gravity=args.gravity, com_distance=args.com_distance)
-        if robot.default_start is not None:  # a small arm starts where its workspace allows
-            x0 = robot.default_start if x0 is None else x0
-            p0 = robot.default_start if p0 is None else p0
-        if args.mass_mismatch <= -1:
-            raise InputError(f"--mass-mismatch: expected a number > -1, got {args.mass_mismatch}")
-        options = RobotOptions(inner_rate_hz=args.inner_rate, kp=args.kp, kd=args.kd,
-                               admittance_mass=args.admittance_mass,
-                               offset=tuple(args.env_offset) if args.env_offset else robot.default_offset,
-                               mass_scale=1.0 + args.mass_mismatch, encoder_noise=args.encoder_noise,
-                               velocity_noise=args.velocity_noise, force_noise=args.force_noise,
-                               torque_limit=args.torque_limit, sensor_seed=args.seed, inner_log=args.inner_log)
+        robot, options, x0, p0 = from_args(args)
     scenario = build_scenario(args.scenario, steps=args.steps, env_file=args.env_file, S1=args.S1, R1=args.R1,
                               warmup=args.warmup, x0=x0, p0=p0, U=args.U, G=args.G,
                               sample_time=args.sample_time, retrigger=args.retrigger)
     if options is not None:
-        options.validated(scenario.spec.sample_time)  # bad robot options fail before any work
+        options.validated(scenario.spec.sample_time, robot)  # bad robot options fail before any work
     params = _method_params(args)
     if method not in ("lstdq", "paper") and ({"rho0", "rho1"} & set(params)) and method != "indirect":
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
@@ -253,7 +228,7 @@ def main(argv=None) -> int:
             if args.which == "core":
                 bench.bench_core()
             elif args.which == "robot":
-                bench.bench_robot()
+                bench.bench_robot(robot=args.robot)
             elif args.which == "ensemble":
                 batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
                 bench.bench_ensemble(batch=batch, steps=steps or 26000)

@@ -89,6 +89,14 @@ def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
             "tracking_max_m": result.robot.tracking_max_m,
             "torque_peak_Nm": result.robot.torque_peak_Nm,
             "torque_limited_inner_steps": result.robot.torque_limited_steps,
+            "torque_peak_per_joint_Nm": result.robot.torque_peak_per_joint_Nm,
+            "torque_peak_ratio": result.robot.torque_peak_ratio,
+            "inner_loop": result.robot.inner_loop,
+            "param_error_initial": result.robot.param_error_initial,
+            "param_error_final": result.robot.param_error_final,
+            "base_param_error_initial": result.robot.base_param_error_initial,
+            "base_param_error_final": result.robot.base_param_error_final,
+            "lyapunov_margin_min": result.robot.lyapunov_margin_min,
             "robot_settings": result.robot_settings,
         }),
         "noise_sigma": result.noise_sigma,
@@ -152,8 +160,9 @@ def write_trace(path: Path, result: RunResult, scenario: Scenario, b: int = 0) -
     ]
     if result.robot is not None:  # the robot at the start of each step (outer rate)
         rt = result.robot
-        blocks += [(["q1", "q2"], rt.q), (["dq1", "dq2"], rt.dq), (["tau1", "tau2"], rt.tau),
-                   (["x_ee", "y_ee"], rt.x_ee)]
+        nv = rt.q.shape[1]
+        blocks += [([f"q{j + 1}" for j in range(nv)], rt.q), ([f"dq{j + 1}" for j in range(nv)], rt.dq),
+                   ([f"tau{j + 1}" for j in range(nv)], rt.tau), (["x_ee", "y_ee", "z_ee"][:rt.x_ee.shape[1]], rt.x_ee)]
     header = [h for names, _ in blocks for h in names]
     data = np.concatenate([np.asarray(v, dtype=float) for _, v in blocks], axis=1)
     lines = [",".join(header)]

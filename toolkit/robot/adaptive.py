@@ -44,7 +44,7 @@ from numba import njit
 
 from ..errors import InputError
 
-__all__ = ["pseudo_inertia", "pseudo_inertia_map", "dynamic_parameters", "project_physical",
+__all__ = ["pseudo_inertia", "pseudo_inertia_map", "dynamic_parameters", "project_physical", "adapt_step",
            "identifiable_basis", "AdaptiveComputedTorque"]
 
 EPS_PSEUDO = 1e-6
@@ -76,42 +76,85 @@ def dynamic_parameters(model: pin.Model) -> np.ndarray:
 
 
 @njit(cache=True)
-def _cholesky_ok(A: np.ndarray) -> bool:
-    """Whether the symmetric (4, 4) ``A`` is positive definite (a written-out Cholesky: no LAPACK call)."""
-    n = A.shape[0]
-    Lc = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
+def _scaled_pseudo_inertia(theta: np.ndarray, b: int, inv_len: float, J: np.ndarray) -> None:
+    """``J ← D J(π_b) D`` for body ``b`` of ``theta`` (:func:`pseudo_inertia`, written out)."""
+    o = 10 * b
+    m, hx, hy, hz = theta[o], theta[o + 1], theta[o + 2], theta[o + 3]
+    ixx, ixy, iyy, ixz, iyz, izz = theta[o + 4], theta[o + 5], theta[o + 6], theta[o + 7], theta[o + 8], theta[o + 9]
+    half = 0.5 * (ixx + iyy + izz)
+    s2, s1 = inv_len * inv_len, inv_len
+    J[0, 0], J[1, 1], J[2, 2] = (half - ixx) * s2, (half - iyy) * s2, (half - izz) * s2  # Σ = ½ tr(I) 1 - I
+    J[0, 1] = J[1, 0] = -ixy * s2
+    J[0, 2] = J[2, 0] = -ixz * s2
+    J[1, 2] = J[2, 1] = -iyz * s2
+    J[0, 3] = J[3, 0] = hx * s1
+    J[1, 3] = J[3, 1] = hy * s1
+    J[2, 3] = J[3, 2] = hz * s1
+    J[3, 3] = m
+
+
+@njit(cache=True)
+def _pd_shifted(J: np.ndarray, eps: float, work: np.ndarray) -> bool:
+    """Whether ``J - eps 1`` (4, 4, symmetric) is positive definite: a written-out Cholesky into ``work``."""
+    for j in range(4):
+        d = J[j, j] - eps
         for k in range(j):
-            d -= Lc[j, k] * Lc[j, k]
+            d -= work[j, k] * work[j, k]
         if not d > 0.0:
             return False
-        Lc[j, j] = math.sqrt(d)
-        for i in range(j + 1, n):
-            s = A[i, j]
+        work[j, j] = math.sqrt(d)
+        for i in range(j + 1, 4):
+            s = J[i, j]
             for k in range(j):
-                s -= Lc[i, k] * Lc[j, k]
-            Lc[i, j] = s / Lc[j, j]
+                s -= work[i, k] * work[j, k]
+            work[i, j] = s / work[j, j]
     return True
 
 
 @njit(cache=True)
-def project_physical(theta: np.ndarray, L: np.ndarray, L_pinv: np.ndarray, eps: float) -> int:
-    """Π: for each body (10 entries of ``theta``), where ``J_ℓ = reshape(L π)`` is not ``⪰ eps``, clip its
-    eigenvalues at ``eps`` and map back (``π = L⁺ vec(J_ℓ)``), in place. Returns how many bodies moved."""
+def project_physical(theta: np.ndarray, length: float, eps: float) -> int:
+    """Π, in place: for each body whose scaled pseudo-inertia ``J_ℓ`` is not ``⪰ eps``, clip the eigenvalues
+    of ``J_ℓ`` at ``eps`` (the Frobenius-nearest such matrix) and map back to ``π`` (``m = J₃₃``,
+    ``h = ℓ J[:3, 3]``, ``Σ = ℓ² J[:3, :3]``, ``I = tr(Σ) 1 - Σ``). Returns how many bodies moved."""
+    J, work = np.empty((4, 4)), np.zeros((4, 4))
+    inv_len = 1.0 / length
     moved = 0
-    shift = eps * np.eye(4)
     for b in range(theta.shape[0] // 10):
-        pi = theta[10 * b:10 * b + 10]
-        Jl = (L @ pi).reshape(4, 4)
-        if _cholesky_ok(Jl - shift):
+        _scaled_pseudo_inertia(theta, b, inv_len, J)
+        if _pd_shifted(J, eps, work):
             continue
-        w, V = np.linalg.eigh(0.5 * (Jl + Jl.T))
-        w = np.maximum(w, eps)
-        Jp = (V * w) @ V.T
-        theta[10 * b:10 * b + 10] = L_pinv @ Jp.ravel()
+        w, V = np.linalg.eigh(J)
+        Jp = (V * np.maximum(w, eps)) @ V.T
+        S = Jp[:3, :3] * (length * length)
+        tr = S[0, 0] + S[1, 1] + S[2, 2]
+        o = 10 * b
+        theta[o] = Jp[3, 3]
+        theta[o + 1], theta[o + 2], theta[o + 3] = Jp[0, 3] * length, Jp[1, 3] * length, Jp[2, 3] * length
+        theta[o + 4], theta[o + 5], theta[o + 6] = tr - S[0, 0], -S[0, 1], tr - S[1, 1]
+        theta[o + 7], theta[o + 8], theta[o + 9] = -S[0, 2], -S[1, 2], tr - S[2, 2]
         moved += 1
     return moved
+
+
+@njit(cache=True)
+def adapt_step(theta: np.ndarray, Y: np.ndarray, sigma: np.ndarray, Gamma: np.ndarray, dt: float,
+               length: float, eps: float) -> int:
+    """One Euler step of the law with its projection, in place: ``θ̂ ← Π(θ̂ - dt Γ Yᵀ σ)``; ``Gamma``
+    (nb, 10, 10) the per-body blocks of Γ. Returns how many bodies the projection moved."""
+    nv = Y.shape[0]
+    g = np.empty(10)
+    for b in range(Gamma.shape[0]):
+        for j in range(10):
+            acc = 0.0
+            for i in range(nv):
+                acc += Y[i, 10 * b + j] * sigma[i]  # (Yᵀ σ)_j
+            g[j] = acc
+        for j in range(10):
+            acc = 0.0
+            for i in range(10):
+                acc += Gamma[b, j, i] * g[i]
+            theta[10 * b + j] -= dt * acc  # θ̂' = -Γ Yᵀ σ
+    return project_physical(theta, length, eps)  # Π
 
 
 def identifiable_basis(model: pin.Model, rng: np.random.Generator, samples: int = 60, speed: float = 2.0) -> np.ndarray:
@@ -153,11 +196,9 @@ class AdaptiveComputedTorque:
         self.theta_true = dynamic_parameters(robot.model)
         self.theta = dynamic_parameters(initial.model).copy()
         self.length = _mean_link_length(robot.model)
-        self.L = pseudo_inertia_map(self.length)
-        self.L_pinv = np.linalg.pinv(self.L)
-        W_inv = np.linalg.inv(self.L.T @ self.L)
+        L = pseudo_inertia_map(self.length)
         nb = self.theta.size // 10
-        self.Gamma = gamma * np.kron(np.eye(nb), W_inv)  # Γ = γ W⁻¹ per body
+        self.Gamma = np.repeat((gamma * np.linalg.inv(L.T @ L))[None], nb, axis=0)  # Γ = γ W⁻¹ per body
         self.gamma = gamma
         q0 = np.zeros(robot.nv) if q_start is None else np.asarray(q_start, dtype=float)
         self.K_D = self.k_sigma * _mass_matrix(self.model, self.data, q0)
@@ -182,8 +223,7 @@ class AdaptiveComputedTorque:
         a_ref = np.asarray(ddqr) - lam * ed       # a_ref = q̈_r - Λ ė
         Y = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a_ref)
         tau = Y @ self.theta - self.K_D @ sigma   # τ = Y θ̂ - K_D σ
-        self.theta -= dt * (self.Gamma @ (Y.T @ sigma))  # θ̂' = -Γ Yᵀ σ (Euler)
-        self.projections += project_physical(self.theta, self.L, self.L_pinv, EPS_PSEUDO)  # Π
+        self.projections += adapt_step(self.theta, Y, sigma, self.Gamma, dt, self.length, EPS_PSEUDO)  # θ̂ ← Π(θ̂ - dt Γ Yᵀ σ)
         return tau
 
     def outer_check(self, q: np.ndarray, v: np.ndarray) -> None:

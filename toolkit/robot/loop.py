@@ -44,14 +44,14 @@ class RobotOptions:
       for the planar arms, task space for the Panda.
     * ``admittance_mass`` 0.002 kg: the virtual mass of the admittance (``contact.py``); the loop is
       stable for the (53) profile above about 0.0011 kg at 1 kHz.
-    * ``accel_limit`` 20 m/s²: the admittance's virtual acceleration is saturated at ``±a_max`` (the torque
+    * ``accel_limit`` (None: the robot's, 20 m/s² for the planar arms, 8 for the Panda): the admittance's virtual acceleration is saturated at ``±a_max`` (the torque
       budget: ``contact.torque_budget``). A jump ``Δf*`` of the target then takes ``|Δf*| / (c a_max)`` instead of
       a few ``m_v / c``: small jumps stay fast, large ones are spread just enough (inf: no limit).
     * ``force_ramp_s`` 0 s: a raised-cosine transition of the force reference between outer steps
       (``contact.force_ramp``; 0: the held ``f*`` of the ideal loop). Off by default: a fixed ramp long
       enough for the torque budget leaves a memory of ``f*(k-1)`` in the plant that biases the critic
       (``plant.py``; README "Robot in the loop").
-    * ``offset`` (0, 0.3) m: where the environment's origin sits in the arm's base frame (the Panda: a
+    * ``offset`` (None: the robot's, (0, 0.3) m for planar2): where the environment's origin sits in the arm's base frame (the Panda: a
       3-vector in the world frame). The reference (46) decays toward ``x = 0``; with the paper's ``(0, 0)``
       that is the arm's base, the folded singularity, and the run stops with a workspace error.
       The interaction-free directions are held at the offset's other coordinates.
@@ -72,12 +72,12 @@ class RobotOptions:
     kp: float = 400.0
     kd: float = 40.0
     admittance_mass: float = 0.002
-    accel_limit: float = 20.0
+    accel_limit: float | None = None
     force_ramp_s: float = 0.0
-    offset: tuple = (0.0, 0.3)
+    offset: tuple | None = None
     mass_scale: float = 1.0
     inner_loop: str = "computed-torque"
-    adaptation_gain: float = 1.0
+    adaptation_gain: float = 20.0
     q_start: tuple | None = None
     posture_kp: float = 25.0
     posture_kd: float = 10.0
@@ -89,6 +89,13 @@ class RobotOptions:
     elbow: int = -1
     sensor_seed: int = 0
     inner_log: bool = False
+
+    def for_robot(self, robot) -> "RobotOptions":
+        """These options with the robot's defaults filled in (``offset``, ``accel_limit``)."""
+        from dataclasses import replace
+
+        return replace(self, offset=robot.default_offset if self.offset is None else tuple(self.offset),
+                       accel_limit=robot.default_accel_limit if self.accel_limit is None else self.accel_limit)
 
     def validated(self, sample_time: float, robot=None) -> tuple["RobotOptions", int]:
         """Checked options and the number of inner steps per outer step (with ``robot``, also the
@@ -102,7 +109,8 @@ class RobotOptions:
         for name in ("kp", "kd", "encoder_noise", "velocity_noise", "force_noise", "posture_kp", "posture_kd"):
             check_nonnegative(name, getattr(self, name))
         check_positive("admittance_mass", self.admittance_mass)
-        check_positive("accel_limit", self.accel_limit, allow_inf=True)
+        if self.accel_limit is not None:
+            check_positive("accel_limit", self.accel_limit, allow_inf=True)
         ramp = check_nonnegative("force_ramp", self.force_ramp_s)
         if ramp > sample_time:
             raise InputError(f"force_ramp: expected at most the sample time {sample_time:g} s, got {ramp:g} s")
@@ -114,7 +122,7 @@ class RobotOptions:
         check_positive("adaptation_gain", self.adaptation_gain)
         if self.elbow not in (-1, 1):
             raise InputError(f"elbow: expected -1 or 1, got {self.elbow!r}")
-        off = np.asarray(self.offset, dtype=float)
+        off = np.asarray((0.0, 0.0) if self.offset is None else self.offset, dtype=float)
         dim = 2 if robot is None else robot.task_dim
         if off.ndim != 1 or off.shape[0] not in ((2, 3) if robot is None else (dim,)) or not np.all(np.isfinite(off)):
             raise InputError(f"offset: expected {dim} finite numbers (m), got {self.offset!r}")
@@ -372,7 +380,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         raise InputError(f"robot: the robot loop runs one seed at a time, got a batch of {B}")
     spec, env, ref, pb = scenario.spec, scenario.env, scenario.ref, scenario.problem
     T = spec.sample_time
-    options, n_inner = options.validated(T, robot)
+    options, n_inner = options.for_robot(robot).validated(T, robot)
     dt = 1.0 / options.inner_rate_hz
     contact = spring_damper(env, T)
     nv = robot.nv

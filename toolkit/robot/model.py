@@ -82,6 +82,7 @@ class Robot:
         self.effort_limit = np.asarray(model.effortLimit, dtype=float).copy()
 
     # the loop's view of the robot (the Panda of panda.py answers the same questions)
+    default_accel_limit = 20.0      # m/s², the admittance's acceleration limit (the torque budget: budget.py)
     task_dim = 2                    # the offset and the end-effector position: plane coordinates
     axis_names = ("x_ee", "y_ee")   # columns of trace.csv / inner.csv
     joint_space_control = True      # the inner loop tracks a joint reference from the inverse kinematics
@@ -220,7 +221,8 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
 
     Parameters
     ----------
-    robot : ``"planar2"``, ``"double_pendulum"`` or a path to a ``.urdf`` file.
+    robot : ``"planar2"``, ``"double_pendulum"``, ``"panda"`` (``panda.py``: the 7-DOF Franka Emika Panda,
+        task-space control) or a path to a ``.urdf`` file.
     ee_frame : the end-effector frame (default: the preset's; required for a URDF path).
     plane : the two world axes of the motion plane (default: the preset's; ``(0, 1)`` for a path).
     gravity : ``"vertical"`` (default: the plane is vertical, gravity along minus its second axis),
@@ -228,11 +230,19 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
     com_distance : ``planar2`` only: the distance from each joint to its link's centre of mass
         (Table I names it without a value; the URDF has 0.20 m, half the link length).
     """
+    if robot == "panda":  # a 7-DOF arm in 3-D: panda.py
+        if com_distance is not None:
+            raise InputError("com_distance: only the planar2 arm takes a centre-of-mass distance, not 'panda'")
+        if plane is not None:
+            raise InputError("plane: the Panda is not a planar arm; its task is 3-D (panda.py)")
+        from .panda import load_panda
+
+        return load_panda(ee_frame=ee_frame, gravity=gravity)
     preset = ROBOTS.get(robot)
     if preset is None:
         path = Path(robot)
         if path.suffix.lower() != ".urdf":
-            raise InputError(f"robot: expected one of {list(ROBOTS)} or a path to a .urdf file, got {robot!r}")
+            raise InputError(f"robot: expected one of {list(ROBOTS) + ['panda']} or a path to a .urdf file, got {robot!r}")
         if not path.is_file():
             raise InputError(f"robot: the URDF file {robot!r} does not exist")
         if ee_frame is None:
