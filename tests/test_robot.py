@@ -160,6 +160,15 @@ def test_exact_model_tracks_below_0_1_mm(exact_robot_run):
     assert np.all(np.isfinite(res.robot.q)) and res.robot.torque_peak_Nm > 0
 
 
+def test_default_torques_are_plausible_and_the_critic_still_learns(exact_robot_run):
+    # issue 13: with the default options (the admittance's acceleration limit of 20 m/s²) the peak torque
+    # stays within 30 N m (18.2 measured; 156 N m before), and the K1 error against the LQR of (Ae, Be) within 0.5 %
+    _, res, _ = exact_robot_run
+    assert res.robot.torque_peak_Nm <= 30.0
+    assert res.metrics[0]["K1_relerr_median"] <= 0.005  # 0.33 % measured (0.22 % with the ideal inner loop)
+    assert res.robot.tracking_rms_m <= 1e-4
+
+
 def test_robot_gains_match_the_ideal_inner_loop_within_1_percent(exact_robot_run):
     sc, res, ideal = exact_robot_run
     w = sc.spec.warmup

@@ -392,7 +392,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         from .panda import TaskSpaceArm
 
         arm = TaskSpaceArm(robot, options, n_inner, dt, contact, stats, sensors)
-    ramp = force_ramp(n_inner, dt, options.force_ramp_s)
+    ramp = force_ramp(n_inner, dt, options.force_ramp_s).tolist()  # Python floats: NumPy scalars are slower
     S, R = pb.S, pb.R
     l = pb.l
     p, valid = ref.states(N)
