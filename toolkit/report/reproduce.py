@@ -168,6 +168,26 @@ def reproduce(out, show_progress: bool = True) -> dict:
             "check": "robot in the loop: Cartesian tracking error below 1e-4 m RMS with the exact model",
             "passed": bool(rres.robot.tracking_rms_m < 1e-4),
             "numbers": {"tracking_rms_m": rres.robot.tracking_rms_m, "torque_peak_Nm": rres.robot.torque_peak_Nm}})
+        checks.append({
+            "check": "robot in the loop: peak torque within 30 N m with the default options (issue 13)",
+            "passed": bool(rres.robot.torque_peak_Nm <= 30.0),
+            "numbers": {"torque_peak_Nm": rres.robot.torque_peak_Nm}})
+        from ..robot.figures import panda_configuration_and_torques  # the Panda (issue 13)
+
+        panda = load_robot("panda")
+        pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
+        prow = _row("paper_S1-1_R1-0.2_robot-panda", pres)
+        prow.update(tracking_rms_m=pres.robot.tracking_rms_m, tracking_max_m=pres.robot.tracking_max_m,
+                    torque_peak_Nm=pres.robot.torque_peak_Nm)
+        rows.append(prow)
+        files.append(panda_configuration_and_torques(pres, panda, (0, 20, 60, 150, 499), dt,
+                                                     tmp / "robot_panda_configuration_torques.png"))
+        checks.append({
+            "check": "Panda in the loop: tracking below 1e-4 m RMS, K1 error median below 1 %, torques within limits",
+            "passed": bool(pres.robot.tracking_rms_m < 1e-4 and pres.metrics[0]["K1_relerr_median"] < 0.01
+                           and pres.robot.torque_peak_ratio < 1.0),
+            "numbers": {"tracking_rms_m": pres.robot.tracking_rms_m, "K1_relerr_median": pres.metrics[0]["K1_relerr_median"],
+                        "torque_peak_ratio": pres.robot.torque_peak_ratio}})
         wall = time.perf_counter() - t_start
         report = {"rows": rows, "checks": checks, "figures": [f.name for f in files], "wall_s": wall,
                   "seeds": list(SEEDS)}

@@ -148,6 +148,7 @@ class RobotTrace:
     ``|θ̂ - θ| / |θ|`` of all inertial parameters; ``base_param_error_initial`` / ``_final``: the same
     for the identifiable part (the projection onto the regressor's row space, ``adaptive.py``); and
     ``lyapunov_margin_min``: the smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
+    ``x_r`` (N,) the admittance's virtual trajectory at the start of each step; ``offset`` the one used.
     """
 
     q: np.ndarray
@@ -170,6 +171,7 @@ class RobotTrace:
     lyapunov_margin_min: float | None = None
     joint_names: tuple = ()
     x_r: np.ndarray | None = None
+    offset: tuple = ()
 
 
 class _Stats:
@@ -438,5 +440,5 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
                         inner={k2: np.asarray(v2) for k2, v2 in stats.log.items()},
                         torque_peak_per_joint_Nm=stats.tau_peak.copy(), effort_limit_Nm=limits,
                         torque_peak_ratio=ratio, inner_loop=options.inner_loop, joint_names=robot.joint_names,
-                        x_r=XR, **arm.finish())
+                        x_r=XR, offset=tuple(options.offset), **arm.finish())
     return trace, rtrace
