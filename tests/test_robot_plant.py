@@ -125,3 +125,12 @@ def test_torque_budget_of_the_defaults():
     assert b.peak(a) < 30.0 and a < b.a_max  # the default keeps a reserve
     # the budget is linear in the acceleration: at a_max the binding joint meets the budget exactly
     assert b.peak(b.a_max) == pytest.approx(30.0, rel=1e-12)
+
+
+def test_batched_profile_equals_the_single_step_composition(paper_scenario):
+    sd = spring_damper(paper_scenario.env, 0.1)
+    batch = outer_plant_profile(sd, 2e-3, 400.0, 40.0, 1e-3, 100, 0.03, steps=[0, 250, 499])
+    for pl, k in zip(batch, [0, 250, 499]):
+        one = outer_plant(sd.damping[k], sd.stiffness[k], 2e-3, 400.0, 40.0, 1e-3, 100, 0.03)
+        for name in ("a", "b_star", "b_prev", "c_s", "d_star", "d_prev", "residual"):
+            assert getattr(pl, name) == pytest.approx(getattr(one, name), rel=1e-9, abs=1e-15), name

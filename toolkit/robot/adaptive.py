@@ -162,8 +162,10 @@ def identifiable_basis(model: pin.Model, rng: np.random.Generator, samples: int 
     a torque (the rest cannot be learned from any motion). From ``samples`` random states of ``rng``."""
     data = model.createData()
     rows = []
-    lo = np.maximum(model.lowerPositionLimit, -math.pi)
-    hi = np.minimum(model.upperPositionLimit, math.pi)
+    lo = np.array(model.lowerPositionLimit, dtype=float)
+    hi = np.array(model.upperPositionLimit, dtype=float)
+    free = ~(lo < hi)  # a joint without limits reads [0, 0]
+    lo, hi = np.where(free, -math.pi, np.maximum(lo, -math.pi)), np.where(free, math.pi, np.minimum(hi, math.pi))
     for _ in range(samples):
         q = rng.uniform(lo, hi)
         v, a = speed * rng.standard_normal(model.nv), speed * rng.standard_normal(model.nv)

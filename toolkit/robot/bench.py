@@ -20,7 +20,7 @@ def bench_robot(robot: str = "planar2", repeats: int = 2) -> dict:
     arm = load_robot(robot)
     sc = build_scenario("paper", x0=arm.default_start, p0=arm.default_start)
     truth = truth_for(sc)
-    options = RobotOptions().for_robot(arm)
+    options = RobotOptions(plant_report=False).for_robot(arm)
     e = exploration_noise([0], sc.steps, 1, METHOD_DEFAULTS["lstdq"]["noise"])
     best = np.inf
     for _ in range(repeats):

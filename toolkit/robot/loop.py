@@ -66,6 +66,8 @@ class RobotOptions:
       white sensor noise, drawn from ``sensor_seed``; ``torque_limit`` N m per joint.
     * ``margin`` 0.02 m: the workspace margin of ``kinematics.inverse_kinematics``; ``elbow`` -1.
     * ``inner_log``: keep the inner-rate samples (``RobotTrace.inner``).
+    * ``plant_report``: score the learned gains against the LQR of the plant in the loop too
+      (``plant.loop_gains``, about 0.5 s for ``paper``; the benchmark leaves it out).
     """
 
     inner_rate_hz: float = 1000.0
@@ -89,6 +91,7 @@ class RobotOptions:
     elbow: int = -1
     sensor_seed: int = 0
     inner_log: bool = False
+    plant_report: bool = True
 
     def for_robot(self, robot) -> "RobotOptions":
         """These options with the robot's defaults filled in (``offset``, ``accel_limit``)."""
@@ -149,6 +152,11 @@ class RobotTrace:
     for the identifiable part (the projection onto the regressor's row space, ``adaptive.py``); and
     ``lyapunov_margin_min``: the smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
     ``x_r`` (N,) the admittance's virtual trajectory at the start of each step; ``offset`` the one used.
+    The plant in the loop (``plant.loop_gains``, with ``plant_report``): ``K1_relerr_median_loop`` the
+    learned K1 against the LQR of the plant in the loop (on the critic's coordinates);
+    ``loop_lqr_apart_median`` how far that LQR is from the LQR of ``(Ae, Be)``; ``loop_memory_rel_median``
+    the plant's memory of ``f*(k-1)`` over ``|Be|``; ``loop_full_Ks_apart_median`` / ``loop_full_Kf_median``
+    the full-state LQR's gain on ``s`` against the ideal K1, and its gain on ``f*(k-1)``.
     """
 
     q: np.ndarray
@@ -172,6 +180,11 @@ class RobotTrace:
     joint_names: tuple = ()
     x_r: np.ndarray | None = None
     offset: tuple = ()
+    K1_relerr_median_loop: float | None = None
+    loop_lqr_apart_median: float | None = None
+    loop_memory_rel_median: float | None = None
+    loop_full_Ks_apart_median: float | None = None
+    loop_full_Kf_median: float | None = None
 
 
 class _Stats:
@@ -220,7 +233,7 @@ class _PlanarArm:
         self.ctrl = robot.scaled(options.mass_scale)  # the controller's model, on its own data
         self.kin = robot.copy()                        # the reference's kinematics on their own data
         self.off = tuple(float(v) for v in options.offset)
-        self.lower, self.upper = robot.model.lowerPositionLimit.copy(), robot.model.upperPositionLimit.copy()
+        self.lower, self.upper = robot.lower_limit, robot.upper_limit
         self.adaptive = None
         if options.inner_loop == "adaptive":
             from .adaptive import AdaptiveComputedTorque
@@ -431,6 +444,15 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         if progress is not None:
             progress.advance(1)
     trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=noise)
+    plant = {}
+    if options.plant_report:
+        from .plant import loop_gains
+
+        g = loop_gains(scenario, contact, options.admittance_mass, options.kp, options.kd, dt, n_inner,
+                       options.force_ramp_s, Ks[:, 0])
+        plant = {"K1_relerr_median_loop": g.K1_relerr_median_loop, "loop_lqr_apart_median": g.lqr_apart_median,
+                 "loop_memory_rel_median": g.memory_rel_median, "loop_full_Ks_apart_median": g.full_Ks_apart_median,
+                 "loop_full_Kf_median": g.full_Kf_median}
     limits = np.asarray(robot.effort_limit, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = float(np.max(stats.tau_peak / limits)) if np.all(limits > 0) else None
@@ -440,5 +462,5 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
                         inner={k2: np.asarray(v2) for k2, v2 in stats.log.items()},
                         torque_peak_per_joint_Nm=stats.tau_peak.copy(), effort_limit_Nm=limits,
                         torque_peak_ratio=ratio, inner_loop=options.inner_loop, joint_names=robot.joint_names,
-                        x_r=XR, offset=tuple(options.offset), **arm.finish())
+                        x_r=XR, offset=tuple(options.offset), **plant, **arm.finish())
     return trace, rtrace

@@ -79,6 +79,10 @@ class Robot:
         for _ in range(model.njoints):
             self._fvec.append(pin.Force.Zero())
         self.joint_names = tuple(model.names[j] for j in range(1, model.njoints))
+        lo, hi = np.array(model.lowerPositionLimit, dtype=float), np.array(model.upperPositionLimit, dtype=float)
+        free = ~(lo < hi)  # a URDF joint without limits reads [0, 0] (the double_pendulum's): unlimited
+        lo[free], hi[free] = -np.inf, np.inf
+        self.lower_limit, self.upper_limit = lo, hi
         self.effort_limit = np.asarray(model.effortLimit, dtype=float).copy()
 
     # the loop's view of the robot (the Panda of panda.py answers the same questions)
@@ -93,7 +97,7 @@ class Robot:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.nv,) or not np.all(np.isfinite(q)):
             raise InputError(f"{name}: expected {self.nv} finite joint angles (rad) for {self.name!r}, got {q.tolist()}")
-        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        lo, hi = self.lower_limit, self.upper_limit
         bad = np.flatnonzero((q < lo) | (q > hi))
         if bad.size:
             j = int(bad[0])
@@ -105,7 +109,7 @@ class Robot:
         """Raise the JointLimitError of the first joint of ``q`` outside its limits."""
         from .kinematics import JointLimitError
 
-        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        lo, hi = self.lower_limit, self.upper_limit
         j = int(np.flatnonzero((q < lo) | (q > hi))[0])
         raise JointLimitError(step, inner_step, self.joint_names[j], float(q[j]), float(lo[j]), float(hi[j]))
 

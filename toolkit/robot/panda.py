@@ -227,7 +227,7 @@ class TaskSpaceArm:
         self.robot, self.o, self.n, self.dt, self.contact, self.st, self.sens = robot, options, n_inner, dt, contact, stats, sensors
         self.ctrl = robot.scaled(options.mass_scale)
         self.off = np.asarray(options.offset, dtype=float)
-        self.lower, self.upper = robot.model.lowerPositionLimit.copy(), robot.model.upperPositionLimit.copy()
+        self.lower, self.upper = robot.lower_limit, robot.upper_limit
         self.nv = robot.nv
         self._zeros = np.zeros(robot.nv)
 

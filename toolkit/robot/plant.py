@@ -31,12 +31,13 @@ cross term between state and input, solved by the DARE with cross weight. It has
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .contact import force_ramp, loop_input, loop_matrix
 
-__all__ = ["OuterPlant", "outer_plant", "outer_plant_profile", "seen_environment", "LoopLQR", "loop_lqr", "loop_lqr_profile"]
+__all__ = ["OuterPlant", "outer_plant", "outer_plant_profile", "seen_environment", "LoopGains", "loop_gains", "LoopLQR", "loop_lqr", "loop_lqr_profile"]
 
 
 @dataclass(frozen=True)
@@ -111,10 +112,38 @@ def outer_plant(damping: float, stiffness: float, admittance_mass: float, kp: fl
 
 def outer_plant_profile(contact, admittance_mass: float, kp: float, kd: float, dt: float, n_inner: int,
                         ramp_s: float = 0.0, steps=None) -> list[OuterPlant]:
-    """:func:`outer_plant` at each outer step of a ``contact.SpringDamper`` profile (or at ``steps``)."""
-    idx = range(len(contact.damping)) if steps is None else steps
-    return [outer_plant(float(contact.damping[k]), float(contact.stiffness[k]), admittance_mass, kp, kd, dt,
-                        n_inner, ramp_s) for k in idx]
+    """:func:`outer_plant` at each outer step of a ``contact.SpringDamper`` profile (or at ``steps``), all
+    steps composed at once (batched 4 x 4 products; the tests check it against :func:`outer_plant`)."""
+    idx = np.arange(len(contact.damping)) if steps is None else np.asarray(list(steps), dtype=int)
+    c, k = np.asarray(contact.damping, dtype=float)[idx], np.asarray(contact.stiffness, dtype=float)[idx]
+    N = idx.size
+    A = np.stack([loop_matrix(ci, ki, admittance_mass, kp, kd, dt) for ci, ki in zip(c, k)])
+    b = loop_input(admittance_mass, dt)
+    h = force_ramp(n_inner, dt, ramp_s)
+    sensor = np.zeros((N, 4))
+    sensor[:, 0], sensor[:, 1] = -k, -c
+    Phi = np.broadcast_to(np.eye(4), (N, 4, 4)).copy()
+    Gp, Gs = np.zeros((N, 4)), np.zeros((N, 4))
+    Cz, dp, ds = np.zeros((N, 4)), np.zeros(N), np.zeros(N)
+    for i in range(n_inner):
+        Phi = A @ Phi
+        Gp = np.einsum("nij,nj->ni", A, Gp) + b * (1.0 - h[i])
+        Gs = np.einsum("nij,nj->ni", A, Gs) + b * h[i]
+        Cz += np.einsum("ni,nij->nj", sensor, Phi)
+        dp += np.einsum("ni,ni->n", sensor, Gp)
+        ds += np.einsum("ni,ni->n", sensor, Gs)
+    Cz, dp, ds = Cz / n_inner, dp / n_inner, ds / n_inner
+    out = []
+    for n in range(N):
+        W = _slaving(c[n], k[n])
+        s_row, c_row = Phi[n, 0] @ W, Cz[n] @ W
+        nxt = np.column_stack([Phi[n] @ W[:, 0], Phi[n] @ W[:, 1] + Gp[n], Gs[n]])
+        slaved = W @ np.vstack([nxt[0], [0.0, 0.0, 1.0]])
+        out.append(OuterPlant(a=float(s_row[0]), b_star=float(Gs[n, 0]), b_prev=float(s_row[1] + Gp[n, 0]),
+                              c_s=float(c_row[0]), d_star=float(ds[n]), d_prev=float(c_row[1] + dp[n]),
+                              full_Phi=Phi[n], full_G_prev=Gp[n], full_G_star=Gs[n],
+                              residual=float(np.max(np.abs(nxt - slaved)))))
+    return out
 
 
 def seen_environment(plants: list[OuterPlant], name: str = "plant in the loop"):
@@ -178,3 +207,65 @@ def loop_lqr_profile(plants: list[OuterPlant], U, G, S1, R1) -> np.ndarray:
         r = loop_lqr(pl, U, G, S1, R1)
         rows.append(np.concatenate([[r.K_s, r.K_f], r.K_p]))
     return np.array(rows)
+
+
+class LoopGains(NamedTuple):
+    """A run's learned gains against the two optima, per the metric of ``metrics.gain_metrics`` (median
+    over the scored steps of ``|K1 - K1*| / |K1*|``):
+
+    * ``K1_relerr_median_ideal``: against the LQR of ``(Ae, Be)`` (the paper's ideal inner loop);
+    * ``K1_relerr_median_loop``: against the LQR of the plant in the loop on the critic's coordinates,
+      ``(a_seen, b_seen)`` (backward Riccati (9) on it, as for ``(Ae, Be)``);
+    * ``lqr_apart_median``: how far apart the two optima are, ``|K1_loop - K1_ideal| / |K1_ideal|``;
+    * ``memory_rel_median``: ``|memory| / |Be|``, what the critic's first-order model cannot hold;
+    * ``full_Ks_apart_median``, ``full_Kf_median``: the full-state LQR of :func:`loop_lqr` (it also feeds
+      back ``f*(k-1)``): its ``K_s`` against ``K1_ideal``, and its gain on ``f*(k-1)``.
+    """
+
+    K1_relerr_median_ideal: float
+    K1_relerr_median_loop: float
+    lqr_apart_median: float
+    memory_rel_median: float
+    full_Ks_apart_median: float
+    full_Kf_median: float
+
+
+def loop_gains(scenario, contact, admittance_mass: float, kp: float, kd: float, dt: float, n_inner: int,
+               ramp_s: float, K: np.ndarray, every: int = 0) -> LoopGains:
+    """:class:`LoopGains` of the gains ``K`` (N, 1, l) a run applied; the full-state LQR (SciPy, one DARE
+    per step) at every ``every``-th scored step (0: about 50 of them), all steps for the rest."""
+    from ..augmented import augment
+    from ..metrics import gain_metrics
+    from ..truth import ground_truth
+
+    spec, env, ref = scenario.spec, scenario.env, scenario.ref
+    N = env.steps
+    plants = outer_plant_profile(contact, admittance_mass, kp, kd, dt, n_inner, ramp_s)
+    seen = seen_environment(plants)
+    pb = augment(seen, ref, scenario.weights)
+    truth = ground_truth(pb)
+    p, _ = ref.states(N)
+    ideal = gain_metrics(scenario.problem, _truth(scenario), K, p[:N], ref.p0, spec.warmup)
+    loop = gain_metrics(pb, truth, K, p[:N], ref.p0, spec.warmup)
+    w = min(spec.warmup, N - 1)
+    K1_ideal = _truth(scenario).K_opt[:, 0, 0]
+    K1_loop = truth.K_opt[:, 0, 0]
+    Be = env.Be[:, 0, 0]
+    memory = np.array([pl.memory for pl in plants])
+    S1, R1 = scenario.weights.S1, scenario.weights.R1
+    idx = np.arange(w, N, max(1, every if every else (N - w) // 50))
+    full = np.array([[r.K_s, r.K_f] for r in (loop_lqr(plants[k], ref.U, ref.G, S1, R1) for k in idx)])
+    K1_frozen = _truth(scenario).frozen.K[idx, 0, 0]
+    return LoopGains(
+        K1_relerr_median_ideal=float(ideal["K1_relerr_median"]),
+        K1_relerr_median_loop=float(loop["K1_relerr_median"]),
+        lqr_apart_median=float(np.median(np.abs(K1_loop[w:] - K1_ideal[w:]) / np.abs(K1_ideal[w:]))),
+        memory_rel_median=float(np.median(np.abs(memory[w:]) / np.abs(Be[w:]))),
+        full_Ks_apart_median=float(np.median(np.abs(full[:, 0] - K1_frozen) / np.abs(K1_frozen))),
+        full_Kf_median=float(np.median(full[:, 1])))
+
+
+def _truth(scenario):
+    from ..runner import truth_for
+
+    return truth_for(scenario)
