@@ -106,6 +106,6 @@ def test_run_time_joint_limit_names_step_and_joint():
     from toolkit.runner import run
     from toolkit.scenarios import build_scenario
     arm = load_robot("planar2")
-    arm.model.lowerPositionLimit[1] = -2.0  # q2 starts at -1.79 rad and folds toward -2.4 as x(k) decays
+    arm.lower_limit[1] = -2.0  # q2 starts at -1.79 rad and folds toward -2.4 as x(k) decays
     with pytest.raises(JointLimitError, match=r"joint limit at step \d+ \(inner step \d+\): joint joint2"):
         run(build_scenario("paper", steps=200), "lqr", seeds=(0,), robot=arm, robot_options=RobotOptions())
