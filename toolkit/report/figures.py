@@ -139,7 +139,7 @@ def robot_joints(result, dt: float, path: Path) -> Path:
     axes[1].plot(t, rt.tau[:, 0], label="tau1")
     axes[1].plot(t, rt.tau[:, 1], label="tau2")
     axes[1].set(ylabel="torque (N m)")
-    off = np.asarray(result.robot_settings["offset"])
+    off = np.asarray(result.robot.offset)  # the offset the run used (RobotTrace)
     err = np.hypot(rt.x_ee[:, 0] - off[0] - result.trace.x[:, 0, 0], rt.x_ee[:, 1] - off[1])
     if rt.inner:
         ti = rt.inner["t"]
@@ -158,7 +158,7 @@ def robot_arm(result, robot, instants, dt: float, path: Path) -> Path:
     """The arm drawn in its plane at a few instants, pressing on the environment along x."""
     plt = _plt()
     rt = result.robot
-    off = np.asarray(result.robot_settings["offset"])
+    off = np.asarray(result.robot.offset)  # the offset the run used (RobotTrace)
     import pinocchio as pin
 
     fig, ax = plt.subplots(figsize=(5.5, 5))

@@ -155,7 +155,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
-        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True))
+        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True).for_robot(robot))
         bar.advance()
         row = _row("paper_S1-1_R1-0.2_robot-planar2", rres)
         row.update(tracking_rms_m=rres.robot.tracking_rms_m, tracking_max_m=rres.robot.tracking_max_m,
