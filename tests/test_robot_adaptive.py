@@ -2,7 +2,6 @@
 Pinocchio's, the projection keeps the parameters physical, and the loop beats computed torque on the
 same wrong model."""
 
-import math
 
 import numpy as np
 import pinocchio as pin

@@ -2,7 +2,6 @@
 kernels against Pinocchio and NumPy, the closed loop's targets, bad input and the CLI."""
 
 import json
-import math
 
 import numpy as np
 import pinocchio as pin

@@ -18,7 +18,7 @@ and the closed loop is ``M σ̇ = Y θ̃ - K_D σ`` (``θ̃ = θ̂ - θ``). Slot
 .. math:: \\dot V = -σ^T (K_D - \\tfrac12 \\dot M(q, \\dot q)) σ, \\qquad \\dot M = C + C^T,
 
 negative while ``K_D ≻ Ṁ/2``: the loop records the smallest eigenvalue of ``K_D - Ṁ/2`` it saw
-(``lyapunov_margin_min``; about 0.4 for planar2 on ``paper`` against ``K_D``'s smallest, 1.3).
+(``lyapunov_margin_min``; 1.21 for planar2 on ``paper`` against ``K_D``'s smallest eigenvalue, 1.22).
 
 Gains. ``Λ`` and ``k_σ`` are the two roots of ``s² + k_d s + k_p`` (``k_p = Λ k_σ``, ``k_d = Λ + k_σ``), so
 with the true parameters and ``K_D = k_σ M`` the error obeys computed torque's ``ë + k_d ė + k_p e = 0``;

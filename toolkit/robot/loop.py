@@ -25,7 +25,7 @@ from ..errors import DivergenceError, InputError
 from ..progress import Progress
 from ..validation import check_nonnegative, check_positive
 from .contact import force_ramp, spring_damper
-from .kinematics import JointLimitError, WorkspaceError, inverse_kinematics, planar_reference, reference_motion
+from .kinematics import inverse_kinematics, planar_reference, reference_motion
 from .model import Robot
 
 __all__ = ["INNER_LOOPS", "RobotOptions", "RobotTrace", "simulate_robot"]

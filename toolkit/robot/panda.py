@@ -211,15 +211,6 @@ def _integrate(q: np.ndarray, v: np.ndarray, ddq: np.ndarray, dt: float, lower: 
     return bad
 
 
-@njit(cache=True)
-def first_outside(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> int:
-    """The first joint of ``q`` outside ``[lower, upper]``, or -1."""
-    for j in range(q.shape[0]):
-        if not (lower[j] <= q[j] <= upper[j]):
-            return j
-    return -1
-
-
 class TaskSpaceArm:
     """The Panda's inner loop (module docstring), stepped by ``loop.simulate_robot`` one outer step at a time."""
 
