@@ -129,8 +129,10 @@ def test_admittance_loop_stability_boundary():
     from toolkit.scenarios import build_scenario
     sc = build_scenario("episodic")
     sd = spring_damper(sc.env, sc.spec.sample_time)
-    ok = admittance_stability(sd, 0.002, 400.0, 40.0, 1e-3)
-    assert ok.stable and ok.spectral_radius.max() < 1
+    from toolkit.robot import RobotOptions
+    o = RobotOptions()  # the defaults (issue 13 keeps m_v = 2 g, kp 400, kd 40 at 1 kHz): stable over the whole profile
+    ok = admittance_stability(sd, o.admittance_mass, o.kp, o.kd, 1.0 / o.inner_rate_hz)
+    assert ok.stable and ok.spectral_radius.max() < 1  # the slowest pole is the spring's, exp(-k dt / c)
     too_light = admittance_stability(sd, 0.0005, 400.0, 40.0, 1e-3)
     assert not too_light.stable
     # the most damped environment (sin = 1: steps 3142 and 15708) is the hardest for a light virtual mass

@@ -9,7 +9,7 @@ import pytest
 from toolkit.critics.base import Method
 from toolkit.robot import RobotOptions, load_robot
 from toolkit.robot.budget import acceleration_budget
-from toolkit.robot.contact import admittance_stability, force_ramp, spring_damper
+from toolkit.robot.contact import force_ramp, spring_damper
 from toolkit.robot.loop import simulate_robot
 from toolkit.robot.plant import OuterPlant, loop_lqr, outer_plant, outer_plant_profile, seen_environment
 from toolkit.scenarios import build_scenario
@@ -104,18 +104,6 @@ def test_seen_environment_is_one_row_per_step(paper_scenario):
     env = seen_environment(plants)
     assert env.Ae.shape == (5, 1, 1)
     np.testing.assert_allclose(env.Ae[:, 0, 0], paper_scenario.env.Ae[::100, 0, 0], rtol=1e-4)
-
-
-def test_default_loop_poles_inside_the_unit_circle_over_episodic():
-    # the defaults (m_v = 2 g, kp 400, kd 40, 1 kHz) over the whole episodic profile; the documented
-    # counter-example m_v = 0.5 g (dt c / m_v beyond 2 at the most damped steps) has poles outside
-    sc = build_scenario("episodic")
-    sd = spring_damper(sc.env, sc.spec.sample_time)
-    o = RobotOptions()
-    ok = admittance_stability(sd, o.admittance_mass, o.kp, o.kd, 1.0 / o.inner_rate_hz)
-    assert ok.stable and ok.spectral_radius.max() < 1.0  # the slowest pole is the spring's, exp(-k dt / c)
-    bad = admittance_stability(sd, 5e-4, o.kp, o.kd, 1e-3)
-    assert not bad.stable and np.max(np.abs(bad.poles_worst)) > 1.0
 
 
 def test_torque_budget_of_the_defaults():
