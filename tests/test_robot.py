@@ -129,8 +129,10 @@ def test_admittance_loop_stability_boundary():
     from toolkit.model.scenarios import build_scenario
     sc = build_scenario("episodic")
     sd = spring_damper(sc.env, sc.spec.sample_time)
-    ok = admittance_stability(sd, 0.002, 400.0, 40.0, 1e-3)
-    assert ok.stable and ok.spectral_radius.max() < 1
+    from toolkit.robot import RobotOptions
+    o = RobotOptions()  # the defaults (issue 13 keeps m_v = 2 g, kp 400, kd 40 at 1 kHz): stable over the whole profile
+    ok = admittance_stability(sd, o.admittance_mass, o.kp, o.kd, 1.0 / o.inner_rate_hz)
+    assert ok.stable and ok.spectral_radius.max() < 1  # the slowest pole is the spring's, exp(-k dt / c)
     too_light = admittance_stability(sd, 0.0005, 400.0, 40.0, 1e-3)
     assert not too_light.stable
     # the most damped environment (sin = 1: steps 3142 and 15708) is the hardest for a light virtual mass
@@ -160,6 +162,15 @@ def test_exact_model_tracks_below_0_1_mm(exact_robot_run):
     assert np.all(np.isfinite(res.robot.q)) and res.robot.torque_peak_Nm > 0
 
 
+def test_default_torques_are_plausible_and_the_critic_still_learns(exact_robot_run):
+    # issue 13: with the default options (the admittance's acceleration limit of 20 m/s²) the peak torque
+    # stays within 30 N m (18.2 measured; 156 N m before), and the K1 error against the LQR of (Ae, Be) within 0.5 %
+    _, res, _ = exact_robot_run
+    assert res.robot.torque_peak_Nm <= 30.0
+    assert res.metrics[0]["K1_relerr_median"] <= 0.005  # 0.33 % measured (0.22 % with the ideal inner loop)
+    assert res.robot.tracking_rms_m <= 1e-4
+
+
 def test_robot_gains_match_the_ideal_inner_loop_within_1_percent(exact_robot_run):
     sc, res, ideal = exact_robot_run
     w = sc.spec.warmup
@@ -181,8 +192,11 @@ def test_too_light_admittance_fails_with_a_clear_error():
     from toolkit.study.run import run
     from toolkit.model.scenarios import build_scenario
     sc = build_scenario("paper", steps=40)
+    # without the acceleration limit: the linear loop is unstable (poles outside the unit circle) and diverges;
+    # with it the saturation bounds the oscillation (the admittance chatters instead), so the poles are the check
     with pytest.raises((DivergenceError, WorkspaceError), match="step"):
-        run(sc, "critic", seeds=(0,), robot=load_robot("planar2"), robot_options=RobotOptions(admittance_mass=2e-4))
+        run(sc, "critic", seeds=(0,), robot=load_robot("planar2"),
+            robot_options=RobotOptions(admittance_mass=2e-4, accel_limit=math.inf))
 
 
 def test_paper_offset_runs_into_the_base_singularity():

@@ -109,3 +109,24 @@ def robot_tracks(tracking_rms_m: float, torque_peak_Nm: float) -> dict:
     return {"check": "robot in the loop: Cartesian tracking error below 1e-4 m RMS with the exact model",
             "passed": bool(tracking_rms_m < ROBOT_TRACKING_RMS_M),
             "numbers": {"tracking_rms_m": tracking_rms_m, "torque_peak_Nm": torque_peak_Nm}}
+
+
+ROBOT_TORQUE_PEAK_NM = 30.0
+"""The planar arm's plausible torque with the default options (issue 13: a 0.4 m, 2 kg arm whose gravity
+needs about 9 N m)."""
+
+PANDA_K1_RELERR_MEDIAN = 0.01
+"""The Panda in the loop: the critic's K1 error median (issue 13)."""
+
+
+def robot_torque_plausible(torque_peak_Nm: float) -> dict:
+    return {"check": f"robot in the loop: peak torque within {ROBOT_TORQUE_PEAK_NM:g} N m with the default options",
+            "passed": bool(torque_peak_Nm <= ROBOT_TORQUE_PEAK_NM), "numbers": {"torque_peak_Nm": torque_peak_Nm}}
+
+
+def panda_tracks(tracking_rms_m: float, K1_relerr_median: float, torque_peak_ratio: float) -> dict:
+    return {"check": "Panda in the loop: tracking below 1e-4 m RMS, K1 error median below 1 %, torques within limits",
+            "passed": bool(tracking_rms_m < ROBOT_TRACKING_RMS_M and K1_relerr_median < PANDA_K1_RELERR_MEDIAN
+                           and torque_peak_ratio < 1.0),
+            "numbers": {"tracking_rms_m": tracking_rms_m, "K1_relerr_median": K1_relerr_median,
+                        "torque_peak_ratio": torque_peak_ratio}}

@@ -13,7 +13,7 @@ from ..truth.ground_truth import GroundTruth
 
 __all__ = ["SETTLE_THRESHOLD", "EXCITATION_FRACTION", "QUANTILES", "METRIC_KEYS", "StepScores", "relative_error",
            "tracking_cost", "score_truth", "step_scores", "scored_steps", "quantile_ranks", "summarise_scores",
-           "summary_rows", "across_seeds"]
+           "summary_rows", "gain_metrics", "across_seeds"]
 
 SETTLE_THRESHOLD = 0.05
 """K1 counts as settled once its relative error stays below 5 %: the settle step is the first step
@@ -120,6 +120,14 @@ def summary_rows(out: np.ndarray, k2_steps: int) -> list[dict]:
             "first_unstable_step": None if r["first_unstable"] < 0 else int(r["first_unstable"]),
         })
     return rows
+
+
+def gain_metrics(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray, p: np.ndarray, p0: np.ndarray,
+                 warmup: int) -> dict:
+    """The gain metrics of one run's gains ``K`` (N, m, l) against ``truth`` (a ground truth that need not
+    be the scenario's: the robot's plant in the loop has its own)."""
+    after, excited = scored_steps(p, p0, warmup)
+    return summarise_scores([step_scores(problem, truth, K)], after, excited)[0]
 
 
 def _float(v):

@@ -126,7 +126,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
-        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True))
+        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True).for_robot(robot))
         bar.advance()
         row = _row("paper_S1-1_R1-0.2_robot-planar2", rres)
         row.update(tracking_rms_m=rres.robot.tracking_rms_m, tracking_max_m=rres.robot.tracking_max_m,
@@ -135,7 +135,20 @@ def reproduce(out, show_progress: bool = True) -> dict:
         files += [figures.robot_joints(rres, dt, tmp / "robot_joints_torques_tracking.png"),
                   figures.robot_arm(rres, robot, (0, 20, 60, 150, 499), dt, tmp / "robot_arm_in_the_plane.png")]
         bar.advance()
-        expected.append(checks.robot_tracks(rres.robot.tracking_rms_m, rres.robot.torque_peak_Nm))
+        expected += [checks.robot_tracks(rres.robot.tracking_rms_m, rres.robot.torque_peak_Nm),
+                     checks.robot_torque_plausible(rres.robot.torque_peak_Nm)]
+        from ..robot.figures import panda_configuration_and_torques  # the Panda (issue 13)
+
+        panda = load_robot("panda")
+        pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
+        prow = _row("paper_S1-1_R1-0.2_robot-panda", pres)
+        prow.update(tracking_rms_m=pres.robot.tracking_rms_m, tracking_max_m=pres.robot.tracking_max_m,
+                    torque_peak_Nm=pres.robot.torque_peak_Nm)
+        rows.append(prow)
+        files.append(panda_configuration_and_torques(pres, panda, (0, 20, 60, 150, 499), dt,
+                                                     tmp / "robot_panda_configuration_torques.png"))
+        expected.append(checks.panda_tracks(pres.robot.tracking_rms_m, pres.metrics[0]["K1_relerr_median"],
+                                            pres.robot.torque_peak_ratio))
         wall = time.perf_counter() - t_start
         report = {"rows": rows, "checks": expected, "figures": [f.name for f in files], "wall_s": wall,
                   "seeds": list(SEEDS)}
