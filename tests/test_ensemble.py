@@ -89,8 +89,14 @@ def test_score_kernel_equals_numpy_and_python_control(rng, episodic_scenario):
     K = truth.K_opt[steps] * (1 + rng.standard_normal((200, 1, 1)) * np.array([3.0, 0.5])) + rng.standard_normal((200, 1, 2))
     c = np.ascontiguousarray
     sub_truth = tr._replace(K_opt=c(tr.K_opt[steps]), Ae=c(tr.Ae[steps]), Be=c(tr.Be[steps]),
-                            frozen_cost=c(tr.frozen_cost[steps]))
-    e1, e2, sub = score.score_gains(c(K), sub_truth)
+                            frozen_cost=c(tr.frozen_cost[steps]), K_frozen=c(tr.K_frozen[steps]),
+                            K_forward=c(tr.K_forward[steps]))
+    e1, e2, sub, ez, ef = score.score_gains(c(K), sub_truth)
+    rel = lambda A, B: np.linalg.norm(A - B, axis=(1, 2)) / np.linalg.norm(B, axis=(1, 2))  # noqa: E731
+    n = pb.n
+    np.testing.assert_allclose(e1, rel(K[:, :, :n], truth.K_opt[steps][:, :, :n]), rtol=1e-12)
+    np.testing.assert_allclose(ez, rel(K[:, :, :n], truth.frozen.K[steps][:, :, :n]), rtol=1e-12)
+    np.testing.assert_allclose(ef, rel(K[:, :, :n], truth.forward.K[steps][:, :, :n]), rtol=1e-12)
     J = gain_cost(pb.A[steps], pb.B[steps], pb.S, pb.R, K)
     J_kernel = (sub + 1.0) * truth.frozen_cost[steps]
     stable = np.isfinite(J)
@@ -108,9 +114,13 @@ def test_summaries_use_numpy_inverted_cdf_quantiles(rng):
     e[5, 100:] = np.inf
     after = np.arange(301) >= 17
     excited = rng.random(301) > 0.3
-    rows = summarise_scores([StepScores(v, v, v) for v in e], after, excited)
+    rows = summarise_scores([StepScores(v, v ** 2, v, v ** 3, v ** 4) for v in e], after, excited)
     for b in (0, 5, 39):
         assert rows[b]["K1_relerr_median"] == np.percentile(e[b, after], 50, method="inverted_cdf")
+        assert rows[b]["K2_relerr_median"] == np.percentile(e[b, after] ** 2, 50, method="inverted_cdf")
+        assert rows[b]["K2_relerr_p95"] == np.percentile(e[b, after] ** 2, 95, method="inverted_cdf")
+        assert rows[b]["K1_relerr_median_frozen"] == np.percentile(e[b, after] ** 3, 50, method="inverted_cdf")
+        assert rows[b]["K1_relerr_median_forward"] == np.percentile(e[b, after] ** 4, 50, method="inverted_cdf")
         assert rows[b]["K1_relerr_p95"] == np.percentile(e[b, after], 95, method="inverted_cdf")
-        assert rows[b]["K2_relerr_p95_excited"] == np.percentile(e[b, after & excited], 95, method="inverted_cdf")
+        assert rows[b]["K2_relerr_p95_excited"] == np.percentile(e[b, after & excited] ** 2, 95, method="inverted_cdf")
     assert rows[5]["unstable_steps"] == 201 and rows[5]["first_unstable_step"] == 100

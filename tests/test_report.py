@@ -58,12 +58,14 @@ def test_reproduce_writes_every_figure_and_the_report(tmp_path):
     assert main(["reproduce", "--out", str(out), "--no-progress"]) == 0
     names = {p.name for p in out.iterdir()}
     for fig in ("fig02_trajectories_S1-1_R1-0.2.png", "fig03_forces_S1-1_R1-0.2.png", "fig04_gains_S1-1_R1-0.2.png",
-                "fig05_trajectories_S1-1_R1-0.01.png", "fig10_gains_S1-0.5_R1-0.2.png", "fig11_errors_methods.png",
+                "fig05_trajectories_S1-1_R1-0.01.png", "fig10_gains_S1-0.5_R1-0.2.png", "fig11_trajectories_methods.png",
                 "fig12_forces_methods.png", "episodic_gains_methods.png", "episodic_errors_methods.png",
                 "episodic_trajectories_S1-1_R1-0.2.png", "episodic_gains_S1-1_R1-0.2.png", "robot_joints_torques_tracking.png",
-                "robot_arm_in_the_plane.png", "report.md", "report.json"):
+                "robot_arm_in_the_plane.png", "robot_panda_configuration_torques.png", "tuning_pareto.png",
+                "report.md", "report.json"):
         assert fig in names
     assert not [n for n in names if n.startswith(".")]  # no temporary left behind
     report = json.loads((out / "report.json").read_text())
-    assert all(c["passed"] for c in report["checks"]), [c for c in report["checks"] if not c["passed"]]
+    assert all(c["passed"] for c in report["checks"] if c.get("gating", True)), \
+        [c for c in report["checks"] if not c["passed"]]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep.")]

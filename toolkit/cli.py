@@ -122,6 +122,29 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     swp.add_argument("--no-figures", action="store_true", help="write the table only")
 
+    tun = _sub(sub, "tune", "tune a learning method by one protocol (Optuna, seeded TPE): trials.csv, pareto.csv, best.json",
+               "Search every free parameter of the method (its exploration noise included) with a seeded multi-objective "
+               "TPE study (objectives: K1 error, cost ratio; unstable steps and fallbacks penalised) on tuning seeds "
+               "disjoint from the evaluation seeds; the study lives in DIR/study.db, so it resumes and several workers "
+               "can share it (the protocol: toolkit/study/tune.py, README 'Tuning').")
+    tun.add_argument("--method", required=True, choices=NAMES, help="the method to tune")
+    tun.add_argument("--scenario", default="paper", choices=SCENARIOS, help="the scenario (default paper)")
+    tun.add_argument("--steps", type=int, default=None, help="override the scenario's number of steps")
+    tun.add_argument("--trials", type=int, default=100, help="the trial budget (default 100)")
+    tun.add_argument("--seeds", default="1000-1009", help="tuning seeds, A-B or a,b,c (default 1000-1009; "
+                                                          "disjoint from the evaluation seeds 0-19)")
+    tun.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    tun.add_argument("--batch", type=int, default=8, help="trials asked and evaluated together (default 8)")
+    tun.add_argument("--range", action="append", default=[], metavar="NAME=LOW:HIGH[:log]",
+                     help="override a parameter's search range (repeatable)")
+    tun.add_argument("--max-cost-ratio", type=float, default=float("inf"),
+                     help="choose the most accurate Pareto trial with at most this cost ratio (default: no limit)")
+    where = tun.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, help="local processes (default 1)")
+    where.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
+    tun.add_argument("--out", required=True, metavar="DIR", help="output directory (the study resumes from it)")
+    tun.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
     bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension",
                  "Benchmarks that print their figures (µs per step, steps per second, real-time factor, memory) "
                  "as one JSON object per line.")
@@ -191,7 +214,7 @@ def _simulate(args) -> int:
         write_inner_log(out / "inner.csv", result)
     write_summary(out / "summary.json", data)
     keys = ("K1_relerr_median", "K1_relerr_p95", "settle_step", "frozen_subopt_p95", "unstable_steps", "cost",
-            "cost_lqr", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
+            "cost_opt", "cost_ratio", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
     print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
           ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
     print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")
@@ -216,10 +239,11 @@ def _reproduce(args) -> int:
 
     report = reproduce(args.out, show_progress=not args.no_progress)
     for c in report["checks"]:
-        print(f"{'PASS' if c['passed'] else 'FAIL'}: {c['check']}")
+        print(f"{'PASS' if c['passed'] else 'FAIL' if c.get('gating', True) else 'FAIL (reported, not gating)'}: "
+              f"{c['check']}")
     print(f"wrote {len(report['figures'])} figures, report.md and report.json to {args.out} "
           f"in {report['wall_s']:.1f} s")
-    return 0 if all(c["passed"] for c in report["checks"]) else 1
+    return 0 if all(c["passed"] or not c.get("gating", True) for c in report["checks"]) else 1
 
 
 def _verify(args) -> int:
@@ -273,6 +297,45 @@ def _sweep(args) -> int:
     return 0
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        if "-" in text:
+            a, b = (int(v) for v in text.split("-", 1))
+            if b < a:
+                raise ValueError
+            return list(range(a, b + 1))
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"--seeds: expected A-B (A <= B) or a,b,c of integers, got {text!r}") from None
+
+
+def _tune(args) -> int:
+    from .progress import Progress
+    from .study.tune import make_config, parse_range, tune
+    from .validation import check_nonnegative_int
+
+    ranges = dict(parse_range(r) for r in args.range)
+    config = make_config(args.method, args.scenario, trials=args.trials, seeds=_seed_list(args.seeds), seed=args.seed,
+                         batch=args.batch, ranges=ranges, steps=args.steps)
+    workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
+    bar = Progress(config.trials, label=f"tune {config.name}", enabled=not args.no_progress)
+    try:
+        rec = tune(config, args.out, workers=workers, scheduler=args.scheduler, max_cost_ratio=args.max_cost_ratio,
+                   progress=bar)
+    finally:
+        bar.close()
+    best = rec["best"]
+    print(f"{config.name}: {rec['trials_complete']} trials ({rec['evaluated_now']} run now) in {rec['wall_s']:.1f} s; "
+          f"Pareto front {rec['pareto_size']} trials")
+    if best is None:
+        print("occ: no Pareto trial meets --max-cost-ratio", file=sys.stderr)
+        return 1
+    print(f"best trial {best['number']}: K1 objective {best['values'][0]:.4g}, cost ratio {best['values'][1]:.4g}, "
+          "params " + ", ".join(f"{k}={v:.4g}" for k, v in best["params"].items()))
+    print(f"wrote {args.out}/trials.csv, pareto.csv, best.json, pareto.png (study: {args.out}/study.db)")
+    return 0
+
+
 def _bench(args) -> int:
     from .study import bench
     from .validation import check_nonnegative_int
@@ -297,7 +360,7 @@ def _fmt(v):
 
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce, "verify": _verify,
-            "sweep": _sweep, "bench": _bench}
+            "sweep": _sweep, "tune": _tune, "bench": _bench}
 
 
 def main(argv=None) -> int:

@@ -4,8 +4,11 @@ noise its runs use by default. Adding a method is its module plus one entry of :
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import dataclass, field
 from typing import Callable
+
+import numpy as np
 
 from ..errors import InputError
 from .base import Method
@@ -21,7 +24,9 @@ class MethodSpec:
     """``build(scenario, truth, batch, params)`` makes the method for a batch of runs (``truth`` is the
     scenario's :class:`toolkit.truth.ground_truth.GroundTruth`, needed by the model-based ones only);
     ``defaults`` are its parameters; ``default_noise`` is the standard deviation of (43) its runs use
-    when the run does not set one (the noise is a setting of the run, never of the method)."""
+    when the run does not set one (the noise is a setting of the run, never of the method). ``search``
+    is the tuning protocol's search space (``occ tune``: every free parameter, the noise included, as
+    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside)."""
 
     name: str
     summary: str
@@ -30,6 +35,8 @@ class MethodSpec:
     default_noise: float
     learns: bool
     matrix_params: tuple = field(default=())
+    search: dict = field(default_factory=dict)
+    domains: dict = field(default_factory=dict)
 
     @property
     def parameters(self) -> set:
@@ -43,14 +50,44 @@ def _signature_defaults(cls) -> dict:
 
 
 def _critic(cls):
-    return lambda sc, truth, batch, params: cls(sc.problem.l, sc.problem.m, batch=batch, **params)
+    return lambda sc, truth, batch, params: cls(sc.problem.l, sc.problem.m, batch=batch, **_initial_h(params, sc))
 
+
+def _initial_h(params: dict, sc) -> dict:
+    """``h0_scale`` (a scalar the tuning protocol searches) as the initial Q-matrix ``H0 = h0_scale I``
+    unless ``H0`` itself is given."""
+    params = dict(params)
+    scale = params.pop("h0_scale", 1.0)
+    if params.get("H0") is None and scale != 1.0:
+        from ..validation import check_positive
+
+        params["H0"] = check_positive("h0_scale", scale) * np.eye(sc.problem.l + sc.problem.m)
+    return params
+
+
+_DOMAINS = {"forgetting": (0.0, 1.0), "rho0": (0.0, math.inf), "rho1": (0.0, math.inf), "reg": (0.0, math.inf),
+            "noise": (0.0, math.inf), "h0_scale": (0.0, math.inf)}
+
+
+PAPER_TUNED = {"forgetting": 0.8144, "rho0": 434.9, "rho1": 0.04836, "h0_scale": 0.1542}
+PAPER_TUNED_NOISE = 0.1665
+"""The paper's critic's defaults: the paper gives none of lambda, rho0, rho1, sigma or H(0) (§III-B
+only bounds them: 0 < lambda < 1, rho0, rho1 > 0), so they come from the tuning record
+``benchmarks/tuning/paper_paper/best.json`` (``occ tune --method paper --scenario paper --trials 100``,
+seeds 1000-1009, the rule of :mod:`toolkit.study.tune`), to four digits. ``gain_limit``, ``watchdog``,
+``require_h_pd`` and ``max_gain_step`` (the safe policy) are our choice, the same for every critic."""
 
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
-               _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",)),
+               _critic(LSTDQCritic), {**_signature_defaults(LSTDQCritic), "h0_scale": 1.0}, 0.1, True, ("H0",),
+               search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
+               domains=_DOMAINS),
     MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
-               _critic(PaperCritic), _signature_defaults(PaperCritic), 0.3, True, ("H0",)),
+               _critic(PaperCritic), {**_signature_defaults(PaperCritic), **PAPER_TUNED}, PAPER_TUNED_NOISE, True,
+               ("H0",),
+               search={"forgetting": (0.5, 0.9999, False), "rho0": (1.0, 1e4, True), "rho1": (1e-6, 1e-1, True),
+                       "noise": (0.01, 1.0, True), "h0_scale": (1e-2, 1e2, True)},
+               domains=_DOMAINS),
     MethodSpec("lqr", "the time-varying optimum, model known: backward Riccati (9) gains",
                lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False),
     MethodSpec("time-invariant", "gains from the DARE of the initial environment, fixed (Section IV-B)",
@@ -60,7 +97,8 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     MethodSpec("indirect", "recursive least squares of [Ae Be] with forgetting, and the DARE gain of the estimate",
                lambda sc, truth, batch, params: IndirectMethod(sc.problem.n, sc.problem.m, sc.ref.U, sc.problem.S,
                                                                sc.problem.R, batch=batch, **params),
-               _signature_defaults(IndirectMethod), 0.1, True),
+               _signature_defaults(IndirectMethod), 0.1, True,
+               search={"forgetting": (0.5, 0.9999, False), "noise": (0.005, 1.0, True)}, domains=_DOMAINS),
 )}
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""

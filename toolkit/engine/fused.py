@@ -80,7 +80,7 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
     E = noise.reshape(B * N, m)
     K = state.K
     if truth is not None:
-        K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost = truth
+        K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward = truth
         after, scored2, ranks, threshold = scoring
     for b in prange(B):
         x = np.empty((1, n))
@@ -89,7 +89,7 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
         eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
         F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22 = score_workspace(n, q, m)
         ws = critic_workspace(state, settings, l, m)
-        e1s, e2s, subs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+        e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
         c = 0.0
         if K_ref is not None:
             xr = np.empty((1, n))
@@ -113,9 +113,9 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
                 break
             kk = np.int64(gain_row(state, b, k))  # (the prange index is unsigned)
             if truth is not None:
-                e1s[k], e2s[k], subs[k] = score_one_inline(K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost,
-                                                           F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls,
-                                                           T12, T22)
+                e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(
+                    K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward,
+                    F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22)
             g = loop_one(x, 0, P, UP, k, K, kk, E, b * N + k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
             c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
             if not (np.isfinite(g) and finite(eta_next)):
@@ -127,7 +127,7 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
                 x[0, i] = eta_next[0, i]
         cost[b] = c
         if truth is not None and diverged[b] < 0:
-            summarise_one(e1s, e2s, subs, after, scored2, ranks, threshold, scratch, out, b)
+            summarise_one(e1s, e2s, subs, ezs, efs, after, scored2, ranks, threshold, scratch, out, b)
 
 
 run_block_uncached = njit(error_model="numpy")(run_block.py_func)

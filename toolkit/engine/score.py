@@ -24,7 +24,9 @@ class ScoreTruth(NamedTuple):
     """The ground truth a gain is scored against, as contiguous arrays: the time-varying optimum (9)
     ``K_opt`` (N, m, l); the environment ``Ae`` (N, n, n), ``Be`` (N, n, m) and ``U`` (q, q) of the
     augmented system (47) (``u_stable``: U is Schur stable); ``S``, ``R`` of (49); ``frozen_cost``
-    (N,) the frozen-time DARE optimum ``J(K_dare(k))``."""
+    (N,) the frozen-time DARE optimum ``J(K_dare(k))``; the two other ground truths the K1 error is also
+    reported against: ``K_frozen`` (N, m, l) the frozen-time DARE gain of step k and ``K_forward``
+    (N, m, l) the forward recursion (7) the paper names."""
 
     K_opt: np.ndarray
     Ae: np.ndarray
@@ -34,6 +36,8 @@ class ScoreTruth(NamedTuple):
     S: np.ndarray
     R: np.ndarray
     frozen_cost: np.ndarray
+    K_frozen: np.ndarray
+    K_forward: np.ndarray
 
 
 class ScoreWorkspace(NamedTuple):
@@ -78,15 +82,16 @@ def stein_lhs(Ml, Mr, lhs):
                     lhs[row, a * s + c] = (1.0 if (a == i and c == j) else 0.0) - Ml[a, i] * Mr[c, j]
 
 
-def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3,
-               Msolve, PI, L, T12, T22):
+def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen, K_forward, F, C, Q, lhs1, sol1,
+               lhs2, sol2, lhs3, sol3, Msolve, PI, L, T12, T22):
     """The gain ``K[kk]`` (m, l) of one run at step k against the ground truth of that step: the fields of
     a :class:`ScoreTruth` and of a :class:`ScoreWorkspace`, one by one (the drivers unpack the tuples
     once, outside their step loops: an array taken out of a tuple costs a reference count per call).
 
-    Returns ``(|K1 - K1*| / |K1*|, |K2 - K2*| / |K2*|, J(K) / J(K_dare) - 1)``: the relative errors of
-    the x and p parts against the time-varying optimum (9) ``K_opt[k]`` and the frozen-time
-    suboptimality, where ``J(K) = trace(P_K)``, ``P_K = Q + Acl' P_K Acl``, ``Q = S + K'RK`` (as
+    Returns ``(|K1 - K1*| / |K1*|, |K2 - K2*| / |K2*|, J(K) / J(K_dare) - 1, |K1 - K1z| / |K1z|,
+    |K1 - K1f| / |K1f|)``: the relative errors of the x and p parts against the time-varying optimum (9)
+    ``K_opt[k]``, the frozen-time suboptimality, and the K1 error against the frozen DARE gain
+    ``K_frozen[k]`` and the forward recursion (7) ``K_forward[k]``, where ``J(K) = trace(P_K)``, ``P_K = Q + Acl' P_K Acl``, ``Q = S + K'RK`` (as
     :func:`toolkit.truth.stability.gain_cost`).
 
     The augmented closed loop (47) is block upper triangular, ``Acl = [[F, C], [0, U]]`` with
@@ -104,6 +109,10 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q,
     den1 = 0.0
     num2 = 0.0
     den2 = 0.0
+    numz = 0.0
+    denz = 0.0
+    numf = 0.0
+    denf = 0.0
     for i in range(m):
         for j in range(l):
             dk = K[kk, i, j] - K_opt[k, i, j]
@@ -112,13 +121,21 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q,
             if j < n:
                 num1 += d2
                 den1 += r2
+                dz = K[kk, i, j] - K_frozen[k, i, j]
+                numz += dz * dz
+                denz += K_frozen[k, i, j] * K_frozen[k, i, j]
+                df = K[kk, i, j] - K_forward[k, i, j]
+                numf += df * df
+                denf += K_forward[k, i, j] * K_forward[k, i, j]
             else:
                 num2 += d2
                 den2 += r2
     e1 = np.sqrt(num1) / np.sqrt(den1)
     e2 = np.sqrt(num2) / np.sqrt(den2)
+    ez = np.sqrt(numz) / np.sqrt(denz)
+    ef = np.sqrt(numf) / np.sqrt(denf)
     if not u_stable:
-        return e1, e2, np.inf
+        return e1, e2, np.inf, ez, ef
     for i in range(n):
         for j in range(l):
             s = Ae[k, i, j] if j < n else 0.0
@@ -142,12 +159,12 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q,
             sol1[i * n + j, 0] = Q[i, j]
             sol1[i * n + j, 1] = 1.0 if i == j else 0.0
     if not solve(lhs1, sol1, sol1, Msolve):  # in place: _solve reads its right side before writing X
-        return e1, e2, np.inf
+        return e1, e2, np.inf, ez, ef
     for i in range(n):
         for j in range(n):
             PI[i, j] = 0.5 * (sol1[i * n + j, 1] + sol1[j * n + i, 1])
     if not is_pd(PI, 0.0, L):
-        return e1, e2, np.inf
+        return e1, e2, np.inf, ez, ef
     J = 0.0
     for i in range(n):
         J += sol1[i * n + i, 0]
@@ -161,7 +178,7 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q,
             sol2[i * q + j, 0] = Q[i, n + j] + s
     stein_lhs(F, U, lhs2)
     if not solve(lhs2, sol2, sol2, Msolve):
-        return e1, e2, np.inf
+        return e1, e2, np.inf, ez, ef
     # P22 - U' P22 U = Q22 + C' P11 C + U' P21 C + C' P12 U
     for i in range(n):  # T12 = P11 C
         for j in range(q):
@@ -185,10 +202,10 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q,
             sol3[i * q + j, 0] = T22[i, j] + s
     stein_lhs(U, U, lhs3)
     if not solve(lhs3, sol3, sol3, Msolve):
-        return e1, e2, np.inf
+        return e1, e2, np.inf, ez, ef
     for i in range(q):
         J += sol3[i * q + i, 0]
-    return e1, e2, J / frozen_cost[k] - 1.0
+    return e1, e2, J / frozen_cost[k] - 1.0, ez, ef
 
 
 score_one = njit(**JIT)(_score_one)
@@ -199,16 +216,17 @@ faster per step, for a longer first compilation; the per-step path calls it as a
 
 @njit(**JIT)
 def score_gains(K, tr):
-    """:func:`score_one` at every step of one run's gains ``K`` (N, m, l): three arrays (N,)."""
+    """:func:`score_one` at every step of one run's gains ``K`` (N, m, l): five arrays (N,)."""
     N, m, l = K.shape
-    K_opt, Ae, Be, U, u_stable, S, R, frozen_cost = tr
+    K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen, K_forward = tr
     n = Ae.shape[1]
-    e1, e2, sub = np.empty(N), np.empty(N), np.empty(N)
+    e1, e2, sub, ez, ef = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
     F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, L, T12, T22 = score_workspace(n, l - n, m)
     for k in range(N):
-        e1[k], e2[k], sub[k] = score_one(K, k, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, F, C, Q, lhs1, sol1,
-                                         lhs2, sol2, lhs3, sol3, Ms, PI, L, T12, T22)
-    return e1, e2, sub
+        e1[k], e2[k], sub[k], ez[k], ef[k] = score_one(K, k, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost,
+                                                       K_frozen, K_forward, F, C, Q, lhs1, sol1, lhs2, sol2, lhs3,
+                                                       sol3, Ms, PI, L, T12, T22)
+    return e1, e2, sub, ez, ef
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -217,9 +235,11 @@ def score_gains(K, tr):
 SUMMARY = np.dtype([("K1_median", np.float64), ("K1_p95", np.float64), ("K2_median", np.float64),
                     ("K2_p95", np.float64), ("subopt_median", np.float64), ("subopt_p95", np.float64),
                     ("settle", np.int64), ("unstable", np.int64), ("first_unstable", np.int64),
-                    ("unstable_after_warmup", np.int64)], align=True)
+                    ("unstable_after_warmup", np.int64), ("K2_median_all", np.float64), ("K2_p95_all", np.float64),
+                    ("K1_frozen_median", np.float64), ("K1_forward_median", np.float64)], align=True)
 """One run's statistics: the median and 95th percentile of the K1 error and the frozen-time
-suboptimality after the warm-up and of the K2 error where it is scored (NaN where no step is);
+suboptimality after the warm-up, of the K2 error where p is excited and after the warm-up (``_all``),
+the median K1 error against the frozen DARE and the forward recursion (7) (NaN where no step is);
 the settle step (-1: never); the unstable steps (all steps, and after the warm-up) and the first."""
 
 
@@ -267,7 +287,7 @@ def two_ranks(values, mask, r_low, r_high, scratch):
 
 
 @njit(**JIT)
-def summarise_one(e1, e2, sub, after, scored2, ranks, threshold, scratch, out, b):
+def summarise_one(e1, e2, sub, ez, ef, after, scored2, ranks, threshold, scratch, out, b):
     """Run b's statistics (``out[b]``, a :data:`SUMMARY` record) from its per-step scores (N,): the
     median and 95th percentile (the order statistics of ``ranks``: those of NumPy's ``inverted_cdf``)
     of the K1 error and the suboptimality after the warm-up, of the K2 error where ``scored2``; the
@@ -277,6 +297,9 @@ def summarise_one(e1, e2, sub, after, scored2, ranks, threshold, scratch, out, b
     rec.K1_median, rec.K1_p95 = two_ranks(e1, after, ranks[0], ranks[1], scratch)
     rec.K2_median, rec.K2_p95 = two_ranks(e2, scored2, ranks[2], ranks[3], scratch)
     rec.subopt_median, rec.subopt_p95 = two_ranks(sub, after, ranks[0], ranks[1], scratch)
+    rec.K2_median_all, rec.K2_p95_all = two_ranks(e2, after, ranks[0], ranks[1], scratch)
+    rec.K1_frozen_median = two_ranks(ez, after, ranks[0], ranks[0], scratch)[0]
+    rec.K1_forward_median = two_ranks(ef, after, ranks[0], ranks[0], scratch)[0]
     last = -1
     unstable = 0
     unstable_after = 0
@@ -297,9 +320,9 @@ def summarise_one(e1, e2, sub, after, scored2, ranks, threshold, scratch, out, b
 
 
 @njit(**JIT)
-def summarise_rows(E1, E2, SUB, after, scored2, ranks, threshold, out):
+def summarise_rows(E1, E2, SUB, EZ, EF, after, scored2, ranks, threshold, out):
     """:func:`summarise_one` for every row of the per-step scores (B, N) into ``out`` (B,) of :data:`SUMMARY`."""
     B, N = E1.shape
     scratch = np.empty(N)
     for b in range(B):
-        summarise_one(E1[b], E2[b], SUB[b], after, scored2, ranks, threshold, scratch, out, b)
+        summarise_one(E1[b], E2[b], SUB[b], EZ[b], EF[b], after, scored2, ranks, threshold, scratch, out, b)

@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["TOLERANCES", "ROBOT_TRACKING_RMS_M", "case_statistics", "within_tolerance", "weights_effect",
-           "time_invariant_loses_optimality", "critic_converges", "critic_stable", "robot_tracks"]
+           "time_invariant_loses_optimality", "critic_converges", "critic_stable", "paper_converges", "robot_tracks",
+           "robot_torque_plausible", "panda_tracks"]
 
 TOLERANCES = {"K1_median": 0.01, "K1_p95": 0.05, "subopt_p95": 0.005, "unstable": 0, "settle": 50, "diverged": 0}
 
@@ -48,6 +49,8 @@ def case_statistics(result) -> dict:
         "unstable_all": agg["unstable_steps"],
         "settle": agg["settle_step_median"],
         "diverged": agg["diverged_seeds"],
+        "cost_ratio": agg.get("cost_ratio_median", np.inf),
+        "K2_median": agg.get("K2_relerr_median", np.inf),
     }
 
 
@@ -77,7 +80,7 @@ def weights_effect(base, other, stiffer: bool, label: str) -> dict:
             "a smaller S1/R1 ({}) gives a larger tracking error and a smaller force").format(label)
     return {"check": what, "passed": bool(passed),
             "numbers": {"lqr_rms_error_m": [b[0], o[0]], "lqr_rms_force_N": [b[1], o[1]],
-                        "critic_rms_error_m": [b[2], o[2]], "critic_rms_impedance_force_N": [b[3], o[3]]}}
+                        "method_rms_error_m": [b[2], o[2]], "method_rms_impedance_force_N": [b[3], o[3]]}}
 
 
 def time_invariant_loses_optimality(ti: dict, critic: dict, first_unstable) -> dict:
@@ -95,6 +98,22 @@ def critic_converges(rows: list[dict]) -> dict:
     tol = TOLERANCES["K1_median"]
     return {"check": f"the critic converges to the LQR gains (K1 median error <= {100 * tol:g} %) in every case",
             "passed": all(r["K1_relerr_median"] <= tol for r in rows),
+            "numbers": {r["case"]: r["K1_relerr_median"] for r in rows}}
+
+
+PAPER_K1_MEDIAN = 0.05
+"""The paper's critic at its tuned defaults converges on ``paper``: K1 median error at most 5 % (the
+fair-reproduction issue's target; with lambda = 0.99, the untuned value, it was 65.6 %)."""
+
+
+def paper_converges(rows: list[dict]) -> dict:
+    """The paper's own algorithm (its tuned defaults) learns the LQR gains on ``paper`` in the weight case it
+    was tuned for (S1 = 1, R1 = 0.2); the other cases are reported beside it, not checked (with the same
+    settings it reaches 9.5 % at R1 = 0.01, 2.3 % at S1 = 0.5: its settings do not carry across weights)."""
+    tuned = [r for r in rows if r["case"] == "paper_S1-1_R1-0.2"]
+    return {"check": f"the paper's critic (tuned defaults) converges on the case it was tuned for: K1 median error "
+                     f"<= {100 * PAPER_K1_MEDIAN:g} % (S1 = 1, R1 = 0.2)",
+            "passed": bool(tuned) and all(r["K1_relerr_median"] <= PAPER_K1_MEDIAN for r in tuned),
             "numbers": {r["case"]: r["K1_relerr_median"] for r in rows}}
 
 

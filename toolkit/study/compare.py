@@ -18,11 +18,13 @@ COLUMNS = (
     ("K1_med", "K1 err median (median over seeds)"),
     ("K1_p95", "K1 err p95 (worst seed)"),
     ("K2_med", "K2 err median, excited (median)"),
+    ("K2_all", "K2 err median, all steps (median)"),
     ("settle", "settle step (median seed)"),
     ("sub_p95", "frozen subopt p95 (worst seed)"),
     ("unstable", "unstable steps (all seeds)"),
     ("first_unstable", "first unstable step"),
-    ("cost_ratio", "cost / cost_lqr (median)"),
+    ("cost_ratio", "cost / cost_opt (median)"),
+    ("cost_ratio_worst", "cost / cost_opt (worst seed)"),
     ("peak_x", "peak abs x (worst seed)"),
     ("us_step", "µs per seed-step"),
 )
@@ -43,11 +45,13 @@ def compare(scenario: str, seeds, methods=None) -> list[dict]:
             "K1_med": agg["K1_relerr_median"],
             "K1_p95": agg["K1_relerr_p95_worst"],
             "K2_med": agg["K2_relerr_median_excited"],
+            "K2_all": agg["K2_relerr_median"],
             "settle": agg["settle_step_median"],
             "sub_p95": agg["frozen_subopt_p95_worst"],
             "unstable": agg["unstable_steps"],
             "first_unstable": min(firsts) if firsts else None,
-            "cost_ratio": float(np.median([m["cost"] / m["cost_lqr"] for m in M])),
+            "cost_ratio": agg["cost_ratio_median"],
+            "cost_ratio_worst": agg["cost_ratio_worst"],
             "peak_x": float(np.max(np.abs(res.trace.x))),
             "us_step": wall / (sc.steps * len(M) * (1 if name == "lqr" else 2)) * 1e6,
         })
@@ -57,7 +61,7 @@ def compare(scenario: str, seeds, methods=None) -> list[dict]:
 def _cell(key, v):
     if v is None:
         return "–"
-    if key in ("K1_med", "K1_p95", "K2_med", "sub_p95"):
+    if key in ("K1_med", "K1_p95", "K2_med", "K2_all", "sub_p95"):
         return "inf" if not np.isfinite(v) else f"{100 * v:.3g} %"
     if key == "settle":
         return "never" if not np.isfinite(v) else str(int(v))

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["trajectories", "forces", "gains", "methods_comparison", "episodic_gains", "robot_joints",
-           "robot_arm", "sweep_lines", "sweep_heatmap", "median_band", "save"]
+__all__ = ["trajectories", "forces", "gains", "methods_window", "methods_comparison", "episodic_gains", "robot_joints",
+           "robot_arm", "sweep_lines", "sweep_heatmap", "median_band", "save", "tuning_pareto"]
 
 
 def _plt():
@@ -35,48 +35,93 @@ def _time(result, dt):
     return np.arange(result.trace.steps) * dt
 
 
-def trajectories(result, dt: float, title: str, path: Path) -> Path:
-    """Figs. 2, 5, 8: the reference xd, the desired (LQR) and the actual (critic) trajectories."""
+def _lines(results: dict):
+    """``(label, result, style)`` of the figures of Figs. 2-10: the proposed method, then extras."""
+    styles = ("C3--", "C2-.", "C4:", "C5--")
+    return [(label, res, styles[i % len(styles)]) for i, (label, res) in enumerate(results.items())]
+
+
+def trajectories(results: dict, desired, dt: float, title: str, path: Path) -> Path:
+    """Figs. 2, 5, 8 as the paper draws them: the reference ``xd``, the desired trajectory (the
+    noise-free time-varying LQR (9), ``desired``: a run of ``lqr`` with no exploration), and the actual
+    trajectory of each method of ``results`` (label: result; the paper's method first, "proposed")."""
     plt = _plt()
-    t = _time(result, dt)
+    t = _time(desired, dt)
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(t, result.trace.xd[:, 0], "k:", label="reference $x_d$")
-    ax.plot(t, result.lqr_trace.x[:, 0, 0], "C0-", lw=2, label="desired (LQR, same exploration noise)")
-    ax.plot(t, result.trace.x[:, 0, 0], "C3--", label=f"actual ({result.method})")
+    ax.plot(t, desired.trace.xd[:, 0], "k:", label="reference $x_d$")
+    ax.plot(t, desired.trace.x[:, 0, 0], "C0-", lw=2, label="desired (LQR (9), no exploration)")
+    for label, res, style in _lines(results):
+        ax.plot(t, res.trace.x[:, 0, 0], style, lw=1, label=f"{label} (σ = {res.noise_sigma:g})")
     ax.set(xlabel="time (s)", ylabel="position x (m)", title=title)
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return save(fig, path)
 
 
-def forces(result, dt: float, title: str, path: Path) -> Path:
-    """Figs. 3, 6, 9: the impedance force ``-K η`` (50) of the critic and of the LQR (the exploration
-    noise e of (43), the same for both, left out so that the two laws can be compared)."""
+def forces(results: dict, desired, dt: float, title: str, path: Path) -> Path:
+    """Figs. 3, 6, 9: the impedance force ``-K η`` (50) of each method (its exploration noise e of (43)
+    removed, so that the laws can be compared) and of the noise-free LQR (``desired``)."""
     plt = _plt()
-    t = _time(result, dt)
+    t = _time(desired, dt)
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(t, result.lqr_trace.f[:, 0, 0] - result.lqr_trace.e[:, 0, 0], "C0-", lw=2, label="desired (LQR)")
-    ax.plot(t, result.trace.f[:, 0, 0] - result.trace.e[:, 0, 0], "C3--", label=f"actual ({result.method})")
+    ax.plot(t, desired.trace.f[:, 0, 0], "C0-", lw=2, label="desired (LQR (9), no exploration)")
+    for label, res, style in _lines(results):
+        ax.plot(t, res.trace.f[:, 0, 0] - res.trace.e[:, 0, 0], style, lw=1, label=label)
     ax.set(xlabel="time (s)", ylabel="impedance force -K η (N)", title=title + " (exploration noise removed)")
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return save(fig, path)
 
 
-def gains(result, dt: float, title: str, path: Path) -> Path:
-    """Figs. 4, 7, 10: the impedance gains K1, K2 the critic used against the LQR gains of (9)."""
+def gains(results: dict, dt: float, title: str, path: Path) -> Path:
+    """Figs. 4, 7, 10: the impedance gains K1, K2 each method used against the LQR gains of (9)."""
     plt = _plt()
-    t = _time(result, dt)
-    K, K_opt = result.trace.K[:, 0, 0], result.truth.K_opt[:, 0]
+    first = next(iter(results.values()))
+    t = _time(first, dt)
+    K_opt = first.truth.K_opt[:, 0]
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for i, (ax, name) in enumerate(zip(axes, ("K1 (N/m)", "K2 (N/m)"))):
-        ax.plot(t, K_opt[:, i], "C0-", lw=2, label="LQR (9)")
-        ax.plot(t, K[:, i], "C3--", label=result.method)
+        ax.plot(t, K_opt[:, i], "C0-", lw=2, label="desired (LQR (9))")
+        for label, res, style in _lines(results):
+            ax.plot(t, res.trace.K[:, 0, 0, i], style, lw=1, label=label)
         ax.set(ylabel=name)
         ax.grid(alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=8)
     axes[0].set_title(title)
     axes[1].set_xlabel("time (s)")
+    return save(fig, path)
+
+
+def methods_window(results: dict, desired, dt: float, window: tuple, quantity: str, path: Path,
+                   title: str) -> Path:
+    """Figs. 11, 12 as the paper draws them: the trajectories (``quantity="trajectory"``) or the forces
+    of the methods of ``results`` and of the LQR over the steps ``window = (a, b)`` where the
+    environment changes enough for the time-invariant gains to fail; ``desired`` is the noise-free LQR
+    run. The y axis is symmetric-logarithmic when a method leaves the scale of the optimum."""
+    plt = _plt()
+    a, b = window
+    t = np.arange(a, b) * dt
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    ref = desired.trace
+    if quantity == "trajectory":
+        ax.plot(t, ref.xd[a:b, 0], "k:", label="reference $x_d$")
+        ax.plot(t, ref.x[a:b, 0, 0], "C0-", lw=2.5, label="LQR (9), no exploration")
+        scale = np.max(np.abs(ref.x[a:b, 0, 0]))
+    else:
+        ax.plot(t, ref.f[a:b, 0, 0], "C0-", lw=2.5, label="LQR (9), no exploration")
+        scale = np.max(np.abs(ref.f[a:b, 0, 0]))
+    big = False
+    for i, (label, res) in enumerate(results.items()):
+        tr = res.trace
+        y = tr.x[a:b, 0, 0] if quantity == "trajectory" else tr.f[a:b, 0, 0]
+        big |= bool(np.nanmax(np.abs(y)) > 20 * scale)
+        ax.plot(t, y, color=f"C{i + 1}", lw=1, label=f"{label} (σ = {res.noise_sigma:g})")
+    if big:
+        ax.set_yscale("symlog", linthresh=max(scale, 1e-12))
+    ax.set(xlabel="time (s)", ylabel="position x (m)" if quantity == "trajectory" else "interaction force f (N)",
+           title=title)
+    ax.legend(fontsize=8, ncol=2)
+    ax.grid(alpha=0.3)
     return save(fig, path)
 
 
@@ -291,4 +336,22 @@ def sweep_heatmap(rows: list[dict], a: str, b: str, grid: dict, plotted, path: P
         fig.colorbar(im, ax=ax, shrink=0.8)
     fig.suptitle(title)
     fig.tight_layout()
+    return save(fig, path)
+
+
+def tuning_pareto(records: dict, path: Path, title: str = "") -> Path:
+    """Cost ratio against the K1 objective of every trial of each tuning study (``records[label] =
+    (points, front)``, arrays (T, 2) of ``(K1, cost_ratio)``), the Pareto front of each as a line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for i, (label, (points, front)) in enumerate(records.items()):
+        points, front = np.asarray(points, dtype=float).reshape(-1, 2), np.asarray(front, dtype=float).reshape(-1, 2)
+        ok = points[:, 0] < 1e3
+        ax.scatter(points[ok, 0], points[ok, 1], s=8, color=f"C{i}", alpha=0.35)
+        order = np.argsort(front[:, 0])
+        ax.plot(front[order, 0], front[order, 1], "o-", color=f"C{i}", ms=4, label=f"{label} (front)")
+    ax.set(xscale="log", yscale="log", xlabel="K1 objective (median K1 relative error + penalties)",
+           ylabel="cost ratio (cost / noise-free optimum)", title=title or "tuning studies: Pareto fronts")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
     return save(fig, path)

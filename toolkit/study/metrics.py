@@ -27,17 +27,27 @@ QUANTILES = (50, 95)
 
 METRIC_KEYS = ("K1_relerr_median", "K1_relerr_p95", "K2_relerr_median_excited", "K2_relerr_p95_excited",
                "K2_excited_steps", "settle_step", "frozen_subopt_median", "frozen_subopt_p95", "unstable_steps",
-               "first_unstable_step", "cost", "cost_lqr", "diverged_step")
-"""The per-seed metrics of ``metrics.csv`` (the same names and values as ``summary.json``)."""
+               "first_unstable_step", "cost", "cost_lqr", "diverged_step", "cost_opt", "cost_ratio",
+               "K2_relerr_median", "K2_relerr_p95", "K1_relerr_median_frozen", "K1_relerr_median_forward")
+"""The per-seed metrics of ``metrics.csv`` (the same names and values as ``summary.json``). ``cost`` is
+(44) over the run; ``cost_lqr`` that of the ``lqr`` gains under the same exploration noise; ``cost_opt``
+that of the noise-free time-varying LQR (9) from the same initial state and reference over the same
+steps (the optimum a user could have had), and ``cost_ratio = cost / cost_opt``: what learning cost.
+K2 errors without a suffix count every step after the warm-up (``_excited``: only where p is excited);
+the K1 errors ``_frozen`` and ``_forward`` are against the frozen DARE gain of step k and the forward
+recursion (7), the two other LQRs a reader may mean."""
 
 
 class StepScores(NamedTuple):
     """One run's scores at every step (N,): the K1 and K2 relative errors against the time-varying
-    optimum (9) and the frozen-time suboptimality ``J(K(k)) / J(K_dare(k)) - 1`` (``inf``: unstable)."""
+    optimum (9), the frozen-time suboptimality ``J(K(k)) / J(K_dare(k)) - 1`` (``inf``: unstable), and
+    the K1 error against the frozen DARE gain and the forward recursion (7)."""
 
     K1_relerr: np.ndarray
     K2_relerr: np.ndarray
     frozen_subopt: np.ndarray
+    K1_relerr_frozen: np.ndarray
+    K1_relerr_forward: np.ndarray
 
 
 def relative_error(K: np.ndarray, K_ref: np.ndarray) -> np.ndarray:
@@ -64,7 +74,8 @@ def score_truth(problem: AugmentedProblem, truth: GroundTruth) -> score.ScoreTru
     U = c(A[0, n:, n:])
     return score.ScoreTruth(K_opt=c(truth.K_opt), Ae=c(A[:, :n, :n]), Be=c(B[:, :n]), U=U,
                             u_stable=bool(np.all(np.abs(np.linalg.eigvals(U)) < 1.0)), S=c(problem.S),
-                            R=c(problem.R), frozen_cost=c(truth.frozen_cost))
+                            R=c(problem.R), frozen_cost=c(truth.frozen_cost), K_frozen=c(truth.frozen.K),
+                            K_forward=c(truth.forward.K))
 
 
 def step_scores(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray) -> StepScores:
@@ -95,9 +106,9 @@ def summarise_scores(scores: list[StepScores], after: np.ndarray, excited: np.nd
     """The metrics of B runs from their per-step scores (:func:`toolkit.engine.score.summarise_rows`,
     the reduction the fused ensemble applies to each run as it ends): one dict per run."""
     c = np.ascontiguousarray
-    E1, E2, SUB = (c(np.stack([s[i] for s in scores]), dtype=float) for i in range(3))
+    E1, E2, SUB, EZ, EF = (c(np.stack([s[i] for s in scores]), dtype=float) for i in range(5))
     out = np.zeros(len(scores), dtype=score.SUMMARY)
-    score.summarise_rows(E1, E2, SUB, c(after), c(after & excited), quantile_ranks(after, excited), SETTLE_THRESHOLD,
+    score.summarise_rows(E1, E2, SUB, EZ, EF, c(after), c(after & excited), quantile_ranks(after, excited), SETTLE_THRESHOLD,
                          out)
     return summary_rows(out, int(np.sum(after & excited)))
 
@@ -118,6 +129,10 @@ def summary_rows(out: np.ndarray, k2_steps: int) -> list[dict]:
             "unstable_steps": int(r["unstable"]),
             "unstable_steps_after_warmup": int(r["unstable_after_warmup"]),
             "first_unstable_step": None if r["first_unstable"] < 0 else int(r["first_unstable"]),
+            "K2_relerr_median": _float(r["K2_median_all"]),
+            "K2_relerr_p95": _float(r["K2_p95_all"]),
+            "K1_relerr_median_frozen": _float(r["K1_frozen_median"]),
+            "K1_relerr_median_forward": _float(r["K1_forward_median"]),
         })
     return rows
 
@@ -150,4 +165,11 @@ def across_seeds(metrics: list[dict]) -> dict:
         "unstable_steps_after_warmup": int(sum(m["unstable_steps_after_warmup"] for m in metrics)),
         "cost_median": float(np.median([m["cost"] for m in metrics])),
         "cost_lqr_median": float(np.median([m["cost_lqr"] for m in metrics])),
+        "cost_opt": metrics[0]["cost_opt"],
+        "cost_ratio_median": float(np.median([m["cost_ratio"] for m in metrics])),
+        "cost_ratio_worst": float(max(m["cost_ratio"] for m in metrics)),
+        "K2_relerr_median": float(np.median([m["K2_relerr_median"] for m in metrics])),
+        "K2_relerr_p95_worst": float(max(m["K2_relerr_p95"] for m in metrics)),
+        "K1_relerr_median_frozen": float(np.median([m["K1_relerr_median_frozen"] for m in metrics])),
+        "K1_relerr_median_forward": float(np.median([m["K1_relerr_median_forward"] for m in metrics])),
     }

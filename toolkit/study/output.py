@@ -20,7 +20,8 @@ __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_o
 
 SUMMARY_KEYS = ("method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
                 "K2_relerr_median_excited", "K2_relerr_p95_excited", "settle_step", "frozen_subopt_median",
-                "frozen_subopt_p95", "unstable_steps", "cost", "cost_lqr", "wall_s")
+                "frozen_subopt_p95", "unstable_steps", "cost", "cost_lqr", "cost_opt", "cost_ratio", "K2_relerr_median",
+                "K2_relerr_p95", "K1_relerr_median_frozen", "K1_relerr_median_forward", "wall_s")
 """Top-level keys of ``summary.json`` that scripts can rely on."""
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..progress import Progress
+from ..critics import registry
 from . import checks, figures
 from .output import _json_safe
 
@@ -28,7 +29,32 @@ WEIGHT_CASES = (  # (S1, R1, the paper's figure numbers for trajectories, forces
     (0.5, 0.2, (8, 9, 10)),
 )
 SEEDS = range(5)  # the report's statistics; the figures show seed 0
-COMPARED = ("critic", "paper", "time-invariant", "indirect", "lqr")
+PROPOSED = "paper"
+"""Figs. 2-10 draw the paper's own method as "proposed" (the improved critic as an extra line)."""
+EPISODIC = ("critic", "paper", "time-invariant", "indirect")
+WINDOW = (8900, 9900)
+"""Figs. 11-12: the steps of ``episodic`` around the dip of (53) to Ae = 0.6 at step 9425, where the
+time-invariant gains destabilise the loop (``paper``'s 500 steps move Ae by 0.7 %: no method differs there)."""
+TUNING = Path(__file__).resolve().parents[2] / "benchmarks" / "tuning"
+"""The committed tuning records (``occ tune``); reproduce reads them, it never reruns the tuning."""
+
+
+def comparison_noise() -> float:
+    """The one exploration level of every comparison figure: the paper's method's tuned default."""
+    return registry.spec(PROPOSED).default_noise
+
+
+def tuning_records(folder: Path = TUNING) -> dict:
+    """``{method@scenario: (points, front)}`` of the committed tuning records, as ``(K1, cost_ratio)`` arrays."""
+    from .tune import read_records
+
+    if not folder.is_dir():
+        return {}
+    out = {}
+    for name, (trials, front, _) in read_records(folder).items():
+        pts = lambda rows: [(float(r["K1"]), float(r["cost_ratio"])) for r in rows]  # noqa: E731
+        out[name] = (pts(trials), pts(front))
+    return out
 
 
 def _label(S1, R1) -> str:
@@ -65,7 +91,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     except OSError as exc:
         raise InputError(f"--out: cannot write the directory {str(out)!r} ({exc.strerror})") from None
     t_start = time.perf_counter()
-    tasks = len(WEIGHT_CASES) * 2 + (len(COMPARED) - 2) + len(COMPARED) - 1 + 2
+    tasks = len(WEIGHT_CASES) * 2 + 2 + len(EPISODIC) + 2 + 2
     bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
     rows, files = [], []
     try:
@@ -74,55 +100,86 @@ def reproduce(out, show_progress: bool = True) -> dict:
         by_case = {}
         for S1, R1, (ft, ff, fg) in WEIGHT_CASES:
             sc = build_scenario("paper", S1=S1, R1=R1)
-            res = run(sc, "critic", seeds=SEEDS)
+            prop = run(sc, PROPOSED, seeds=SEEDS)
+            crit = run(sc, "critic", seeds=SEEDS)
+            desired = run(sc, "lqr", seeds=(0,), noise=0.0)
             bar.advance()
             lab = _label(S1, R1)
             title = f"paper scenario, S1 = {S1:g}, R1 = {R1:g}"
-            files += [figures.trajectories(res, dt, title, tmp / f"fig{ft:02d}_trajectories_{lab}.png"),
-                      figures.forces(res, dt, title, tmp / f"fig{ff:02d}_forces_{lab}.png"),
-                      figures.gains(res, dt, title, tmp / f"fig{fg:02d}_gains_{lab}.png")]
+            lines = {"proposed (the paper's critic)": prop, f"improved critic ({crit.method})": crit}
+            files += [figures.trajectories(lines, desired, dt, title, tmp / f"fig{ft:02d}_trajectories_{lab}.png"),
+                      figures.forces(lines, desired, dt, title, tmp / f"fig{ff:02d}_forces_{lab}.png"),
+                      figures.gains(lines, dt, title, tmp / f"fig{fg:02d}_gains_{lab}.png")]
             bar.advance()
-            rows.append(_row(f"paper_{lab}", res))
-            by_case[(S1, R1)] = res
-        # the expected qualitative results of §IV-A
-        base, stiff, soft = by_case[(1.0, 0.2)], by_case[(1.0, 0.01)], by_case[(0.5, 0.2)]
-        expected = [checks.weights_effect(base, stiff, True, "1/0.01 against 1/0.2"),
-                   checks.weights_effect(base, soft, False, "0.5/0.2 against 1/0.2")]
-        # --- methods compared on paper, S1 = 1, R1 = 0.2 (Figs. 11, 12) ----------------------------
+            rows += [_row(f"paper_{lab}", prop), _row(f"paper_{lab}", crit)]
+            by_case[(S1, R1)] = (prop, crit)
+        # the expected qualitative results of §IV-A, for the paper's method and the improved critic
+        expected = []
+        for i, who in enumerate(("the paper's critic", "the improved critic")):
+            base, stiff, soft = (by_case[w][i] for w in ((1.0, 0.2), (1.0, 0.01), (0.5, 0.2)))
+            found = [checks.weights_effect(base, stiff, True, f"1/0.01 against 1/0.2, {who}"),
+                     checks.weights_effect(base, soft, False, f"0.5/0.2 against 1/0.2, {who}")]
+            if i == 0:  # reported, not gating: the paper's settings are tuned for S1 = 1, R1 = 0.2 only
+                for c in found:
+                    c.update(gating=False, note="the paper's critic runs with the settings tuned for S1 = 1, R1 = 0.2; "
+                                                "its learning transient at other weights can hide the effect")
+            expected += found
+        # --- the other methods on paper, S1 = 1, R1 = 0.2 (the table) ----------------------------
         sc = build_scenario("paper")
-        methods = {"critic": base}
-        for name in COMPARED[1:]:
-            methods[name] = run(sc, name, seeds=SEEDS)
+        for name in ("time-invariant", "indirect"):
+            rows.append(_row("paper_S1-1_R1-0.2", run(sc, name, seeds=SEEDS)))
             bar.advance()
-            if name != "lqr":
-                rows.append(_row("paper_S1-1_R1-0.2", methods[name]))
-        files += [figures.methods_comparison(methods, dt, "error", tmp / "fig11_errors_methods.png"),
-                  figures.methods_comparison(methods, dt, "force", tmp / "fig12_forces_methods.png")]
         # --- episodic: a full period of (53) ------------------------------------------------------
         sc = build_scenario("episodic")
+        dte = sc.spec.sample_time
         epi = {}
-        for name in COMPARED[:-1]:
-            epi[name] = run(sc, name, seeds=SEEDS)
+        for name in EPISODIC:
+            epi[name] = run(sc, name, seeds=SEEDS, traces=False)
             bar.advance()
             rows.append(_row("episodic_S1-1_R1-0.2", epi[name]))
+        # the comparison figures: every method at one noise level, seed 0 (Figs. 11, 12 and the episodic ones)
+        sigma = comparison_noise()
+        same = {name: run(sc, name, seeds=(0,), noise=sigma)
+                for name in ("paper", "critic", "time-invariant", "lqr")}
+        desired = run(sc, "lqr", seeds=(0,), noise=0.0)
+        bar.advance()
+        window_title = (f"episodic, steps {WINDOW[0]}-{WINDOW[1]} (Ae dips to 0.6 at step 9425); every method at "
+                        f"σ = {sigma:g}")
+        shown = {"proposed (the paper's critic)": same["paper"], "time-invariant": same["time-invariant"],
+                 "LQR (9) under the same noise": same["lqr"]}
+        files += [figures.methods_window(shown, desired, dte, WINDOW, "trajectory", tmp / "fig11_trajectories_methods.png",
+                                         "Fig. 11: " + window_title),
+                  figures.methods_window(shown, desired, dte, WINDOW, "force", tmp / "fig12_forces_methods.png",
+                                         "Fig. 12: " + window_title)]
         pb = sc.problem
-        rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in epi.items()}
-        files.append(figures.episodic_gains(epi["critic"].truth.K_opt, {n: r.trace.K[:, 0] for n, r in epi.items()},
-                                            rho, sc.spec.sample_time, tmp / "episodic_gains_methods.png"))
+        rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in same.items() if name != "lqr"}
+        files.append(figures.episodic_gains(desired.truth.K_opt,
+                                            {n: r.trace.K[:, 0] for n, r in same.items() if n != "lqr"}, rho, dte,
+                                            tmp / "episodic_gains_methods.png"))
         title = "episodic scenario, S1 = 1, R1 = 0.2"
-        files += [figures.trajectories(epi["critic"], sc.spec.sample_time, title,
+        lines = {"proposed (the paper's critic)": same["paper"], f"improved critic ({same['critic'].method})": same["critic"]}
+        files += [figures.trajectories(lines, desired, dte, title + f", σ = {sigma:g}",
                                        tmp / "episodic_trajectories_S1-1_R1-0.2.png"),
-                  figures.forces(epi["critic"], sc.spec.sample_time, title, tmp / "episodic_forces_S1-1_R1-0.2.png"),
-                  figures.gains(epi["critic"], sc.spec.sample_time, title, tmp / "episodic_gains_S1-1_R1-0.2.png"),
-                  figures.methods_comparison({**epi, "lqr": epi["critic"]}, sc.spec.sample_time, "error",
-                                             tmp / "episodic_errors_methods.png", symlog=True)]
+                  figures.forces(lines, desired, dte, title, tmp / "episodic_forces_S1-1_R1-0.2.png"),
+                  figures.gains(lines, dte, title + f", σ = {sigma:g}", tmp / "episodic_gains_S1-1_R1-0.2.png"),
+                  figures.methods_comparison({**{n: r for n, r in same.items() if n != "lqr"}, "lqr": same["lqr"]},
+                                             dte, "error", tmp / "episodic_errors_methods.png", symlog=True)]
+        bar.advance()
+        critic_name = registry.resolve("critic")
         ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "time-invariant")
-        cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "lstdq")
+        cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == critic_name)
         first = min((m["first_unstable_step"] for m in epi["time-invariant"].metrics
                      if m["first_unstable_step"] is not None), default=None)
         expected.append(checks.time_invariant_loses_optimality(ti, cr, first))
-        crit = [r for r in rows if r["method"] == "lstdq"]
+        crit = [r for r in rows if r["method"] == critic_name]
         expected += [checks.critic_converges(crit), checks.critic_stable(crit)]
+        paper_rows = [r for r in rows if r["method"] == "paper" and r["case"].startswith("paper")]
+        expected.append(checks.paper_converges(paper_rows))
+        # --- the tuning records: cost ratio against K1 error of every method (benchmarks/tuning) -----
+        records = tuning_records()
+        if records:
+            files.append(figures.tuning_pareto(records, tmp / "tuning_pareto.png",
+                                               title="tuning studies (occ tune): every trial, and each Pareto front"))
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
@@ -163,9 +220,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
 
 
 def _markdown(report: dict) -> str:
-    keys = ("K1_relerr_median", "K1_relerr_p95_worst", "K2_relerr_median_excited", "settle_step_median",
-            "frozen_subopt_median", "frozen_subopt_p95_worst", "unstable_steps", "cost_median", "cost_lqr_median",
-            "wall_s")
+    keys = ("K1_relerr_median", "K1_relerr_p95_worst", "K1_relerr_median_frozen", "K1_relerr_median_forward",
+            "K2_relerr_median_excited", "K2_relerr_median", "settle_step_median", "frozen_subopt_p95_worst",
+            "unstable_steps", "cost_median", "cost_opt", "cost_ratio_median", "wall_s")
     lines = ["# Section IV reproduced", "",
              f"`occ reproduce`, seeds {report['seeds'][0]}-{report['seeds'][-1]} (figures: seed 0), "
              f"{report['wall_s']:.1f} s. Gain errors are relative to the backward-Riccati gains (9) after the "
@@ -173,7 +230,8 @@ def _markdown(report: dict) -> str:
              "## Expected results of the paper", ""]
     for c in report["checks"]:
         nums = json.dumps(_json_safe(c["numbers"]))
-        lines.append(f"- **{'PASS' if c['passed'] else 'FAIL'}**: {c['check']}. `{nums}`")
+        tag = "PASS" if c["passed"] else ("FAIL" if c.get("gating", True) else "FAIL (reported, not gating)")
+        lines.append(f"- **{tag}**: {c['check']}. `{nums}`" + (f" {c['note']}." if c.get("note") else ""))
     lines += ["", "## Metrics", "", "| case | method | " + " | ".join(keys) + " |",
               "|" + "---|" * (len(keys) + 2)]
     for r in report["rows"]:

@@ -15,6 +15,7 @@ generator, so seed s gives the same metrics whichever path runs it (tests/test_e
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -102,6 +103,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
 
         numba.set_num_threads(min(check_nonnegative_int("threads", threads, minimum=1), numba.config.NUMBA_NUM_THREADS))
     inputs, scoring = engine_inputs(scenario, truth)
+    c_opt = optimum_cost(scenario, truth)
     metrics, diagnostics = [], []
     for i in range(0, len(seeds), block):
         chunk = seeds[i:i + block]
@@ -116,7 +118,8 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         else:
             rows, cost, cost_lqr, diverged = _stepwise_block(scenario, truth, runner, noise_b, divergence_bound)
         for b, row in enumerate(rows):
-            row.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None)
+            row.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None, cost_opt=c_opt,
+                       cost_ratio=float(cost[b]) / c_opt)
             if diverged[b] >= 0:
                 row = {key: None for key in (*row, *METRIC_KEYS)}
                 row["diverged_step"] = int(diverged[b])
@@ -148,10 +151,38 @@ def _traced(scenario, name, truth, seeds, params, sigma, progress, robot, robot_
     scores = [step_scores(pb, truth, trace.K[:, b]) for b in range(batch)]
     after, excited = scored_steps(trace.p, scenario.ref.p0, spec.warmup)
     metrics = summarise_scores(scores, after, excited)
+    c_opt = optimum_cost(scenario, truth)
     for b, m in enumerate(metrics):
-        m.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None)
+        m.update(cost=float(cost[b]), cost_lqr=float(cost_lqr[b]), diverged_step=None, cost_opt=c_opt,
+                 cost_ratio=float(cost[b]) / c_opt)
     return dict(trace=trace, lqr_trace=lqr_trace, scores=scores, metrics=metrics, diagnostics=runner.diagnostics(),
                 robot=robot_trace)
+
+
+_OPTIMUM_COSTS: dict = {}
+
+
+def optimum_cost(scenario: Scenario, truth: GroundTruth) -> float:
+    """``cost_opt``: the cost (44) of the noise-free time-varying LQR (9) from the scenario's initial
+    state and reference over its steps: what the optimal impedance would have cost (no exploration, the
+    model known). The same for every seed and method; kept per process for the last 64 scenarios."""
+    pb = scenario.problem
+    digest = hashlib.sha256(np.ascontiguousarray(truth.K_opt).tobytes())
+    for a in (scenario.x0, scenario.ref.p0, scenario.ref.U, scenario.ref.G, pb.A, pb.B, scenario.weights.S1,
+              scenario.weights.R1, scenario.ref.states(scenario.steps)[1]):
+        digest.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    key = digest.digest()
+    if key not in _OPTIMUM_COSTS:
+        zero = np.zeros((scenario.steps, 1, pb.m))
+        tr = simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, 1), scenario.x0, zero)
+        value = float(tracking_cost(tr.x, tr.xd, tr.f, scenario.weights.S1, scenario.weights.R1)[0])
+        if not (np.isfinite(value) and value > 0.0):
+            raise InputError(f"S1, R1, x0: the noise-free LQR cost of the scenario is {value}; the cost ratio needs "
+                             "a positive cost (a weight S1 or R1 of zero with x(0) = xd leaves nothing to optimise)")
+        if len(_OPTIMUM_COSTS) >= 64:
+            _OPTIMUM_COSTS.pop(next(iter(_OPTIMUM_COSTS)))
+        _OPTIMUM_COSTS[key] = value
+    return _OPTIMUM_COSTS[key]
 
 
 def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInputs, tuple]:

@@ -326,7 +326,7 @@ def read_metrics(path) -> list[dict]:
 
 PLOTTED = (("K1_relerr_median", "K1 relative error, median over steps"),
            ("frozen_subopt_p95", "frozen-time suboptimality, p95 over steps"),
-           ("cost_ratio", "cost (44) / LQR cost"))
+           ("cost_ratio", "cost (44) / noise-free optimum cost_opt"))
 
 
 def write_figures(config: SweepConfig, rows: list[dict], folder: Path) -> list[str]:
@@ -335,9 +335,6 @@ def write_figures(config: SweepConfig, rows: list[dict], folder: Path) -> list[s
     from .figures import sweep_heatmap, sweep_lines
 
     folder.mkdir(parents=True, exist_ok=True)
-    for row in rows:
-        c, cl = row.get("cost"), row.get("cost_lqr")
-        row["cost_ratio"] = c / cl if c is not None and cl else None
     written = []
     varied = [name for name in config.columns if len(config.grid[name]) > 1]
     for name in varied:

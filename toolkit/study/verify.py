@@ -36,6 +36,14 @@ CASES = {c.name: c for c in (
     Case("paper_S1-1_R1-0.01", "paper", 1.0, 0.01),
     Case("paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2),
     Case("episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2),
+    # The paper's own algorithm at its tuned defaults (benchmarks/tuning/paper_paper), on the case it was
+    # tuned for. Measured over seeds 0-19 (`occ verify --case paper-method_S1-1_R1-0.2`): K1 median 1.48 %,
+    # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 103 unstable
+    # frozen loops after the warm-up over the 20 seeds (a few seeds' transients), subopt p95 inf (the same
+    # steps). The tolerances are about 2x those figures, so that a change that breaks the paper's
+    # algorithm fails the gate while its known weaknesses (reported, not hidden) do not.
+    Case("paper-method_S1-1_R1-0.2", "paper", 1.0, 0.2, method="paper",
+         tolerances={"K1_median": 0.03, "K1_p95": 8.0, "subopt_p95": float("inf"), "unstable": 200, "settle": 400}),
 )}
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.augmented import AugmentedProblem
-from .riccati import DareSolution, RiccatiSolution, backward_riccati, frozen_dare
+from .riccati import DareSolution, RiccatiSolution, backward_riccati, forward_riccati, frozen_dare
 from .stability import gain_cost
 
 __all__ = ["GroundTruth", "ground_truth", "cached_ground_truth"]
@@ -19,11 +19,14 @@ __all__ = ["GroundTruth", "ground_truth", "cached_ground_truth"]
 class GroundTruth:
     """``backward``: the time-varying optimum (9) over the horizon (``K_opt`` of the trace);
     ``frozen``: the frozen-time DARE at every step; ``frozen_cost``: ``J(K_dare(k))`` on step k's frozen
-    system, the denominator of the frozen-time suboptimality."""
+    system, the denominator of the frozen-time suboptimality; ``forward``: the forward recursion (7)
+    from ``P(0) = 0``, the LQR the paper names (its gains lag the optimum (9) where the environment
+    moves: the K1 error is also reported against it and against the frozen DARE)."""
 
     backward: RiccatiSolution
     frozen: DareSolution
     frozen_cost: np.ndarray
+    forward: RiccatiSolution
 
     @property
     def K_opt(self) -> np.ndarray:
@@ -34,7 +37,7 @@ def ground_truth(problem: AugmentedProblem) -> GroundTruth:
     frozen = frozen_dare(problem.A, problem.B, problem.S, problem.R)
     backward = backward_riccati(problem, P_terminal=frozen.P[-1])
     cost = gain_cost(problem.A, problem.B, problem.S, problem.R, frozen.K)
-    return GroundTruth(backward=backward, frozen=frozen, frozen_cost=cost)
+    return GroundTruth(backward=backward, frozen=frozen, frozen_cost=cost, forward=forward_riccati(problem))
 
 
 _CACHE: OrderedDict = OrderedDict()

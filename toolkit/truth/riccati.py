@@ -140,20 +140,19 @@ def forward_riccati(problem: AugmentedProblem) -> RiccatiSolution:
     time-varying one it lags behind the backward recursion (9), which is the optimum.
     """
     A, B, S, R = problem.A, problem.B, problem.S, problem.R
-    N, l, m = problem.steps, problem.l, problem.m
+    N, l = problem.steps, problem.l
     P = np.empty((N + 1, l, l))
-    H = np.empty((N, l + m, l + m))
-    K = np.empty((N, m, l))
     P[0] = 0.0  # (7)
+    Bt = _T(B)
     for k in range(N):
-        Hk = q_matrix(A[k], B[k], S, R, P[k])
-        Kk = np.linalg.solve(Hk[l:, l:], Hk[l:, :l])
+        PA = P[k] @ A[k]
+        PB = P[k] @ B[k]
+        Kk = np.linalg.solve(Bt[k] @ PB + R, Bt[k] @ PA)  # the minimiser of (7) at P(k)
         Acl = A[k] - B[k] @ Kk
-        P[k + 1] = _sym(S + Kk.T @ R @ Kk + Acl.T @ P[k] @ Acl)  # (7)
-    for k in range(N):
-        Hk = q_matrix(A[k], B[k], S, R, P[k + 1])  # (8) uses P(k+1)
-        H[k] = Hk
-        K[k] = np.linalg.solve(Hk[l:, l:], Hk[l:, :l])
+        Pk = S + Kk.T @ R @ Kk + _T(Acl) @ P[k] @ Acl  # (7), in the symmetric form
+        P[k + 1] = 0.5 * (Pk + Pk.T)
+    H = q_matrix(A, B, S, R, P[1:])  # (8) uses P(k+1), all steps at once
+    K = gain_from_q(H, l)
     return RiccatiSolution(P=P, H=H, K=K)
 
 

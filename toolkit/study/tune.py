@@ -1,0 +1,341 @@
+"""``occ tune``: one tuning protocol for every learning method (Optuna, a seeded multi-objective TPE).
+
+The protocol, the same for every method:
+
+* the search space is every free parameter of the method (:data:`toolkit.critics.registry.MethodSpec.search`,
+  the exploration noise (43) included), each a range with a linear or a log scale;
+* every trial runs the method on the tuning seeds (default 1000-1009, disjoint from the evaluation
+  seeds 0-19 of ``verify``, ``compare`` and ``reproduce``) and scores it by two objectives, both
+  minimised (:func:`objectives`):
+
+  1. ``K1``: the median over seeds of the per-seed median K1 relative error after the warm-up,
+     plus a penalty of 10 x the fraction of unstable frozen closed loops after the warm-up and of 1 per
+     seed whose watchdog fell back to the initial gain;
+  2. ``cost_ratio``: the median over seeds of the realised cost (44) over the noise-free optimum
+     ``cost_opt``: what learning costs the user.
+
+  A trial with a diverged seed scores :data:`DIVERGED` on both.
+* the same budget of trials for each method (``--trials``, default 100); the sampler is TPE
+  (``optuna.samplers.TPESampler``, multivariate, its first trials random), seeded;
+* trials are asked in batches of ``--batch`` (default 8) and evaluated in parallel (``--workers``
+  local processes or a Dask scheduler), then told in trial order. The sampler of each trial is seeded
+  by ``(seed, trial number)``, so the study is a function of its settings and history only: the
+  same command gives the same trials with any number of workers, and an interrupted study (the
+  SQLite file ``DIR/study.db``) resumes where it stopped (trials left running are evaluated again
+  with their stored parameters) to the same result as an uninterrupted one.
+* the chosen trial (``best.json``): among the Pareto-optimal trials, the one with the smallest
+  ``K1`` objective whose ``cost_ratio`` is at most ``--max-cost-ratio`` (default: no limit). The
+  method's defaults in the registry come from these records (``benchmarks/tuning/``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..critics import registry
+from ..errors import InputError
+from ..model.scenarios import SCENARIOS, build_scenario
+
+__all__ = ["TuneConfig", "DIVERGED", "UNSTABLE_PENALTY", "FALLBACK_PENALTY", "objectives", "evaluate", "tune",
+           "pareto_front", "choose"]
+
+DIVERGED = 1e3
+"""Both objectives of a trial in which a seed diverged."""
+
+UNSTABLE_PENALTY = 10.0
+"""Added to the K1 objective per unit fraction of unstable frozen closed loops after the warm-up."""
+
+FALLBACK_PENALTY = 1.0
+"""Added to the K1 objective per unit fraction of seeds whose watchdog fell back to the initial gain."""
+
+OBJECTIVES = ("K1", "cost_ratio")
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    """The settings of one study (stored in the study; a resumed study must have the same)."""
+
+    method: str
+    scenario: str
+    trials: int
+    seeds: tuple
+    seed: int
+    batch: int
+    space: dict
+    steps: int | None = None
+
+    @property
+    def name(self) -> str:
+        return f"{self.method}@{self.scenario}"
+
+
+def _check_space(method: str, space: dict) -> dict:
+    spec = registry.spec(method)
+    if not spec.learns:
+        raise InputError(f"method: {method!r} learns nothing to tune; expected one of "
+                         f"{[n for n, s in registry.METHODS.items() if s.learns]}")
+    if not space:
+        raise InputError(f"method {method!r}: no search space is declared (registry.METHODS[...].search)")
+    out = {}
+    for name, rng in space.items():
+        if name != "noise" and name not in spec.parameters:
+            raise InputError(f"range {name}: not a parameter of the method {method!r}; expected some of "
+                             f"{sorted(spec.parameters | {'noise'})}")
+        try:
+            low, high, log = float(rng[0]), float(rng[1]), bool(rng[2])
+        except (TypeError, ValueError, IndexError):
+            raise InputError(f"range {name}: expected (low, high, log), got {rng!r}") from None
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise InputError(f"range {name}: expected finite low < high, got [{low}, {high}]")
+        if log and low <= 0:
+            raise InputError(f"range {name}: a log scale needs low > 0, got {low}")
+        domain = spec.domains.get(name)
+        if domain is not None and not (domain[0] <= low and high <= domain[1]):
+            raise InputError(f"range {name}: [{low}, {high}] is outside the parameter's domain "
+                             f"[{domain[0]}, {domain[1]}]")
+        out[name] = (low, high, log)
+    return out
+
+
+def parse_range(text: str) -> tuple[str, tuple]:
+    """``NAME=LOW:HIGH[:log]`` (``--range``) as ``(name, (low, high, log))``."""
+    name, sep, rest = text.partition("=")
+    parts = rest.split(":")
+    if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
+        raise InputError(f"--range: expected NAME=LOW:HIGH[:log|lin], got {text!r}")
+    try:
+        low, high = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise InputError(f"--range {name}: expected numbers LOW:HIGH, got {rest!r}") from None
+    return name.strip(), (low, high, len(parts) == 3 and parts[2] == "log")
+
+
+def make_config(method: str, scenario: str, trials: int = 100, seeds=range(1000, 1010), seed: int = 0,
+                batch: int = 8, ranges: dict | None = None, steps: int | None = None) -> TuneConfig:
+    """A checked :class:`TuneConfig` (``ranges`` override the method's declared search space)."""
+    method = registry.resolve(method)
+    if scenario not in SCENARIOS:
+        raise InputError(f"scenario: expected one of {list(SCENARIOS)}, got {scenario!r}")
+    if not (isinstance(trials, int) and trials >= 1):
+        raise InputError(f"trials: expected an integer >= 1, got {trials!r}")
+    if not (isinstance(batch, int) and batch >= 1):
+        raise InputError(f"batch: expected an integer >= 1, got {batch!r}")
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise InputError(f"seeds: expected distinct non-negative seeds, got {list(seeds)}")
+    if set(seeds) & set(range(20)):
+        raise InputError(f"seeds: the tuning seeds must be disjoint from the evaluation seeds 0-19, got "
+                         f"{sorted(set(seeds) & set(range(20)))}")
+    space = dict(registry.spec(method).search)
+    space.update(ranges or {})
+    build_scenario(scenario, steps=steps)  # bad steps fail here
+    return TuneConfig(method=method, scenario=scenario, trials=trials, seeds=seeds, seed=int(seed), batch=batch,
+                      space=_check_space(method, space), steps=steps)
+
+
+def objectives(metrics: list[dict], diagnostics: list[dict], steps_after: int) -> tuple[tuple[float, float], dict]:
+    """The two objectives of one trial from its per-seed metrics and diagnostics, and what they came from."""
+    if any(m["diverged_step"] is not None for m in metrics):
+        return (DIVERGED, DIVERGED), {"diverged_seeds": sum(m["diverged_step"] is not None for m in metrics)}
+    k1 = float(np.median([m["K1_relerr_median"] for m in metrics]))
+    cost = float(np.median([m["cost_ratio"] for m in metrics]))
+    unstable = sum(m["unstable_steps_after_warmup"] for m in metrics) / max(1, steps_after * len(metrics))
+    fell_back = sum(d.get("watchdog_step") is not None for d in diagnostics) / len(metrics)
+    if not (math.isfinite(k1) and math.isfinite(cost)):
+        return (DIVERGED, DIVERGED), {"non_finite": True}
+    value = k1 + UNSTABLE_PENALTY * unstable + FALLBACK_PENALTY * fell_back
+    return (value, cost), {"K1_relerr_median": k1, "cost_ratio_median": cost, "unstable_fraction": unstable,
+                           "fallback_fraction": fell_back,
+                           "K1_relerr_p95_worst": float(max(m["K1_relerr_p95"] for m in metrics))}
+
+
+def _split(params: dict) -> tuple[dict, float | None]:
+    params = dict(params)
+    return params, params.pop("noise", None)
+
+
+def evaluate(config: dict, params: dict) -> tuple[tuple[float, float], dict]:
+    """One trial (picklable: a worker process or a Dask worker runs it): the method with ``params`` on
+    the tuning seeds, one thread."""
+    from .run import run
+
+    cfg = TuneConfig(**{**config, "seeds": tuple(config["seeds"])})
+    sc = build_scenario(cfg.scenario, steps=cfg.steps)
+    method_params, noise = _split(params)
+    res = run(sc, cfg.method, seeds=cfg.seeds, params=method_params, noise=noise, traces=False, threads=1)
+    steps_after = max(0, sc.steps - sc.spec.warmup)
+    return objectives(res.metrics, res.diagnostics, steps_after)
+
+
+def _distributions(space: dict):
+    from optuna.distributions import FloatDistribution
+
+    return {name: FloatDistribution(low, high, log=log) for name, (low, high, log) in space.items()}
+
+
+def _storage(out: Path) -> str:
+    return f"sqlite:///{out / 'study.db'}"
+
+
+def _open_study(config: TuneConfig, out: Path, sampler=None):
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(study_name=config.name, storage=_storage(out), directions=["minimize", "minimize"],
+                                sampler=sampler, load_if_exists=True)
+    stored = study.user_attrs.get("config")
+    mine = json.loads(json.dumps(asdict(config)))
+    if stored is None:
+        study.set_user_attr("config", mine)
+    elif {k: v for k, v in stored.items() if k != "trials"} != {k: v for k, v in mine.items() if k != "trials"}:
+        diff = sorted(k for k in mine if stored.get(k) != mine[k] and k != "trials")
+        raise InputError(f"--out: {out} holds a study of {config.name} with other settings ({', '.join(diff)}); "
+                         "use another folder or the same settings")
+    return study
+
+
+def _sampler(config: TuneConfig, number: int):
+    """The sampler that asks trial ``number``: seeded by the study's seed and the number, so what it asks
+    depends on the finished trials only (TPE ignores running ones), not on when the process started."""
+    import optuna
+
+    return optuna.samplers.TPESampler(seed=config.seed * 1_000_003 + number, multivariate=True,
+                                      n_startup_trials=min(10, config.trials))
+
+
+def _runner(workers: int | None, scheduler: str | None):
+    """A function mapping a list of parameter dicts to their results, in order, and a closer."""
+    if scheduler is not None:
+        from distributed import Client
+
+        client = Client(scheduler, timeout=10)
+        return (lambda cfg, ps: client.gather([client.submit(evaluate, cfg, p, pure=False) for p in ps])), client.close
+    if workers is None or workers <= 1:
+        return (lambda cfg, ps: [evaluate(cfg, p) for p in ps]), (lambda: None)
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    return (lambda cfg, ps: list(pool.map(evaluate, [cfg] * len(ps), ps))), (lambda: pool.shutdown(cancel_futures=True))
+
+
+def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | None = None,
+         max_cost_ratio: float = math.inf, progress=None) -> dict:
+    """Run (or resume) the study of ``config`` into ``out``; write ``trials.csv``, ``pareto.csv``,
+    ``best.json`` and ``pareto.png``; return the chosen trial and the timing."""
+    import optuna
+    from optuna.trial import TrialState
+
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out: cannot write to {out}: {exc.strerror or exc}") from None
+    if not (max_cost_ratio > 0):
+        raise InputError(f"--max-cost-ratio: expected a number > 0, got {max_cost_ratio}")
+    start = time.perf_counter()
+    cfg = json.loads(json.dumps(asdict(config)))
+    dists = _distributions(config.space)
+    evaluate_all, close = _runner(workers, scheduler)
+    evaluated = 0
+    try:
+        study = _open_study(config, out)
+        left = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.RUNNING]
+        if left:  # an interrupted batch: its trials again, with the parameters they were given
+            for t, (values, attrs) in zip(left, evaluate_all(cfg, [t.params for t in left])):
+                trial = optuna.trial.Trial(study, t._trial_id)
+                for k, v in attrs.items():
+                    trial.set_user_attr(k, v)
+                study.tell(trial, list(values))
+            evaluated += len(left)
+        while True:
+            told = len([t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE])
+            if told >= config.trials:
+                break
+            batch = []
+            for _ in range(min(config.batch, config.trials - told)):  # each trial's sampler seeded by its number
+                study = _open_study(config, out, sampler=_sampler(config, len(study.get_trials(deepcopy=False))))
+                batch.append(study.ask(dists))
+            results = evaluate_all(cfg, [t.params for t in batch])
+            for trial, (values, attrs) in zip(batch, results):
+                for k, v in attrs.items():
+                    trial.set_user_attr(k, v)
+                study.tell(trial, list(values))
+            evaluated += len(batch)
+            if progress is not None:
+                progress.advance(len(batch))
+    finally:
+        close()
+    trials = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+    trials.sort(key=lambda t: t.number)
+    front = pareto_front(trials)
+    best = choose(front, max_cost_ratio)
+    wall = time.perf_counter() - start
+    _write_trials(out / "trials.csv", trials, config)
+    _write_trials(out / "pareto.csv", front, config)
+    record = {"study": config.name, "config": cfg, "objectives": list(OBJECTIVES),
+              "rule": "the Pareto trial with the smallest K1 objective whose cost_ratio <= max_cost_ratio",
+              "max_cost_ratio": None if math.isinf(max_cost_ratio) else max_cost_ratio,
+              "best": None if best is None else {"number": best.number, "params": best.params,
+                                                 "values": list(best.values), **best.user_attrs},
+              "trials_complete": len(trials), "pareto_size": len(front), "evaluated_now": evaluated,
+              "wall_s": round(wall, 2), "optuna": optuna.__version__}
+    (out / "best.json").write_text(json.dumps(record, indent=2) + "\n")
+    try:
+        from .figures import tuning_pareto
+
+        tuning_pareto({config.method: ([t.values for t in trials], [t.values for t in front])}, out / "pareto.png",
+                      title=f"{config.name}: {len(trials)} trials")
+    except ImportError:  # pragma: no cover - matplotlib is a dependency
+        pass
+    return record
+
+
+def pareto_front(trials) -> list:
+    """The trials no other trial dominates (both objectives no worse, one better), in trial order."""
+    values = np.array([t.values for t in trials], dtype=float).reshape(-1, 2)
+    keep = []
+    for i, v in enumerate(values):
+        dominated = np.any(np.all(values <= v, axis=1) & np.any(values < v, axis=1))
+        if not dominated and v[0] < DIVERGED:
+            keep.append(trials[i])
+    return keep
+
+
+def choose(front: list, max_cost_ratio: float = math.inf):
+    """The chosen trial: the smallest K1 objective among the front's trials with ``cost_ratio <= max_cost_ratio``."""
+    ok = [t for t in front if t.values[1] <= max_cost_ratio]
+    return min(ok, key=lambda t: (t.values[0], t.values[1], t.number)) if ok else None
+
+
+def _write_trials(path: Path, trials, config: TuneConfig) -> None:
+    names = list(config.space)
+    extra = ["K1_relerr_median", "cost_ratio_median", "K1_relerr_p95_worst", "unstable_fraction", "fallback_fraction"]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["number", *OBJECTIVES, *names, *extra])
+        for t in trials:
+            w.writerow([t.number, *(repr(float(v)) for v in t.values), *(repr(float(t.params[n])) for n in names),
+                        *(repr(t.user_attrs[k]) if k in t.user_attrs else "" for k in extra)])
+
+
+def read_records(folder) -> dict:
+    """``{method: (trials, front)}`` from committed tuning folders under ``folder`` (each with a
+    ``trials.csv`` and a ``pareto.csv``), as lists of dict rows."""
+    out = {}
+    for sub in sorted(Path(folder).glob("*/best.json")):
+        rec = json.loads(sub.read_text())
+        rows = lambda f: list(csv.DictReader(open(sub.parent / f)))  # noqa: E731
+        out[rec["config"]["method"] + "@" + rec["config"]["scenario"]] = (rows("trials.csv"), rows("pareto.csv"), rec)
+    return out
