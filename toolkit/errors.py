@@ -10,10 +10,13 @@ class InputError(ValueError):
 class DivergenceError(RuntimeError):
     """A simulation left the region where its numbers mean anything (non-finite or exploding state).
 
-    ``step`` is the time step at which it was detected and ``reason`` says what was seen.
+    ``step`` is the time step at which it was detected, ``reason`` says what was seen and ``state_size``
+    (when known) is the size of the state there (its largest entry in absolute value).
     """
 
-    def __init__(self, step: int, reason: str):
+    def __init__(self, step: int, reason: str, state_size: float | None = None):
         self.step = int(step)
         self.reason = reason
-        super().__init__(f"diverged at step {step}: {reason}")
+        self.state_size = None if state_size is None else float(state_size)
+        size = "" if state_size is None else f" (state size max|eta| = {self.state_size:.3g})"
+        super().__init__(f"diverged at step {step}{size}: {reason}")

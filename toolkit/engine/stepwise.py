@@ -112,5 +112,7 @@ def _check_divergence(X: np.ndarray, k: int, window: int, bound: float, offset: 
     if np.any(bad):
         step = first + int(np.argwhere(bad)[0][0])
         value = X[step].ravel()
+        with np.errstate(over="ignore", invalid="ignore"):
+            size = float(np.max(np.abs(value)))
         raise DivergenceError(offset + step, f"the position x = {value.tolist()} is non-finite or beyond {bound:g}; "
-                                    "the applied gains destabilise the environment")
+                                             "the applied gains destabilise the environment", size)
