@@ -8,6 +8,7 @@ from .errors import InputError
 
 __all__ = [
     "as_matrix",
+    "as_vector",
     "check_finite",
     "check_symmetric_psd",
     "check_symmetric_pd",
@@ -29,16 +30,15 @@ def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = No
 
     ``shape`` entries that are ``None`` are free.
     """
-    try:
-        M = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a real matrix, got {value!r}") from exc
+    M = _real_array(name, value, "a real matrix")
     if M.ndim == 0:
         M = M.reshape(1, 1)
     elif M.ndim == 1:
         M = M.reshape(-1, 1) if shape is None or shape[1] in (None, 1) else M.reshape(1, -1)
     if M.ndim != 2:
         raise InputError(f"{name}: expected a 2-D matrix, got an array of shape {M.shape}")
+    if M.size == 0:
+        raise InputError(f"{name}: expected a non-empty matrix, got shape {M.shape}")
     if shape is not None:
         for axis, want in enumerate(shape):
             if want is not None and M.shape[axis] != want:
@@ -48,6 +48,41 @@ def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = No
                 )
     check_finite(name, M)
     return M
+
+
+def _has_bool_or_text(value) -> bool:
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool_or_text(v) for v in value)
+    return False
+
+
+def _real_array(name: str, value, what: str) -> np.ndarray:
+    """``value`` as a new float array (a copy: the caller's array is never kept or changed); booleans,
+    strings, dicts and ragged lists are refused by name."""
+    if value is None or isinstance(value, dict) or _has_bool_or_text(value) or \
+            (isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"):
+        raise InputError(f"{name}: expected {what}, got {_short(value)}")
+    try:
+        with np.errstate(over="ignore"):
+            return np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{name}: expected {what}, got {_short(value)}") from exc
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def as_vector(name: str, value) -> np.ndarray:
+    """``value`` (a number, a list or an array of any shape) as a new finite 1-D float array."""
+    v = _real_array(name, value, "a number or a list of numbers").reshape(-1)
+    if v.size == 0:
+        raise InputError(f"{name}: expected at least one number, got {_short(value)}")
+    check_finite(name, v)
+    return v
 
 
 def check_finite(name: str, values) -> None:

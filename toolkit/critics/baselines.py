@@ -46,7 +46,7 @@ class _Schedule(CompiledMethod):
     kernel = SCHEDULE
 
     def __init__(self, K: np.ndarray, batch: int):
-        super().__init__(ScheduleState(K=np.ascontiguousarray(K, dtype=float)), ScheduleSettings(), batch)
+        super().__init__(ScheduleState(K=np.array(K, dtype=float, order="C")), ScheduleSettings(), batch)  # a copy
 
     def gain(self, k):
         return self.state.K[k:k + 1]  # batch axis of size 1: every run applies the same gain
@@ -119,7 +119,7 @@ class IndirectMethod(Method):
     def __init__(self, n: int, m: int, U: np.ndarray, S: np.ndarray, R: np.ndarray, batch: int = 1,
                  forgetting: float = 0.9, rho0: float = 100.0, gain_limit: float = 1e3):
         self.n, self.m, self.batch = n, m, batch
-        self.U, self.S, self.R = U, S, R
+        self.U, self.S, self.R = (np.array(a, dtype=float) for a in (U, S, R))  # copies: the caller's stay theirs
         self.forgetting = check_in_open_closed("forgetting", forgetting, 0.0, 1.0)
         self.gain_limit = check_positive("gain_limit", gain_limit)
         r = n + m

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..validation import as_matrix, check_symmetric_pd, check_symmetric_psd
+from ..validation import _real_array, as_matrix, check_nonnegative_int, check_symmetric_pd, check_symmetric_psd
 from .environment import Environment
 from .reference import Reference
 
@@ -22,8 +22,10 @@ class Weights:
     R1: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "S1", check_symmetric_psd("S1", as_matrix("S1", self.S1)))
-        object.__setattr__(self, "R1", check_symmetric_pd("R1", as_matrix("R1", self.R1)))
+        S1 = check_symmetric_psd("S1", as_matrix("S1", self.S1))  # new arrays: the caller's are not kept
+        R1 = check_symmetric_pd("R1", as_matrix("R1", self.R1))
+        object.__setattr__(self, "S1", S1)
+        object.__setattr__(self, "R1", R1)
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,17 @@ class AugmentedProblem:
     S: np.ndarray
     R: np.ndarray
     n: int
+
+    def __post_init__(self):
+        for name in ("A", "B", "S", "R"):  # its own copies, whoever built it (writable: the kernels' types)
+            object.__setattr__(self, name, _real_array(name, getattr(self, name), "a real array"))
+        A, B, S, R = self.A, self.B, self.S, self.R
+        if A.ndim != 3 or A.shape[1] != A.shape[2] or B.ndim != 3 or B.shape[:2] != A.shape[:2]:
+            raise InputError(f"A, B: expected shapes (N, l, l) and (N, l, m), got {A.shape} and {B.shape}")
+        if S.shape != A.shape[1:] or R.shape != (B.shape[2], B.shape[2]):
+            raise InputError(f"S, R: expected shapes {A.shape[1:]} and {(B.shape[2], B.shape[2])}, got {S.shape} "
+                             f"and {R.shape}")
+        object.__setattr__(self, "n", check_nonnegative_int("n", self.n, minimum=1))
 
     @property
     def steps(self) -> int:

@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..validation import check_finite, check_nonnegative_int
+from ..validation import _real_array, check_finite, check_nonnegative_int
 
 __all__ = ["Environment", "paper_profile", "constant_environment", "from_callables", "from_csv"]
 
@@ -19,7 +19,8 @@ __all__ = ["Environment", "paper_profile", "constant_environment", "from_callabl
 class Environment:
     """``Ae`` of shape (N, n, n) and ``Be`` of shape (N, n, m): the matrices of (1) at steps 0..N-1.
 
-    Invariant: both finite, with the same number of steps N >= 1.
+    Invariant: both finite, with the same number of steps N >= 1. The arrays are the environment's own
+    (copies of what was given, read-only); the caller's arrays are neither kept nor changed.
     """
 
     Ae: np.ndarray
@@ -27,8 +28,10 @@ class Environment:
     name: str = "custom"
 
     def __post_init__(self):
-        Ae = np.asarray(self.Ae, dtype=float)
-        Be = np.asarray(self.Be, dtype=float)
+        Ae = _real_array("Ae", self.Ae, "an array of shape (N, n, n) or (N,)")  # a copy, never a view
+        Be = _real_array("Be", self.Be, "an array of shape (N, n, m) or (N,)")
+        if not isinstance(self.name, str):
+            raise InputError(f"name: expected a string, got {self.name!r}")
         if Ae.ndim == 1:
             Ae = Ae[:, None, None]
         if Be.ndim == 1:
@@ -115,13 +118,17 @@ def from_csv(path: str | Path) -> Environment:
     except (csv.Error, UnicodeDecodeError) as exc:
         raise InputError(f"{name}: not a readable CSV file ({exc})") from exc
     header = [h.strip() for h in header if h is not None]
+    duplicated = sorted({h for h in header if header.count(h) > 1 and h})
+    if duplicated:
+        raise InputError(f"{name}: expected each column once, got {duplicated} more than once")
     if "Ae" in header and "Be" in header:
         a_cols, b_cols, n, m = ["Ae"], ["Be"], 1, 1
     else:
         a_idx = [_index(h) for h in header if h.startswith("Ae_")]
         b_idx = [_index(h) for h in header if h.startswith("Be_")]
-        if not a_idx or not b_idx or None in a_idx or None in b_idx:
-            raise InputError(f"{name}: expected the columns 'Ae,Be' (or Ae_i_j, Be_i_j), got {header}")
+        if not a_idx or not b_idx or None in a_idx or None in b_idx or min(min(ix) for ix in a_idx + b_idx) < 1:
+            raise InputError(f"{name}: expected the columns 'Ae,Be' (or Ae_i_j, Be_i_j with i, j from 1), "
+                             f"got {header}")
         n = max(i for i, _ in a_idx)
         m = max(j for _, j in b_idx)
         a_cols = [f"Ae_{i}_{j}" for i in range(1, n + 1) for j in range(1, n + 1)]
@@ -133,6 +140,8 @@ def from_csv(path: str | Path) -> Environment:
         raise InputError(f"{name}: expected at least one row of data, got none")
     values = np.empty((len(rows), len(a_cols) + len(b_cols)))
     for r, row in enumerate(rows):
+        if None in row:  # csv.DictReader's key for cells beyond the header
+            raise InputError(f"{name}: row {r + 2}: expected {len(header)} cells like the header, got more")
         row = {(k or "").strip(): v for k, v in row.items()}
         for c, col in enumerate(a_cols + b_cols):
             text = row.get(col)

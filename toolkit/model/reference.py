@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..validation import as_matrix, check_nonnegative_int, check_observable
+from ..validation import as_matrix, as_vector, check_nonnegative_int, check_observable
 
 __all__ = ["Reference"]
 
@@ -31,11 +31,9 @@ class Reference:
         if U.shape[0] != U.shape[1]:
             raise InputError(f"U: expected a square matrix, got shape {U.shape}")
         G = as_matrix("G", self.G, shape=(None, U.shape[0]))
-        p0 = np.asarray(self.p0, dtype=float).reshape(-1)
+        p0 = as_vector("p0", self.p0)  # a copy: the caller's array is not kept
         if p0.shape != (U.shape[0],):
             raise InputError(f"p0: expected {U.shape[0]} entries to match U {U.shape}, got {p0.shape[0]}")
-        if not np.all(np.isfinite(p0)):
-            raise InputError(f"p0: expected finite numbers, got {p0.tolist()}")
         check_observable(U, G)
         if self.retrigger is not None:
             object.__setattr__(self, "retrigger", check_nonnegative_int("retrigger", self.retrigger, minimum=1))

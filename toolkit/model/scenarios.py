@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputError
-from ..validation import as_matrix, check_nonnegative_int, check_positive
+from ..validation import as_matrix, as_vector, check_nonnegative_int, check_positive
 from .augmented import AugmentedProblem, Weights, augment
 from .environment import Environment, from_csv, paper_profile
 from .reference import Reference
@@ -77,6 +77,9 @@ def build_scenario(name: str, *, steps: int | None = None, env_file: str | None 
     check_positive("sample_time", spec.sample_time)
     if spec.env_file is not None:
         env = from_csv(spec.env_file)
+        if steps is not None and steps != env.steps:  # the file's rows set the steps: never a silent relabel
+            raise InputError(f"steps: the environment file {spec.env_file!r} sets the number of steps ({env.steps} "
+                             f"rows); expected no steps or {env.steps}, got {steps!r}")
         spec = replace(spec, steps=env.steps)
     else:
         steps = check_nonnegative_int("steps", spec.steps, minimum=1)
@@ -86,11 +89,27 @@ def build_scenario(name: str, *, steps: int | None = None, env_file: str | None 
         spec = replace(spec, warmup=env.steps // 2)
     U = as_matrix("U", spec.U)
     G = as_matrix("G", spec.G, shape=(env.n, U.shape[0]))
-    ref = Reference(U=U, G=G, p0=np.asarray(spec.p0, dtype=float).reshape(-1), retrigger=spec.retrigger)
+    ref = Reference(U=U, G=G, p0=as_vector("p0", spec.p0), retrigger=spec.retrigger)
     weights = Weights(S1=spec.S1, R1=spec.R1)
-    x0 = np.asarray(spec.x0, dtype=float).reshape(-1)
+    x0 = as_vector("x0", spec.x0)
     if x0.shape != (env.n,):
         raise InputError(f"x0: expected {env.n} entries to match the environment, got {x0.shape[0]}")
-    if not np.all(np.isfinite(x0)):
-        raise InputError(f"x0: expected finite numbers, got {x0.tolist()}")
+    _check_metrics_defined(env, weights)
     return Scenario(spec=spec, env=env, ref=ref, weights=weights, problem=augment(env, ref, weights), x0=x0)
+
+
+def _check_metrics_defined(env: Environment, weights: Weights) -> None:
+    """Refuse the weights and environments for which the study's metrics are 0/0.
+
+    With ``S1 = 0`` the cost (44) is minimised by ``f = 0``: every optimal gain is 0, so the relative
+    gain errors ``|K - K*| / |K*|`` and the frozen suboptimality ``J(K) / J(K_dare) - 1`` (``J(K_dare) = 0``)
+    are undefined. With ``Be(k) = 0`` the force has no effect at step k and ``K*(k) = 0`` likewise.
+    """
+    if not np.any(weights.S1):
+        raise InputError("S1: expected a non-zero matrix (with S1 = 0 the optimal gain is 0 and the gain errors "
+                         "and the frozen suboptimality are 0/0), got all zeros")
+    zero = np.flatnonzero(~np.any(env.Be.reshape(env.steps, -1), axis=1))
+    if zero.size:
+        raise InputError(f"Be: expected a non-zero matrix at every step (with Be(k) = 0 the force has no effect, "
+                         f"the optimal gain is 0 and its relative error 0/0), got zeros at {zero.size} steps, "
+                         f"the first {int(zero[0])}")

@@ -83,7 +83,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     name = registry.resolve(method)
     params = dict(params or {})
     sigma = registry.spec(name).default_noise if noise is None else check_nonnegative("noise", noise)
-    seeds = tuple(int(s) for s in seeds)
+    seeds = tuple(check_nonnegative_int("seed", s) for s in seeds)
     if not seeds:
         raise InputError("seeds: expected at least one seed, got none")
     registry.check_params(name, scenario, params)  # bad parameters fail before any work

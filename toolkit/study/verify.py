@@ -64,6 +64,17 @@ def load_cases(path) -> dict:
         if bad_tol:
             raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: unknown tolerances {sorted(bad_tol)}; "
                              f"expected some of {sorted(TOLERANCES)}")
+        for key, kind, what in (("name", str, "a string"), ("scenario", str, "a string"), ("method", str, "a string"),
+                                ("params", dict, "a table"), ("tolerances", dict, "a table")):
+            if key in raw and not isinstance(raw[key], kind):
+                raise InputError(f"--case-file {str(path)!r}, case {i + 1}: {key}: expected {what}, got {raw[key]!r}")
+        if raw["name"] in cases:
+            raise InputError(f"--case-file {str(path)!r}, case {i + 1}: name: expected each name once, got "
+                             f"{raw['name']!r} twice")
+        for key, value in raw.get("tolerances", {}).items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: tolerances.{key}: expected a "
+                                 f"number >= 0, got {value!r}")
         cases[raw["name"]] = replace(Case(name=raw["name"]), **raw)
     return cases
 
