@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -16,23 +17,55 @@ from ..truth.stability import spectral_radius
 from .run import RunResult
 
 __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",
-           "write_inner_log"]
+           "write_inner_log", "ResultSet", "SIMULATE_FILES"]
 
-SUMMARY_KEYS = ("method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
+SIMULATE_FILES = ("trace.csv", "summary.json", "inner.csv")
+"""The files of an ``occ simulate`` result set (a folder holding anything else is not overwritten)."""
+
+SUMMARY_KEYS = ("status", "method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
                 "K2_relerr_median_excited", "K2_relerr_p95_excited", "settle_step", "frozen_subopt_median",
                 "frozen_subopt_p95", "unstable_steps", "cost", "cost_lqr", "wall_s")
 """Top-level keys of ``summary.json`` that scripts can rely on."""
 
 
 def prepare_out_dir(path) -> Path:
+    """Create ``path`` (a folder that is written file by file, as a sweep's resume store) or raise an
+    :class:`InputError` naming ``--out``."""
     out = Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out: cannot create the directory {str(out)!r} ({exc.strerror})") from exc
+    if not out.is_dir():
+        raise InputError(f"--out: {str(out)!r} is not a directory")
     if not os.access(out, os.W_OK):
         raise InputError(f"--out: the directory {str(out)!r} is not writable")
     return out
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux allows (``/proc/self/status``)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _apply_umask(path: Path) -> None:
+    """``mkstemp``/``mkdtemp`` create 0600/0700; give the files and folders the user's umask instead."""
+    mask = _umask()
+    if path.is_dir():
+        for root, dirs, files in os.walk(path):
+            os.chmod(root, 0o777 & ~mask)
+            for f in files:
+                os.chmod(os.path.join(root, f), 0o666 & ~mask)
+    else:
+        os.chmod(path, 0o666 & ~mask)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -41,11 +74,150 @@ def atomic_write_text(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             fh.write(text)
+        _apply_umask(Path(tmp))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+# ---------------------------------------------------------------------------------------------------
+# a result set: one folder, swapped in whole
+
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the folders ``a`` and ``b`` in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where
+    the system has no such call (the caller falls back to two renames)."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    AT_FDCWD = -100
+    if renameat2(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (38, 22, 95):  # ENOSYS, EINVAL, EOPNOTSUPP: not supported here
+        return False
+    raise OSError(err, os.strerror(err), str(a))
+
+
+def _swap_in(new: Path, out: Path) -> None:
+    """Make the folder ``new`` the folder ``out`` (its old content removed). With ``renameat2`` the swap
+    is one step; without, ``out`` is missing for the instant between two renames (never mixed)."""
+    if out.exists() and _exchange(new, out):
+        shutil.rmtree(new, ignore_errors=True)  # new now holds the old set
+        return
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-", dir=out.parent))
+        os.rename(out, old / "set")
+        os.rename(new, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.rename(new, out)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Remove the temporary folders of earlier runs into ``out`` whose process is gone (a SIGKILL runs
+    no code, so its temporary folder can only be removed by the next run)."""
+    for entry in out.parent.glob(f".{glob_escape(out.name)}.*"):
+        parts = entry.name[len(out.name) + 2:].split("-")
+        if entry.is_dir() and len(parts) >= 2 and parts[0] in ("tmp", "old") and parts[1].isdigit():
+            if int(parts[1]) != os.getpid() and not _pid_alive(int(parts[1])):
+                shutil.rmtree(entry, ignore_errors=True)
+
+
+def glob_escape(name: str) -> str:
+    import glob
+
+    return glob.escape(name)
+
+
+class ResultSet:
+    """The files of one run (``occ simulate``, ``occ reproduce``) as one unit.
+
+    :meth:`begin` checks that ``out`` is empty or holds only an earlier set (``owned(name)`` is True for
+    each entry), replaces that set by one whose status file says ``"status": "running"`` (so an
+    interrupted run never leaves the earlier set looking current), and returns a fresh temporary folder
+    beside ``out`` (``.NAME.tmp-PID-XXXX``). :meth:`commit` swaps that folder in whole;
+    :meth:`fail` swaps in a set holding only the status file with the status and the reason (a
+    diverged run: the step and the state's size). Every exit path that runs code removes the
+    temporary folder; a SIGKILL leaves it, and the next run into ``out`` removes it.
+    """
+
+    def __init__(self, out, status_file: str, owned):
+        self.out = Path(out)
+        self.status_file = status_file
+        self.owned = owned
+        self.tmp: Path | None = None
+
+    def _fresh(self) -> Path:
+        try:
+            return Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-{os.getpid()}-", dir=self.out.parent))
+        except OSError as exc:
+            raise InputError(f"--out: cannot write beside {str(self.out)!r} ({exc.strerror})") from None
+
+    def _swap_status(self, data: dict) -> None:
+        folder = self._fresh()
+        try:
+            (folder / self.status_file).write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")
+            _apply_umask(folder)
+            _swap_in(folder, self.out)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+
+    def begin(self, info: dict | None = None) -> Path:
+        out = self.out
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out: {str(out)!r} exists and is not a directory")
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--out: cannot create the directory {str(out.parent)!r} ({exc.strerror})") from None
+        if not os.access(out.parent, os.W_OK):
+            raise InputError(f"--out: the directory {str(out.parent)!r} is not writable")
+        if out.is_dir():
+            foreign = sorted(e.name for e in out.iterdir() if not self.owned(e.name))
+            if foreign:
+                raise InputError(f"--out: expected an empty directory or an earlier result set, got {str(out)!r} "
+                                 f"holding {foreign[:5]}{' ...' if len(foreign) > 5 else ''} (nothing was changed)")
+        _remove_stale_temporaries(out)
+        self._swap_status({"status": "running", "pid": os.getpid(), **(info or {})})
+        self.tmp = self._fresh()
+        return self.tmp
+
+    def commit(self) -> None:
+        _apply_umask(self.tmp)
+        _swap_in(self.tmp, self.out)
+        self.tmp = None
+
+    def fail(self, status: str, **info) -> None:
+        self.discard()
+        self._swap_status({"status": status, **info})
+
+    def discard(self) -> None:
+        if self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp = None
 
 
 def _names(prefix: str, shape: tuple) -> list[str]:
@@ -75,6 +247,7 @@ def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
     spec = scenario.spec
     metrics = result.metrics[b]
     out = {
+        "status": "complete",
         "method": result.method,
         "scenario": spec.name,
         "seed": result.seeds[b],

@@ -1,24 +1,21 @@
 """``occ reproduce``: the simulation study of Section IV on ``paper`` and ``episodic``, with the ideal
 inner loop and with the robot in the loop: figures, ``report.md`` and ``report.json``.
 
-Everything is written into a temporary directory beside ``DIR`` and moved into ``DIR`` at the end,
-``report.md`` last: an interrupted run leaves no report that looks complete.
+Everything is written into a temporary directory beside ``DIR`` and swapped in whole at the end
+(:class:`toolkit.study.output.ResultSet`): while it runs, and after a failure, ``DIR`` holds only a
+``report.json`` whose ``status`` says so, never an earlier report beside newer figures.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
 from ..progress import Progress
 from . import checks, figures
-from .output import _json_safe
+from .output import ResultSet, _json_safe
 
 __all__ = ["WEIGHT_CASES", "reproduce"]
 
@@ -58,12 +55,8 @@ def reproduce(out, show_progress: bool = True) -> dict:
     from ..truth.stability import spectral_radius
     from .run import run
 
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    except OSError as exc:
-        raise InputError(f"--out: cannot write the directory {str(out)!r} ({exc.strerror})") from None
+    result_set = ResultSet(out, "report.json", _owned)
+    tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
     tasks = len(WEIGHT_CASES) * 2 + (len(COMPARED) - 2) + len(COMPARED) - 1 + 2
     bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
@@ -152,14 +145,22 @@ def reproduce(out, show_progress: bool = True) -> dict:
         wall = time.perf_counter() - t_start
         report = {"rows": rows, "checks": expected, "figures": [f.name for f in files], "wall_s": wall,
                   "seeds": list(SEEDS)}
-        (tmp / "report.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
+        (tmp / "report.json").write_text(json.dumps(_json_safe({"status": "complete", **report}), indent=2) + "\n")
         (tmp / "report.md").write_text(_markdown(report))
-        for f in sorted(tmp.iterdir(), key=lambda p: p.name == "report.md"):  # report.md last
-            f.replace(out / f.name)
+        result_set.commit()  # the whole folder in one swap: never new figures beside an old report
+    except BaseException as exc:
+        result_set.fail("interrupted" if isinstance(exc, (KeyboardInterrupt, SystemExit)) else "failed",
+                        command="reproduce", reason=f"{type(exc).__name__}: {exc}")
+        raise
     finally:
         bar.close()
-        shutil.rmtree(tmp, ignore_errors=True)
+        result_set.discard()
     return report
+
+
+def _owned(name: str) -> bool:
+    """The files a reproduce result set holds (a folder holding anything else is not overwritten)."""
+    return name in ("report.md", "report.json") or name.endswith(".png")
 
 
 def _markdown(report: dict) -> str:
