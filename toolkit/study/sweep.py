@@ -52,9 +52,10 @@ class ChunkError(RuntimeError):
                          f"failed: {type(exc).__name__}: {exc}")
 
 
-def done_seeds(config: SweepConfig, out: Path) -> dict:
-    """For each cell (by key) the seeds whose rows are already in ``out/cells/<cell>/``."""
-    return {cell.key: {row["seed"] for row in _cell_rows(out, cell)} for cell in config.cells}
+def done_seeds(config: SweepConfig, out: Path, notes: list | None = None) -> dict:
+    """For each cell (by key) the seeds whose rows are already in ``out/cells/<cell>/`` and pass both
+    checks of :func:`_cell_rows`; ``notes`` (a list) receives one line per chunk that did not."""
+    return {cell.key: {row["seed"] for row in _cell_rows(out, cell, notes)} for cell in config.cells}
 
 
 def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]:
@@ -66,7 +67,7 @@ def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]
         for i in range(0, len(todo), config.block):
             chunks.append({"scenario": config.scenario, "overrides": cell.scenario_overrides, "method": cell.method,
                            "params": cell.params, "noise": cell.noise, "seeds": todo[i:i + config.block],
-                           "cell": cell.key, "values": cell.values, "threads": None})
+                           "cell": cell.key, "values": cell.values, "inputs": cell.inputs, "threads": None})
     return chunks
 
 
@@ -85,12 +86,19 @@ def run_chunk(chunk: dict) -> dict:
     threads = chunk.get("threads")
     if threads is None:
         threads = _dask_worker_threads()
+    env_file = chunk["overrides"].get("env_file")
+    expected = chunk.get("inputs", {}).get("files_sha256", {}).get("env")
+    if env_file is not None and expected is not None:
+        from .sweep_config import file_digest
+
+        if file_digest(env_file) != expected:  # the rows must be those of the file the inputs name
+            raise InputError(f"grid.env: the environment file {env_file!r} changed while the sweep ran")
     scenario = _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True))
     result = run(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
                  traces=False, block=len(chunk["seeds"]), threads=threads)
     rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
-    return {"cell": chunk["cell"], "values": chunk["values"], "rows": rows, "wall_s": result.wall_s,
-            "seed_steps": len(result.seeds) * scenario.steps}
+    return {"cell": chunk["cell"], "values": chunk["values"], "inputs": chunk.get("inputs", {}), "rows": rows,
+            "wall_s": result.wall_s, "seed_steps": len(result.seeds) * scenario.steps}
 
 
 def _dask_worker_threads():
@@ -108,15 +116,43 @@ def _cell_dir(out: Path, key: str) -> Path:
     return out / "cells" / key
 
 
-def _cell_rows(out: Path, cell: Cell) -> list[dict]:
+def _checksum(content: dict) -> str:
+    """SHA-256 of a chunk's content (its values, inputs and rows) in a canonical JSON form."""
+    return hashlib.sha256(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _cell_rows(out: Path, cell: Cell, notes: list | None = None) -> list[dict]:
+    """The rows of the cell's saved chunks that pass two checks: the chunk's ``inputs`` equal the cell's
+    (settings, input files' content, package version) and its ``checksum`` matches its content. A chunk
+    that fails either is removed (its seeds run again) and ``notes`` says which and why."""
     rows = []
     folder = _cell_dir(out, cell.key)
-    if folder.is_dir():
-        for file in sorted(folder.glob("*.json")):
-            try:
-                rows.extend({k: _from_json(v) for k, v in row.items()} for row in json.loads(file.read_text())["rows"])
-            except (OSError, ValueError, KeyError, AttributeError):
-                continue  # an unreadable chunk is simply run again
+    if not folder.is_dir():
+        return rows
+    for file in sorted(folder.glob("*.json")):
+        why = None
+        try:
+            data = json.loads(file.read_text())
+            content = {k: data[k] for k in ("values", "inputs", "rows")}
+            if data.get("checksum") != _checksum(content):
+                why = "its checksum does not match its content (edited or damaged)"
+            elif content["inputs"] != cell.inputs:
+                why = "its inputs differ from this sweep's (a setting, an input file or the package version)"
+            else:
+                chunk_rows = [{k: _from_json(v) for k, v in row.items()} for row in content["rows"]]
+                if not all(isinstance(r.get("seed"), int) for r in chunk_rows):
+                    why = "its rows have no seed"
+        except (OSError, ValueError, KeyError, AttributeError, TypeError):
+            why = "it is not a readable chunk file"
+        if why is None:
+            rows.extend(chunk_rows)
+            continue
+        if notes is not None:
+            notes.append(f"rerun: chunk {file.relative_to(out)} of cell {cell.values}: {why}")
+        try:
+            file.unlink()
+        except OSError:
+            pass
     return rows
 
 
@@ -132,7 +168,16 @@ def _save_chunk(out: Path, result: dict) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     seeds = [r["seed"] for r in result["rows"]]
     name = hashlib.sha1(json.dumps(seeds).encode()).hexdigest()[:12] + ".json"
-    atomic_write_text(folder / name, json.dumps(_json_safe({"values": result["values"], "rows": result["rows"]})))
+    content = json.loads(json.dumps(_json_safe({"values": result["values"], "inputs": result["inputs"],
+                                                "rows": result["rows"]}), allow_nan=False))
+    atomic_write_text(folder / name, json.dumps({**content, "checksum": _checksum(content)}))
+
+
+def _foreign_cells(config: SweepConfig, out: Path) -> list[str]:
+    """Folders of ``out/cells`` that belong to no cell of this sweep (their inputs changed)."""
+    keys = {c.key for c in config.cells}
+    folder = out / "cells"
+    return sorted(p.name for p in folder.iterdir() if p.is_dir() and p.name not in keys) if folder.is_dir() else []
 
 
 def connect(address: str, timeout: float = 10.0):
@@ -172,8 +217,15 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     own_client = None
     if scheduler is not None and client is None:
         client = own_client = connect(scheduler)
-    done = done_seeds(config, out)
+    notes = []
+    done = done_seeds(config, out, notes)
+    foreign = _foreign_cells(config, out)
+    if foreign:
+        notes.append(f"not reused: {len(foreign)} folders of {out / 'cells'} hold chunks whose inputs match no cell "
+                     "of this sweep (a setting, an input file's content or the package version changed)")
     chunks = plan(config, out, done)
+    _write_status(config, out, {"status": "running", "pid": os.getpid()})
+    (out / "metrics.csv").unlink(missing_ok=True)  # never a table of an earlier run beside a running one
     done_before = sum(len(seeds) for seeds in done.values())
     total_steps = sum(len(c["seeds"]) * _steps_of(config, c) for c in chunks)
     bar = Progress(total_steps, label=f"sweep {config.path.name}", enabled=show_progress)
@@ -188,6 +240,10 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
         for result in results:
             _save_chunk(out, result)
             bar.advance(result["seed_steps"])
+    except BaseException as exc:
+        _write_status(config, out, {"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                                    "reason": f"{type(exc).__name__}: {exc}"})
+        raise
     finally:
         bar.close()
         if own_client is not None:
@@ -197,16 +253,24 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     diverged = [r for r in rows if r.get("diverged_step") is not None]
     info = {"cells": len(config.cells), "seeds": len(config.seeds), "rows": len(rows), "chunks_run": len(chunks),
             "diverged": [{"cell": r["cell"], "seed": r["seed"], "step": r["diverged_step"]} for r in diverged],
-            "rows_reused": done_before, "wall_s": time.perf_counter() - start, "figures": written,
+            "rows_reused": done_before, "notes": notes, "wall_s": time.perf_counter() - start, "figures": written,
             "where": "dask " + str(scheduler or client) if client is not None else f"{workers} local processes"
             if workers > 1 and len(chunks) > 1 else "this process"}
+    _write_status(config, out, {"status": "complete", "run": {k: v for k, v in info.items() if k != "figures"}})
+    return info
+
+
+def _write_status(config: SweepConfig, out: Path, status: dict) -> None:
+    """``sweep.json``: the sweep's settings and cells with its ``status`` (running, failed, interrupted or
+    complete); ``metrics.csv`` is current only beside ``"status": "complete"``."""
     from .output import _json_safe, atomic_write_text
 
     atomic_write_text(out / "sweep.json", json.dumps(_json_safe({
-        "config": str(config.path), "scenario": config.scenario, "seeds": list(config.seeds), "grid": config.grid,
-        "cells": [{"index": c.index, "key": c.key, "values": c.values, "method": c.method} for c in config.cells],
-        "run": {k: v for k, v in info.items() if k != "figures"}}), indent=2))
-    return info
+        "status": status["status"], "config": str(config.path.resolve()), "scenario": config.scenario,
+        "seeds": list(config.seeds), "grid": config.grid,
+        "cells": [{"index": c.index, "key": c.key, "values": c.values, "method": c.method, "inputs": c.inputs}
+                  for c in config.cells],
+        **{k: v for k, v in status.items() if k != "status"}}), indent=2))
 
 
 def _steps_of(config: SweepConfig, chunk: dict) -> int:
@@ -222,7 +286,8 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_worker_start,
+                             initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(run_chunk, dict(c, threads=threads)): c for c in chunks}
         try:
             for fut in as_completed(futures):
@@ -234,6 +299,33 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
             for fut in futures:
                 fut.cancel()
             raise
+
+
+def _worker_start(parent: int) -> None:
+    """In each local worker process: end when the sweep's process ends, even by SIGKILL (which runs no
+    code in the parent). On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
+    everywhere a daemon thread polls ``os.getppid()`` and exits once the parent is gone."""
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="occ-parent-watchdog", daemon=True).start()
 
 
 def _on_dask(client, chunks: list[dict]):

@@ -54,6 +54,10 @@ class Cell:
     scenario_overrides: dict
     params: dict
     key: str
+    inputs: dict = field(default_factory=dict)
+    """What the cell's rows depend on, by content: the resolved settings, the SHA-256 of each input
+    file's bytes (not its path) and the package version. ``key`` is its hash; a saved chunk is reused
+    only when its own copy of ``inputs`` equals this one."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,8 @@ def load_config(path) -> SweepConfig:
     from ..model.scenarios import SCENARIOS, build_scenario
     from ..validation import check_nonnegative, check_nonnegative_int
     from .run import DEFAULT_BLOCK
+
+    from .. import __version__
 
     path = Path(path)
     try:
@@ -109,9 +115,18 @@ def load_config(path) -> SweepConfig:
     for name, values in grid.items():
         if not isinstance(values, list) or not values:
             raise InputError(f"{path}: grid.{name}: expected a non-empty list of values, got {values!r}")
+        if len({json.dumps(v, sort_keys=True, default=str) for v in values}) != len(values):
+            raise InputError(f"{path}: grid.{name}: expected each value once, got {values!r}")
+        if name in ("method", "env") and not all(isinstance(v, str) for v in values):
+            raise InputError(f"{path}: grid.{name}: expected names (strings), got {values!r}")
     base = {"method": raw.get("method", "critic")}
+    if not isinstance(base["method"], str):
+        raise InputError(f"{path}: method: expected a method name (a string), got {base['method']!r}")
     if "steps" in raw:
-        base["steps"] = raw["steps"]
+        base["steps"] = check_nonnegative_int(f"{path}: steps", raw["steps"], minimum=1)
+    if "env" in grid and ("steps" in raw or "steps" in grid):
+        raise InputError(f"{path}: steps: an environment file sets the number of steps (its rows); expected no "
+                         f"steps beside grid.env, got steps = {raw.get('steps', grid.get('steps'))!r}")
     methods = [registry.resolve(m) for m in grid.get("method", [base["method"]])]
     method_names = set().union(*(_method_param_names(m) for m in methods))
     allowed = set(GRID_NAMES) | method_names
@@ -135,9 +150,11 @@ def load_config(path) -> SweepConfig:
             noise = check_nonnegative("noise", noise)
         overrides = {k: merged[k] for k in SCENARIO_GRID_NAMES if k in merged}
         env = merged.get("env", "paper")
+        files = {}
         if env != "paper":
-            file = Path(env) if Path(env).is_absolute() else (path.parent / env)
-            overrides["env_file"] = str(file)
+            file = Path(env) if Path(env).is_absolute() else (path.resolve().parent / env)
+            overrides["env_file"] = str(file.resolve())
+            files["env"] = _file_digest(path, env, file)
         cell_params = {**params, **{k: v for k, v in values.items() if k not in GRID_NAMES}}
         foreign = sorted(set(cell_params) - _method_param_names(method))
         if foreign:
@@ -149,11 +166,26 @@ def load_config(path) -> SweepConfig:
             registry.check_params(method, built[skey], cell_params)
         except InputError as exc:
             raise InputError(f"{path}: cell {values}: {exc}") from None
-        key = hashlib.sha1(json.dumps({"scenario": scenario, "method": method, "noise": noise, "overrides": overrides,
-                                       "params": cell_params}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        inputs = json.loads(json.dumps({
+            "scenario": scenario, "method": method, "noise": noise,
+            "overrides": {k: v for k, v in overrides.items() if k != "env_file"}, "params": cell_params,
+            "files_sha256": files, "version": __version__}, sort_keys=True, default=str))
+        key = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:16]
         cells.append(Cell(index=index, values=values, method=method, noise=noise, scenario_overrides=overrides,
-                          params=cell_params, key=key))
+                          params=cell_params, key=key, inputs=inputs))
     return SweepConfig(path=path, scenario=scenario, seeds=tuple(seeds), block=block, grid=grid, cells=tuple(cells))
+
+
+def _file_digest(path: Path, written: str, file: Path) -> str:
+    """The SHA-256 of an input file's bytes: a chunk is reused by what the file holds, not where it is."""
+    try:
+        return hashlib.sha256(file.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise InputError(f"{path}: grid.env: cannot read the environment file {written!r} ({exc.strerror})") from None
+
+
+def file_digest(file) -> str:
+    return hashlib.sha256(Path(file).read_bytes()).hexdigest()
 
 
 def _method_param_names(method: str) -> set:
