@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+from pathlib import Path
 
 from . import __version__
 from .errors import DivergenceError, InputError
@@ -159,10 +161,12 @@ def _simulate(args) -> int:
     from .critics import registry
     from .model.scenarios import build_scenario
     from .progress import Progress
-    from .study.output import prepare_out_dir, summary, write_inner_log, write_summary, write_trace
+    from .study.output import SIMULATE_FILES, ResultSet, summary, write_inner_log, write_summary, write_trace
     from .study.run import run
+    from .validation import check_nonnegative_int
 
     method = registry.resolve(args.method)
+    check_nonnegative_int("--seed", args.seed)
     robot, options, x0, p0 = None, None, args.x0, args.p0
     if args.robot is not None:
         from .robot.cli_args import from_args
@@ -176,20 +180,36 @@ def _simulate(args) -> int:
     params = _method_params(args)
     if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
-    out = prepare_out_dir(args.out)
-    bar = Progress(2 * scenario.steps, label=f"{method} on {scenario.spec.name}" + (f" with {robot.name}" if robot
-                                                                                      else ""),
-                   enabled=not args.no_progress)
+    out = Path(args.out)
+    result_set = ResultSet(out, "summary.json", lambda name: name in SIMULATE_FILES)
+    about = {"method": method, "scenario": scenario.spec.name, "seed": args.seed, "steps": scenario.steps}
+    tmp = result_set.begin(about)
     try:
-        result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, progress=bar,
-                     robot=robot, robot_options=options)
+        bar = Progress(2 * scenario.steps, label=f"{method} on {scenario.spec.name}" +
+                       (f" with {robot.name}" if robot else ""), enabled=not args.no_progress)
+        try:
+            result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, progress=bar,
+                         robot=robot, robot_options=options)
+        finally:
+            bar.close()
+        data = summary(result, scenario)
+        write_trace(tmp / "trace.csv", result, scenario)
+        if options is not None and options.inner_log:
+            write_inner_log(tmp / "inner.csv", result)
+        write_summary(tmp / "summary.json", data)
+        result_set.commit()
+    except DivergenceError as exc:
+        result_set.fail("diverged", **about, diverged_step=exc.step, state_size=exc.state_size, reason=exc.reason)
+        raise
+    except InputError as exc:
+        result_set.fail("failed", **about, reason=str(exc))
+        raise
+    except BaseException as exc:  # an internal error or an interrupt (Ctrl-C, SIGTERM): never the old set
+        result_set.fail("interrupted" if isinstance(exc, (KeyboardInterrupt, SystemExit)) else "failed", **about,
+                        reason=f"{type(exc).__name__}: {exc}")
+        raise
     finally:
-        bar.close()
-    data = summary(result, scenario)
-    write_trace(out / "trace.csv", result, scenario)
-    if options is not None and options.inner_log:
-        write_inner_log(out / "inner.csv", result)
-    write_summary(out / "summary.json", data)
+        result_set.discard()
     keys = ("K1_relerr_median", "K1_relerr_p95", "settle_step", "frozen_subopt_p95", "unstable_steps", "cost",
             "cost_lqr", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
     print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
@@ -236,8 +256,11 @@ def _verify(args) -> int:
         if unknown:
             raise InputError(f"--case: unknown cases {unknown}; expected all or some of {sorted(cases)}")
         chosen = [cases[n] for n in names]
+    from .validation import check_nonnegative_int
+
     params = _method_params(args)
-    chosen = [replace(c, method=args.method or c.method, seeds=args.seeds or c.seeds,
+    seeds = None if args.seeds is None else check_nonnegative_int("--seeds", args.seeds, minimum=1)
+    chosen = [replace(c, method=args.method or c.method, seeds=c.seeds if seeds is None else seeds,
                       params={**c.params, **params}) for c in chosen]
     rows = verify(chosen)
     print(table(rows))
@@ -250,10 +273,11 @@ def _sweep(args) -> int:
     from .study.output import prepare_out_dir
     from .study.sweep import connect, run_sweep
     from .study.sweep_config import load_config
-    from .validation import check_nonnegative_int
+    from .validation import check_nonnegative_int, check_positive
 
     config = load_config(args.config)  # every cell checked before any work
     workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
+    check_positive("--scheduler-timeout", args.scheduler_timeout)
     client = connect(args.scheduler, timeout=args.scheduler_timeout) if args.scheduler is not None else None
     out = prepare_out_dir(args.out)
     try:
@@ -264,6 +288,8 @@ def _sweep(args) -> int:
             client.close()
     print(f"{info['cells']} cells x {info['seeds']} seeds: {info['rows']} rows ({info['rows_reused']} reused, "
           f"{info['chunks_run']} chunks run on {info['where']}) in {info['wall_s']:.1f} s")
+    for note in info["notes"]:
+        print(f"occ: note: {note}", file=sys.stderr)
     print(f"wrote {out / 'metrics.csv'}, {out / 'sweep.json'} and {len(info['figures'])} figures in {out / 'figures'}")
     if info["diverged"]:
         first = info["diverged"][0]
@@ -300,13 +326,26 @@ COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce,
             "sweep": _sweep, "bench": _bench}
 
 
+def _terminate(signum, frame):
+    """SIGTERM and SIGHUP end the run like Ctrl-C does: the ``finally`` blocks remove temporary files and
+    the result set is marked as interrupted (SIGKILL runs no code: the next run cleans up)."""
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
 def main(argv=None) -> int:
-    """Run ``occ`` with ``argv`` (default: the command line) and return its exit code (argparse's 2 for a
-    malformed command line, 0 after ``--help``/``--version``)."""
+    """Run ``occ`` with ``argv`` (default: the command line) and return its exit code: 0 done, 1 a check
+    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged; 0 after ``--help``/``--version``."""
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 2
+    previous = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            try:
+                previous[sig] = signal.signal(sig, _terminate)
+            except ValueError:  # not the main thread (a test calling main from a thread)
+                pass
     try:
         return COMMANDS[args.command](args)
     except InputError as exc:
@@ -315,13 +354,27 @@ def main(argv=None) -> int:
     except DivergenceError as exc:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
-    except RuntimeError as exc:
+    except KeyboardInterrupt as exc:
+        print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the user sees a message, not a traceback
         from .study.sweep import ChunkError
 
-        if not isinstance(exc, ChunkError):
-            raise
-        print(f"occ: {exc}; the finished chunks are saved: run the same command again to resume", file=sys.stderr)
+        if isinstance(exc, ChunkError):
+            print(f"occ: {exc}; the finished chunks are saved: run the same command again to resume", file=sys.stderr)
+            return 1
+        import os
+        import traceback
+
+        if os.environ.get("OCC_TRACEBACK"):
+            traceback.print_exc()
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"occ: internal error: {type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno}; "
+              "set OCC_TRACEBACK=1 for the traceback, and please report it)", file=sys.stderr)
         return 1
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":
