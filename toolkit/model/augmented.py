@@ -11,7 +11,11 @@ from ..validation import _real_array, as_matrix, check_nonnegative_int, check_sy
 from .environment import Environment
 from .reference import Reference
 
-__all__ = ["Weights", "AugmentedProblem", "augment"]
+__all__ = ["Weights", "AugmentedProblem", "augment", "WEIGHT_LIMIT"]
+
+WEIGHT_LIMIT = 1e100
+"""The largest weight entry accepted: ``P`` of (9) scales with the weights, and the DARE solver
+(:func:`toolkit.truth.riccati.frozen_dare`) takes ``|P| > 1e150`` for a diverged iteration."""
 
 
 @dataclass(frozen=True)
@@ -24,6 +28,10 @@ class Weights:
     def __post_init__(self):
         S1 = check_symmetric_psd("S1", as_matrix("S1", self.S1))  # new arrays: the caller's are not kept
         R1 = check_symmetric_pd("R1", as_matrix("R1", self.R1))
+        for name, M in (("S1", S1), ("R1", R1)):
+            if np.max(np.abs(M)) > WEIGHT_LIMIT:
+                raise InputError(f"{name}: expected entries of magnitude at most {WEIGHT_LIMIT:g} (the Riccati "
+                                 f"solvers take larger values for divergence), got {np.max(np.abs(M)):g}")
         object.__setattr__(self, "S1", S1)
         object.__setattr__(self, "R1", R1)
 

@@ -72,10 +72,17 @@ def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]
 
 
 @lru_cache(maxsize=4)
-def _scenario(name: str, overrides_json: str):
+def _scenario(name: str, overrides_json: str, files_json: str = "{}"):
+    """The chunk's scenario, cached by its settings and by the content hash of its files (``files_json``):
+    an env file edited in place is a new scenario, not the cached one of the same path."""
     from ..model.scenarios import build_scenario
 
     return build_scenario(name, **json.loads(overrides_json))
+
+
+def _scenario_of(chunk: dict):
+    files = json.dumps(chunk.get("inputs", {}).get("files_sha256", {}), sort_keys=True)
+    return _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True), files)
 
 
 def run_chunk(chunk: dict) -> dict:
@@ -93,7 +100,7 @@ def run_chunk(chunk: dict) -> dict:
 
         if file_digest(env_file) != expected:  # the rows must be those of the file the inputs name
             raise InputError(f"grid.env: the environment file {env_file!r} changed while the sweep ran")
-    scenario = _scenario(chunk["scenario"], json.dumps(chunk["overrides"], sort_keys=True))
+    scenario = _scenario_of(chunk)
     result = run(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
                  traces=False, block=len(chunk["seeds"]), threads=threads)
     rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
@@ -274,7 +281,7 @@ def _write_status(config: SweepConfig, out: Path, status: dict) -> None:
 
 
 def _steps_of(config: SweepConfig, chunk: dict) -> int:
-    return _scenario(config.scenario, json.dumps(chunk["overrides"], sort_keys=True)).steps
+    return _scenario_of(chunk).steps
 
 
 def _cores() -> int:

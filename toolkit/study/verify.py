@@ -60,10 +60,6 @@ def load_cases(path) -> dict:
                              f"expected some of {sorted(known)}")
         if "name" not in raw:
             raise InputError(f"--case-file {str(path)!r}, case {i + 1}: the field 'name' is required")
-        bad_tol = set(raw.get("tolerances", {})) - set(TOLERANCES)
-        if bad_tol:
-            raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: unknown tolerances {sorted(bad_tol)}; "
-                             f"expected some of {sorted(TOLERANCES)}")
         for key, kind, what in (("name", str, "a string"), ("scenario", str, "a string"), ("method", str, "a string"),
                                 ("params", dict, "a table"), ("tolerances", dict, "a table")):
             if key in raw and not isinstance(raw[key], kind):
@@ -71,6 +67,10 @@ def load_cases(path) -> dict:
         if raw["name"] in cases:
             raise InputError(f"--case-file {str(path)!r}, case {i + 1}: name: expected each name once, got "
                              f"{raw['name']!r} twice")
+        bad_tol = set(raw.get("tolerances", {})) - set(TOLERANCES)
+        if bad_tol:
+            raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: unknown tolerances {sorted(bad_tol)}; "
+                             f"expected some of {sorted(TOLERANCES)}")
         for key, value in raw.get("tolerances", {}).items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: tolerances.{key}: expected a "
