@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..engine.protocol import CriticKernel
-from ..errors import DivergenceError
+from ..errors import InputError
 
 __all__ = ["Method", "CompiledMethod", "refuse_measurement"]
 
@@ -61,11 +61,7 @@ class CompiledMethod(Method):
 
 
 def refuse_measurement(k: int, eta, f, g, eta_next) -> None:
-    """A learning method refuses a non-finite measurement instead of learning NaN from it. The
-    measurements come from the closed loop, so a non-finite one means the run diverged (exit 3), not
-    that the input was bad."""
-    size = float(np.max(np.abs(np.asarray(eta, dtype=float))))  # the largest entry of eta(k) over the batch
+    """A learning method refuses a non-finite measurement instead of learning NaN from it."""
     for name, value in (("eta(k) = [x; p]", eta), ("f(k)", f), ("g(k)", g), ("eta(k+1) = [x; p]", eta_next)):
         if not np.all(np.isfinite(value)):
-            raise DivergenceError(k, f"the measurement {name} is not finite ({np.asarray(value).ravel()[:4].tolist()}): "
-                                     "the state grew beyond floating point; the closed loop is unstable", size)
+            raise InputError(f"measurement {name} at step {k}: expected finite numbers, got {np.asarray(value).tolist()}")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DivergenceError
+from ..errors import DivergenceError, InputError
 from ..model.augmented import AugmentedProblem, augment
 from ..model.environment import Environment
 from ..model.reference import Reference
@@ -76,7 +76,7 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     for k in range(N):
         K = method.gain(k)
         step(k, x, p, Up, K, noise[k], Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g)
-        method.observe(start + k, eta, f, g, eta_next, bool(valid[k]))
+        observe(method, start + k, eta, f, g, eta_next, bool(valid[k]))
         x = eta_next[:, :n].copy()
         if (k + 1) % check_every == 0 or k == N - 1:
             _check_divergence(X, k, check_every, divergence_bound, start)
@@ -103,6 +103,24 @@ def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, s
         tr = simulate(problem, env, ref, method, x, e, start=start, p_start=p_start)
         x, p_start = tr.x_last, tr.p_last
         yield start, env, problem, tr
+
+
+def observe(method, k: int, eta, f, g, eta_next, valid: bool) -> None:
+    """``method.observe`` for a transition of the closed loop. A learning method refuses a non-finite
+    measurement with an :class:`InputError`; here the measurements come from the loop itself, so a
+    non-finite one means the run diverged: a :class:`DivergenceError` naming the step and the size of
+    the state (exit 3), not bad input. (Checked only when the method refuses: no cost per step.)"""
+    try:
+        method.observe(k, eta, f, g, eta_next, valid)
+    except InputError as exc:
+        named = (("eta(k) = [x; p]", eta), ("f(k)", f), ("g(k)", g), ("eta(k+1)", eta_next))
+        bad = [(name, v) for name, v in named if not np.all(np.isfinite(v))]
+        if not bad:
+            raise
+        name, value = bad[0]
+        raise DivergenceError(k, f"the measurement {name} = {np.asarray(value).ravel()[:4].tolist()} is not finite: "
+                                 "the state grew beyond floating point; the closed loop is unstable",
+                              float(np.max(np.abs(eta)))) from exc
 
 
 def _check_divergence(X: np.ndarray, k: int, window: int, bound: float, offset: int = 0) -> None:

@@ -23,6 +23,7 @@ import pinocchio as pin
 from ..critics.base import Method
 from ..errors import DivergenceError, InputError
 from ..progress import Progress
+from ..engine.stepwise import observe
 from ..validation import check_nonnegative, check_positive
 from .contact import force_ramp, spring_damper
 from .kinematics import inverse_kinematics, planar_reference, reference_motion
@@ -440,7 +441,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         eta_next[0, 0] = s_meas
         eta_next[0, 1:] = Up[k]
         g_out[0] = eta[0] @ S @ eta[0] + f_out[0] @ R @ f_out[0]  # (51), from measurements
-        method.observe(k, eta, f_out, g_out, eta_next, bool(valid[k]))
+        observe(method, k, eta, f_out, g_out, eta_next, bool(valid[k]))  # a non-finite measurement: diverged
         if progress is not None:
             progress.advance(1)
     trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=noise)
