@@ -10,7 +10,6 @@ files identical to an uninterrupted run, except the wall-time field ``wall_s`` o
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
 import subprocess

@@ -5,7 +5,6 @@ metrics.csv is byte-identical to an uninterrupted run's (metrics.csv holds no wa
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
 import subprocess
