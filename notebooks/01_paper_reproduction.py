@@ -33,18 +33,25 @@ dt = build_scenario("paper").spec.sample_time
 
 # %% [markdown]
 # ## The three weight cases (Figs. 2-10)
-# A larger `S1/R1` should give a smaller tracking error and a larger force.
+# As the paper draws them: the paper's own critic ("proposed", at its tuned defaults), the noise-free
+# LQR ("desired"), the reference, and the improved critic as an extra line. A larger `S1/R1` should
+# give a smaller tracking error and a larger force.
 
 # %%
 results = {}
 for S1, R1 in ((1.0, 0.2), (1.0, 0.01), (0.5, 0.2)):
-    res = run(build_scenario("paper", S1=S1, R1=R1), "critic", seeds=(0,))
+    sc = build_scenario("paper", S1=S1, R1=R1)
+    proposed, res = run(sc, "paper", seeds=(0,)), run(sc, "critic", seeds=(0,))
+    desired = run(sc, "lqr", seeds=(0,), noise=0.0)
     results[(S1, R1)] = res
-    m = res.metrics[0]
-    print(f"S1 = {S1}, R1 = {R1}: K1 error median {100 * m['K1_relerr_median']:.2f} %, settle step {m['settle_step']}")
+    for r in (proposed, res):
+        m = r.metrics[0]
+        print(f"S1 = {S1}, R1 = {R1}, {r.method}: K1 error median {100 * m['K1_relerr_median']:.2f} %, "
+              f"settle step {m['settle_step']}, cost ratio {m['cost_ratio']:.3g}")
     title = f"S1 = {S1:g}, R1 = {R1:g}"
-    display(Image(str(figures.trajectories(res, dt, title, out / f"traj_{S1}_{R1}.png"))))
-    display(Image(str(figures.gains(res, dt, title, out / f"gains_{S1}_{R1}.png"))))
+    lines = {"proposed (the paper's critic)": proposed, "improved critic": res}
+    display(Image(str(figures.trajectories(lines, desired, dt, title, out / f"traj_{S1}_{R1}.png"))))
+    display(Image(str(figures.gains(lines, dt, title, out / f"gains_{S1}_{R1}.png"))))
 
 # %%
 import numpy as np
@@ -58,9 +65,15 @@ for (S1, R1), res in results.items():
 # %% [markdown]
 # ## Without adaptation (Figs. 11, 12)
 # On `paper` the environment hardly changes in 50 s; the time-invariant gains stay near optimal there.
-# The `episodic` scenario runs a full period of (53), where they fail near step 9425 (`occ reproduce`).
+# The `episodic` scenario runs a full period of (53); around step 9425 (Ae = 0.6) the time-invariant
+# gains fail. Every method runs at the same exploration level here, the paper's critic's tuned one.
 
 # %%
-sc = build_scenario("paper")
-methods = {name: run(sc, name, seeds=(0,)) for name in ("critic", "paper", "time-invariant", "lqr")}
-display(Image(str(figures.methods_comparison(methods, dt, "error", out / "methods.png"))))
+sc = build_scenario("episodic", steps=10000)
+from toolkit.critics import registry
+
+sigma = registry.spec("paper").default_noise
+shown = {name: run(sc, name, seeds=(0,), noise=sigma) for name in ("paper", "time-invariant", "lqr")}
+desired = run(sc, "lqr", seeds=(0,), noise=0.0)
+display(Image(str(figures.methods_window(shown, desired, sc.spec.sample_time, (8900, 9900), "trajectory",
+                                         out / "fig11.png", f"episodic steps 8900-9900, σ = {sigma:g}"))))

@@ -57,7 +57,8 @@ def test_paper_critic_converges_slowly_on_a_time_invariant_environment(episodic_
     (with the episodic re-triggering that keeps p excited)."""
     env = constant_environment(0.9636, -0.0909, 20000)
     sc = replace(episodic_scenario, env=env, problem=augment(env, episodic_scenario.ref, episodic_scenario.weights))
-    res = run(sc, "paper", seeds=(0,), params={"forgetting": 0.99}, noise=0.1)
+    res = run(sc, "paper", seeds=(0,), params={"forgetting": 0.99, "rho0": 100.0, "rho1": 1e-3, "h0_scale": 1.0},
+              noise=0.1)  # the settings this test was written for (the defaults are now tuned)
     K_dare = frozen_dare(sc.problem.A[0], sc.problem.B[0], sc.problem.S, sc.problem.R).K
     err = relative_error(res.trace.K[:, 0], K_dare)
     assert err[1000] > 0.5  # not learned after 1000 steps

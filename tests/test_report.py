@@ -10,7 +10,7 @@ from toolkit.cli import main
 def test_verify_passes_for_the_improved_critic(capsys):
     assert main(["verify"]) == 0  # every case, 20 seeds each
     out = capsys.readouterr().out
-    assert "4 of 4 cases within tolerance" in out
+    assert "5 of 5 cases within tolerance" in out
 
 
 def test_verify_fails_for_a_detuned_critic(capsys):

@@ -79,7 +79,7 @@ seeds 1000-1009, the rule of :mod:`toolkit.study.tune`), to four digits. ``gain_
 
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
-               _critic(LSTDQCritic), {**_signature_defaults(LSTDQCritic), "h0_scale": 1.0}, 0.1, True, ("H0",),
+               _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
                domains=_DOMAINS),
     MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
