@@ -33,6 +33,11 @@ class Method:
         """One dict per run of the batch, for ``summary.json``."""
         return [{} for _ in range(self.batch)]
 
+    def exploration_scale(self) -> np.ndarray | None:
+        """The factor (B,) by which each run's next exploration noise (43) is multiplied (the method
+        decides its excitation; the run's sigma scales it), or None: the noise as drawn."""
+        return None
+
 
 class CompiledMethod(Method):
     """A method whose state lives in the arrays of ``state`` (a ``NamedTuple`` of :data:`kernel`'s

@@ -22,7 +22,7 @@ from numba import njit
 from ..engine.config import INLINE, JIT
 from ..engine.linalg import is_pd, solve
 
-__all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "improve", "watchdog",
+__all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "improve", "improve_held", "watchdog",
            "report"]
 
 GUARD = np.dtype([("rejected", np.int64), ("clipped", np.int64), ("h_not_pd_steps", np.int64),
@@ -69,6 +69,14 @@ def improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hf
     """Policy improvement (22)/(52) ``K = H_ff^{-1} H_f_eta`` for run b, kept only where it is safe.
     ``gain_limit``, ``max_gain_step``, ``require_h_pd`` are the critic's settings; ``L``, ``Hff``, ``Hfx``
     a :class:`GainWorkspace`'s arrays; ``Msolve`` the solve's workspace (at least (m, m + l))."""
+    improve_held(b, k, H, l, l, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hff, Hfx, Msolve)
+
+
+@njit(**INLINE)
+def improve_held(b, k, H, l, hold_from, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hff, Hfx, Msolve):
+    """:func:`improve` with the gain's columns ``hold_from .. l-1`` held at their value (a critic holds
+    the reference columns K2 while the data do not excite ``p``); ``hold_from = l`` holds none. The
+    checks see the whole candidate gain; the trust region and the update the held one."""
     d = H.shape[0]
     m = d - l
     rec = guard[b]
@@ -96,6 +104,9 @@ def improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hf
             for j in range(l):
                 norm += K_new[i, j] * K_new[i, j]
         norm = np.sqrt(norm)
+        for i in range(m):
+            for j in range(hold_from, l):
+                K_new[i, j] = K[b, i, j]  # held: the data say nothing new about these columns
         for i in range(m):
             for j in range(l):
                 dk = K_new[i, j] - K[b, i, j]

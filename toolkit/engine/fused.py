@@ -18,7 +18,7 @@ from numba import njit, prange
 from .config import PARALLEL
 from .linalg import finite
 from .loop import cost_one, loop_one
-from .protocol import critic_step, critic_workspace, gain_row
+from .protocol import critic_step, critic_workspace, exploration_scale, gain_row
 from .score import SUMMARY, score_one_inline, score_workspace, summarise_one
 
 __all__ = ["LoopInputs", "Scoring", "run_block", "driver_for", "new_outputs", "KERNEL_LOCK"]
@@ -62,10 +62,12 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
     scored against the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; ``None``: no
     score, and Numba compiles that variant without it) into the run's own arrays, reduced to ``out[b]``
     (a :data:`toolkit.engine.score.SUMMARY` record) when it ends; the closed loop with the noise
-    ``noise[b, k]``; the summand of (44) into ``cost[b]``; at a valid transition the method's step.
-    With a reference schedule ``K_ref`` (N, m, l) (the ``lqr`` gains), the same pass runs the reference
-    closed loop under the same noise and sums its (44) into ``cost_ref[b]`` (the reference does not
-    stop with the run: its cost is that of all N steps).
+    ``noise[b, k]`` times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`,
+    1.0 for a method without a schedule); the summand of (44) into ``cost[b]``; at a valid transition the
+    method's step. With a reference schedule ``K_ref`` (N, m, l) (the ``lqr`` gains), the same pass then
+    runs the reference closed loop under the noise the run applied and sums its (44) into ``cost_ref[b]``
+    (the reference does not stop with the run: its cost is that of all N steps, the steps after a
+    divergence with the noise as drawn).
 
     A run whose state becomes non-finite or exceeds ``bound`` stops there: ``diverged[b]`` is that
     step (else -1) and its summary is left undefined.
@@ -91,18 +93,10 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
         ws = critic_workspace(state, settings, l, m)
         e1s, e2s, subs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
         c = 0.0
-        if K_ref is not None:
-            xr = np.empty((1, n))
-            for i in range(n):
-                xr[0, i] = x0[b, i]
-            etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
-            cr = 0.0
-            for k in range(N):  # the reference under the same noise: (50), (1), (44)
-                loop_one(xr, 0, P, UP, k, K_ref, k, E, b * N + k, Ae, Be, k, S, R, etar, fr, etar_next, 0)
-                cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
-                for i in range(n):
-                    xr[0, i] = etar_next[0, i]
-            cost_ref[b] = cr
+        Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
+        for k in range(N):
+            for i in range(m):
+                Ea[k, i] = E[b * N + k, i]
         for k in range(N):
             bad = False
             for i in range(n):
@@ -116,7 +110,10 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
                 e1s[k], e2s[k], subs[k] = score_one_inline(K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost,
                                                            F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls,
                                                            T12, T22)
-            g = loop_one(x, 0, P, UP, k, K, kk, E, b * N + k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
+            scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
+            for i in range(m):
+                Ea[k, i] = scale * Ea[k, i]
+            g = loop_one(x, 0, P, UP, k, K, kk, Ea, k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
             c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
             if not (np.isfinite(g) and finite(eta_next)):
                 diverged[b] = k + 1
@@ -126,6 +123,18 @@ def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out,
             for i in range(n):
                 x[0, i] = eta_next[0, i]
         cost[b] = c
+        if K_ref is not None:
+            xr = np.empty((1, n))
+            for i in range(n):
+                xr[0, i] = x0[b, i]
+            etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
+            cr = 0.0
+            for k in range(N):  # the reference under the same noise: (50), (1), (44)
+                loop_one(xr, 0, P, UP, k, K_ref, k, Ea, k, Ae, Be, k, S, R, etar, fr, etar_next, 0)
+                cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
+                for i in range(n):
+                    xr[0, i] = etar_next[0, i]
+            cost_ref[b] = cr
         if truth is not None and diverged[b] < 0:
             summarise_one(e1s, e2s, subs, after, scored2, ranks, threshold, scratch, out, b)
 

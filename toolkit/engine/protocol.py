@@ -15,7 +15,13 @@ A compiled method is a :class:`CriticKernel`:
 * ``observe``: the per-step entry, ``observe(k, eta, f, g, eta_next, state_tuple, settings_tuple)``
   for a whole batch, returning False for a non-finite measurement. It takes plain tuples (Numba types
   a plain tuple of arrays in C, a named one in Python: 2 µs against 4.5 per call) and rebuilds the
-  named ones inside.
+  named ones inside;
+* ``exploration`` (optional): ``exploration(state, b)``, the factor by which run b's next exploration
+  noise (43) is multiplied: the engine draws ``e = sigma xi`` (``sigma`` the run's noise, ``xi``
+  standard normal, :mod:`toolkit.engine.noise`) and applies ``exploration(state, b) * e``, so a critic
+  decides its own excitation and the run's ``sigma`` scales its schedule. Without one the factor is
+  1.0, exactly (so such a method's traces do not change). The per-step path reads the same factor
+  from :meth:`toolkit.critics.base.Method.exploration_scale`.
 
 :func:`register` records a kernel under its ``state`` class. The drivers call
 :func:`critic_step`, :func:`critic_workspace` and :func:`gain_row`, which Numba resolves at compile
@@ -35,7 +41,7 @@ from numba.extending import overload
 
 from .config import INLINE
 
-__all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row"]
+__all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row", "exploration_scale"]
 
 
 class CriticKernel(NamedTuple):
@@ -47,6 +53,7 @@ class CriticKernel(NamedTuple):
     observe: Callable | None
     schedule: bool = False
     inline: bool = True
+    exploration: Callable | None = None
 
 
 _KERNELS: dict[type, CriticKernel] = {}
@@ -91,6 +98,12 @@ def gain_row(state, b, k):
     raise NotImplementedError("gain_row runs inside compiled drivers only")
 
 
+def exploration_scale(state, b):
+    """The factor of run b's next exploration noise (43): the registered ``exploration`` of ``state``'s
+    method, or 1.0 (resolved when a driver is compiled)."""
+    raise NotImplementedError("exploration_scale runs inside compiled drivers only")
+
+
 @overload(critic_step, inline="always")
 def _critic_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
     cls = _registered(state)
@@ -125,3 +138,18 @@ def _gain_row(state, b, k):
     if _KERNELS[cls].schedule:
         return lambda state, b, k: k
     return lambda state, b, k: b
+
+
+@overload(exploration_scale, inline="always")
+def _exploration_scale(state, b):
+    cls = _registered(state)
+    if cls is None:
+        return None
+    exploration = _KERNELS[cls].exploration
+    if exploration is None:
+        return lambda state, b: 1.0
+
+    def impl(state, b):
+        return exploration(state, b)
+
+    return impl

@@ -25,7 +25,8 @@ class Trace:
 
     ``x`` (N, B, n) and ``f`` (N, B, m) the position and force at step k, ``K`` (N, B, m, l) the gain
     applied at step k (``f = -K eta + e``, (50)), ``e`` (N, B, m) the exploration noise (43), and the
-    reference ``p`` (N, q), ``xd`` (N, n) shared by the batch.
+    reference ``p`` (N, q), ``xd`` (N, n) shared by the batch. ``e`` is the noise applied: the drawn
+    noise times the method's exploration factor where it has one.
     """
 
     x: np.ndarray
@@ -50,7 +51,9 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
 
     Each step k: the method's gain ``K(k)``; the impedance law (50)/(52) ``f = -K eta + e``; the
     environment (1); the utility (51) ``g = eta' S eta + f' R f``; the method observes the
-    transition (the critic learns only from ``eta``, ``f``, ``g`` and ``eta(k+1)``).
+    transition (the critic learns only from ``eta``, ``f``, ``g`` and ``eta(k+1)``). A method with an
+    exploration schedule (:meth:`toolkit.critics.base.Method.exploration_scale`) multiplies ``e`` by its
+    factor; the trace's ``e`` is then the noise applied.
 
     Raises
     ------
@@ -73,9 +76,13 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     Ae, Be = np.ascontiguousarray(env.Ae, dtype=float), np.ascontiguousarray(env.Be, dtype=float)
     step = closed_loop_step
     check_every = 256
+    applied = noise if method.exploration_scale() is None else np.empty_like(noise)
     for k in range(N):
         K = method.gain(k)
-        step(k, x, p, Up, K, noise[k], Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g)
+        scale = method.exploration_scale()
+        if scale is not None:  # the method decides its excitation: (43) times its factor
+            applied[k] = scale[:, None] * noise[k]
+        step(k, x, p, Up, K, applied[k], Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g)
         method.observe(start + k, eta, f, g, eta_next, bool(valid[k]))
         x = eta_next[:, :n].copy()
         if (k + 1) % check_every == 0 or k == N - 1:
@@ -83,7 +90,7 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
             if progress is not None:
                 progress.advance(min(check_every, (k % check_every) + 1))
     xd = p[:N] @ ref.G.T
-    return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=noise, x_last=x, p_last=p[N])
+    return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=applied, x_last=x, p_last=p[N])
 
 
 def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, steps: int, seeds,

@@ -141,7 +141,7 @@ def _traced(scenario, name, truth, seeds, params, sigma, progress, robot, robot_
     else:
         trace = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, progress=progress)
     lqr_trace = trace if name == "lqr" else simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, batch),
-                                                     scenario.x0, e, progress=progress)
+                                                     scenario.x0, trace.e, progress=progress)  # the noise applied
     S1, R1 = scenario.weights.S1, scenario.weights.R1
     cost = tracking_cost(trace.x, trace.xd, trace.f, S1, R1)
     cost_lqr = tracking_cost(lqr_trace.x, lqr_trace.xd, lqr_trace.f, S1, R1)
@@ -192,7 +192,7 @@ def _stepwise_block(scenario: Scenario, truth: GroundTruth, runner, noise: np.nd
     pb = scenario.problem
     e = np.ascontiguousarray(noise.transpose(1, 0, 2))
     tr = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, divergence_bound=bound)
-    lqr = simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, e.shape[1]), scenario.x0, e)
+    lqr = simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, e.shape[1]), scenario.x0, tr.e)
     scores = [step_scores(pb, truth, tr.K[:, b]) for b in range(e.shape[1])]
     after, excited = scored_steps(tr.p, scenario.ref.p0, scenario.spec.warmup)
     S1, R1 = scenario.weights.S1, scenario.weights.R1
