@@ -8,8 +8,10 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from ..errors import InputError
+from ..validation import check_nonnegative_int
 from .base import Method
 from .baselines import IndirectMethod, LQRMethod, TimeInvariantMethod
+from .drift import DriftCritic
 from .lstdq import LSTDQCritic
 from .paper import PaperCritic
 
@@ -46,8 +48,37 @@ def _critic(cls):
     return lambda sc, truth, batch, params: cls(sc.problem.l, sc.problem.m, batch=batch, **params)
 
 
+def nominal_h0(problem, step: int):
+    """The paper's §IV-A prior: ``H`` (17)-(19) of the frozen-time DARE of the environment at ``step``
+    (a nominal environment the user knows). Model-based, so never the default of a model-free critic."""
+    from ..truth.riccati import frozen_dare, q_matrix
+
+    k = check_nonnegative_int("prior_step", step)
+    if k >= problem.A.shape[0]:
+        raise InputError(f"prior_step: expected a step of the run (below {problem.A.shape[0]}), got {step!r}")
+    P = frozen_dare(problem.A[k], problem.B[k], problem.S, problem.R).P
+    return q_matrix(problem.A[k], problem.B[k], problem.S, problem.R, P)
+
+
+def _drift(sc, truth, batch, params):
+    """The drift critic; ``prior_step >= 0`` (off by default) starts it from the nominal prior
+    :func:`nominal_h0` of that step's environment instead of the identity."""
+    params = dict(params)
+    prior_step = params.pop("prior_step", -1)
+    if prior_step != -1 and params.get("H0") is None:
+        params["H0"] = nominal_h0(sc.problem, prior_step)
+    return DriftCritic(sc.problem.l, sc.problem.m, sc.problem.n, batch=batch, **params)
+
+
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
-    MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
+    # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration of
+    # studies/critic11 on profile (53), the issue's prototype, or ours); its noise 0.0125 N is the floor of
+    # its exploration schedule (tuned in studies/critic11: the drift of (53) needs it; x0.75 settles `paper`
+    # at 90 instead of 7), and the run's --noise scales the whole schedule
+    MethodSpec("drift", "the recommended model-free critic: LSTD-Q with Q-parameters linear in time over its window, "
+               "a change detector and its own exploration schedule (issue 11)",
+               _drift, {**_signature_defaults(DriftCritic), "prior_step": -1}, 0.0125, True, ("H0",)),
+    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before issue 11)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",)),
     MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
                _critic(PaperCritic), _signature_defaults(PaperCritic), 0.3, True, ("H0",)),
@@ -65,8 +96,8 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
 
-ALIASES = {"critic": "lstdq"}
-"""``critic`` is the project's recommended model-free critic."""
+ALIASES = {"critic": "drift"}
+"""``critic`` is the project's recommended model-free critic (``lstdq`` until issue 11, still there by name)."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
 
