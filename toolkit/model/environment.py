@@ -10,9 +10,9 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..validation import check_finite, check_nonnegative_int
+from ..validation import check_finite, check_nonnegative_int, check_positive
 
-__all__ = ["Environment", "paper_profile", "constant_environment", "from_callables", "from_csv"]
+__all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environment", "from_callables", "from_csv"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,30 @@ def paper_profile(steps: int, start: int = 0) -> Environment:
     k = np.arange(start, start + steps, dtype=float)
     s = 0.1 * (np.sin(5e-4 * k) + 1.1)  # (53)
     return Environment(1.0 - 0.004 / s, -0.01 / s, name="paper")
+
+
+ABRUPT_CHANGES = ((2000, 0.25), (4000, 1.0))
+"""The damping steps of :func:`abrupt_profile`: from step 2000 a quarter of (53)'s, from 4000 (53)'s again."""
+
+
+def abrupt_profile(steps: int = 6000, changes=ABRUPT_CHANGES) -> Environment:
+    """Profile (53) with abrupt steps in the damping (issue 11: is a change re-learned?)::
+
+        d(k) = 0.1 [sin(5e-4 k) + 1.1] c(k),   Ae(k) = 1 - 0.004 / d(k),   Be(k) = -0.01 / d(k)
+
+    with ``c(k)`` the factor of the last ``(start, factor)`` of ``changes`` at or before k (1 before
+    the first). By default the damping drops to a quarter on steps [2000, 4000) and is restored at
+    4000: the optimal K1 jumps by about 17 % at each change, K2 by about 9 %. ``envs/abrupt.csv`` is
+    this profile written with :func:`repr` of each value (run it as
+    ``occ simulate --scenario episodic --env-file envs/abrupt.csv``: 6000 steps, re-trigger every 300).
+    """
+    steps = check_nonnegative_int("steps", steps, minimum=1)
+    k = np.arange(steps, dtype=float)
+    factor = np.ones(steps)
+    for start, value in changes:
+        factor[int(start):] = check_positive("changes: damping factor", value)
+    d = 0.1 * (np.sin(5e-4 * k) + 1.1) * factor  # (53) with the steps
+    return Environment(1.0 - 0.004 / d, -0.01 / d, name="abrupt")
 
 
 def constant_environment(Ae, Be, steps: int) -> Environment:
