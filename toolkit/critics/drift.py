@@ -53,11 +53,14 @@ __all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL", "CHA
 
 TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("scale_n", np.int64),
                   ("changes", np.int64), ("ninfo", np.float64), ("resid_scale", np.float64), ("short", np.float64),
-                  ("exc_p", np.float64), ("exc_x", np.float64), ("resid", np.float64)], align=True)
+                  ("exc_p", np.float64), ("exc_x", np.float64), ("resid", np.float64), ("explore", np.float64)],
+                 align=True)
 """Per run: the last step learned from, the samples since the start or the last detected change
 (``since``; ``ninfo`` the same as a float, for the schedule), the samples since a re-trigger of (46),
 the detector's sample count, its detections, its long-term scale and short mean of the normalised
-TD residual (and the last one), and the window's excitation of p and of x (for holding K2)."""
+TD residual (and the last one), the window's excitation of p and of x (for holding K2), and the
+exploration factor of the next step (kept in the record: a (B,) array written inside the fused driver's
+parallel loop and read by the driver lost its writes, Numba 0.60)."""
 
 CHANGES_KEPT = 8
 """The steps of the first detections kept per run (for ``summary.json``)."""
@@ -67,7 +70,7 @@ class DriftState(NamedTuple):
     """Per run b: the gain ``K[b]`` (m, l); ``theta[b]`` (2p,) = ``[theta0; theta1]`` of the drift model;
     the moments ``mom[b]`` (3, p, p) = ``M_a``, ``cmom[b]`` (3, p, r) = ``C_a``, ``gmom[b]`` (2, p) = ``g_a``;
     the fast estimator's ``thf[b]`` (p,) and sums ``mf`` (1, p, p), ``cf`` (1, p, r), ``gf`` (1, p) (its a = 0 moments); ``theta_init``
-    (p,) (37) of H0; the exploration factor ``explore[b]`` of the next step; ``track[b]`` (:data:`TRACK`);
+    (p,) (37) of H0; ``track[b]`` (:data:`TRACK`, with the exploration factor of the next step);
     the steps of the first detections ``changes_at[b]`` (-1: none); the initial gain ``K0`` and the guard."""
 
     K: np.ndarray
@@ -80,7 +83,6 @@ class DriftState(NamedTuple):
     cf: np.ndarray
     gf: np.ndarray
     theta_init: np.ndarray
-    explore: np.ndarray
     track: np.ndarray
     changes_at: np.ndarray
     K0: np.ndarray
@@ -291,7 +293,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     """One step of the drift critic for run b, whose data are row ``r0`` of ``eta``, ``f``, ``eta_next``:
     the window moved to step k, the change test of the new sample, the sample added, policy iteration
     (21)-(22) on the drift model (and the fast estimator while it drives), and the exploration factor of
-    step k+1 into ``st.explore[b]``."""
+    step k+1 into ``st.track[b].explore``."""
     if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
         return
     l = eta.shape[1]
@@ -449,13 +451,13 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         scale = se.explore_start
     else:  # Simchowitz & Foster 2020: sigma^2 ~ 1/sqrt(information), above the run's sigma (the drift's floor)
         scale = np.sqrt(1.0 + (se.explore_info * se.explore_info - 1.0) / np.sqrt(1.0 + rec.ninfo / se.explore_half))
-    st.explore[b] = scale
+    rec.explore = scale
 
 
 @njit(**JIT)
 def exploration(state, b):
     """The factor of run b's next exploration noise (:mod:`toolkit.engine.protocol`)."""
-    return state.explore[b]
+    return state.track[b].explore
 
 
 @njit(**JIT)
@@ -600,19 +602,19 @@ class DriftCritic(CompiledMethod):
         track = np.zeros(batch, dtype=TRACK)
         track["last_k"] = -1
         track["after_retrigger"] = 1 << 40
+        track["explore"] = settings.explore_start if settings.explore_start_steps > 0 else 1.0
         state = DriftState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
             theta=np.concatenate([np.broadcast_to(theta0, (batch, p)), np.zeros((batch, p))], axis=1),
             mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
             thf=np.broadcast_to(theta0, (batch, p)).copy(), mf=np.zeros((batch, 1, p, p)),
             cf=np.zeros((batch, 1, p, r)), gf=np.zeros((batch, 1, p)), theta_init=np.broadcast_to(theta0, (batch, p)).copy(),
-            explore=np.full(batch, settings.explore_start if settings.explore_start_steps > 0 else 1.0),
             track=track, changes_at=np.full((batch, CHANGES_KEPT), -1, dtype=np.int64),
             K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch))
         super().__init__(state, settings, batch)
 
     def exploration_scale(self) -> np.ndarray:
-        return self.state.explore
+        return self.state.track["explore"]
 
     @property
     def theta(self) -> np.ndarray:
@@ -626,5 +628,5 @@ class DriftCritic(CompiledMethod):
             steps = [int(s) for s in self.state.changes_at[b] if s >= 0]
             out.append(dict(report(self.state.guard, b, self.settings.watchdog),
                             changes_detected=int(rec["changes"]), change_steps=steps,
-                            exploration_factor_last=float(self.state.explore[b])))
+                            exploration_factor_last=float(rec["explore"])))
         return out

@@ -141,8 +141,8 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
 
 
-def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 1) -> None:
-    """Seed-steps per second of the ensemble engine for the recommended critic on ``episodic``.
+def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 1, method: str = "critic") -> None:
+    """Seed-steps per second of the ensemble engine for ``method`` (the recommended critic) on ``episodic``.
 
     With ``batch`` one line for that batch, measured in this process (``peak_rss_mb`` is the peak of
     the whole process: imports, ground truth and the run). Without, one line per batch size 1, 10,
@@ -155,6 +155,7 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
         return
     import numba
 
+    from ..critics import registry
     from ..model.scenarios import build_scenario
     from ..truth.ground_truth import cached_ground_truth
     from .run import run
@@ -163,14 +164,14 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
     t0 = time.perf_counter()
     cached_ground_truth(sc.problem)
     truth_s = time.perf_counter() - t0
-    run(build_scenario("episodic", steps=50), "critic", seeds=range(2), traces=False)  # load the compiled kernel
+    run(build_scenario("episodic", steps=50), method, seeds=range(2), traces=False)  # load the compiled kernel
     best, result = np.inf, None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result = run(sc, "critic", seeds=range(batch), traces=False)
+        result = run(sc, method, seeds=range(batch), traces=False)
         best = min(best, time.perf_counter() - t0)
     summary = result.across_seeds()
-    _emit({"bench": "ensemble", "method": "lstdq", "scenario": "episodic", "batch": batch, "steps": steps,
+    _emit({"bench": "ensemble", "method": registry.resolve(method), "scenario": "episodic", "batch": batch, "steps": steps,
            "wall_s": round(best, 3), "seed_steps_per_s": round(batch * steps / best),
            "us_per_seed_step": round(best / (batch * steps) * 1e6, 3), "truth_s": round(truth_s, 3),
            "total_s": round(best + truth_s, 3), "peak_rss_mb": round(_peak_rss_mb(), 1),
