@@ -168,7 +168,7 @@ def test_the_critic_decides_its_exploration_and_the_run_sigma_scales_it():
     np.testing.assert_array_equal(lstdq.trace.e, exploration_noise([0], sc.steps, 1, 0.1).transpose(1, 0, 2))
 
 
-@pytest.mark.parametrize("name, value", [("forgetting", 1.5), ("forgetting", 0.2), ("explore_half", 0.0),
+@pytest.mark.parametrize("name, value", [("forgetting", 1.5), ("forgetting", 0.0), ("explore_half", 0.0),
                                          ("explore_start", -1.0), ("sweeps", 0), ("solve_every", 2.5),
                                          ("cd_keep", 2.0), ("drift", 0.5), ("w_pow", 4.0), ("cd_ratio", 0.5),
                                          ("prior_step", 10 ** 6), ("prior_step", -2), ("first_improve", 0)])

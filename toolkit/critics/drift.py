@@ -308,7 +308,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     K = st.K
     theta, mom, cmom, gmom = st.theta[b], st.mom[b], st.cmom[b], st.gmom[b]
     thf, mf, cf, gf = st.thf[b], st.mf[b], st.cf[b], st.gf[b]
-    rec = st.track[b]
+    theta_init, changes_at = st.theta_init[b], st.changes_at[b]  # views: written as st.x[b, i] inside the fused
+    rec = st.track[b]  # driver's parallel loop, the writes were lost (Numba 0.60); through a view or a record they stay
     # --- time: every step since the last sample ages the window (a re-trigger of (46) is not learned
     # from, but its step passes) ---------------------------------------------------------------------
     gap = 1 if rec.last_k < 0 else k - rec.last_k
@@ -362,8 +363,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.scale_n += 1
     rec.after_retrigger += 1
     if changed:
-        if rec.changes < st.changes_at.shape[1]:
-            st.changes_at[b, rec.changes] = k
+        if rec.changes < changes_at.shape[0]:
+            changes_at[rec.changes] = k
         rec.changes += 1
         rec.since = 0
         rec.ninfo = 0.0
@@ -384,7 +385,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             gf[0, a] *= keep
             theta[p + a] = 0.0
             if se.cd_prior:  # restart from H0: the old theta is another system's
-                theta[a] = st.theta_init[b, a]
+                theta[a] = theta_init[a]
             thf[a] = theta[a]
         fast_on = se.fast_steps > 0
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
@@ -565,7 +566,7 @@ class DriftCritic(CompiledMethod):
         big = 10 ** 9
         settings = DriftSettings(
             n=n,
-            forgetting=_range("forgetting", check_in_open_closed("forgetting", forgetting, 0.0, 1.0), 0.5, 1.0),
+            forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
             drift=_flag("drift", drift),
             w_eps=_range("w_eps", w_eps, 0.0, 1e3), w_pow=_range("w_pow", w_pow, 0.0, 3.0),
             reg=_range("reg", reg, 0.0, 1.0), reg_drift=_range("reg_drift", reg_drift, 0.0, 1e3),
@@ -575,8 +576,7 @@ class DriftCritic(CompiledMethod):
             sweeps=_range("sweeps", sweeps, 1, 10, True), sweep_tol=_range("sweep_tol", sweep_tol, 0.0, 1.0),
             first_improve=_range("first_improve", first_improve, 1, big, True),
             fast_steps=_range("fast_steps", fast_steps, 0, big, True),
-            forgetting_fast=_range("forgetting_fast", check_in_open_closed("forgetting_fast", forgetting_fast, 0.0, 1.0),
-                                   0.5, 1.0),
+            forgetting_fast=check_in_open_closed("forgetting_fast", forgetting_fast, 0.0, 1.0),
             sweeps_fast=_range("sweeps_fast", sweeps_fast, 1, 10, True),
             k2_hold=_range("k2_hold", k2_hold, 0.0, 1.0),
             explore_start=_range("explore_start", explore_start, 0.0, 1e3),
@@ -588,8 +588,7 @@ class DriftCritic(CompiledMethod):
             cd_skip=_range("cd_skip", cd_skip, 0, big, True), cd_clip=_range("cd_clip", cd_clip, 1.0, 1e12),
             cd_ratio=_range("cd_ratio", cd_ratio, 1.0, np.inf),
             cd_short=_range("cd_short", cd_short, 0.0, 0.999999),
-            cd_forgetting=_range("cd_forgetting", check_in_open_closed("cd_forgetting", cd_forgetting, 0.0, 1.0),
-                                 0.5, 1.0),
+            cd_forgetting=check_in_open_closed("cd_forgetting", cd_forgetting, 0.0, 1.0),
             cd_keep=_range("cd_keep", cd_keep, 0.0, 1.0), cd_prior=_flag("cd_prior", cd_prior),
             cd_warm=_range("cd_warm", cd_warm, 0, big, True),
             gain_limit=check_positive("gain_limit", gain_limit),

@@ -1,19 +1,21 @@
 """Every pass/fail check of the toolkit in one place: the tolerances of ``occ verify`` and the paper's
 expected results that ``occ reproduce`` checks. Each check returns ``{"check", "passed", "numbers"}``.
 
-The tolerances (:data:`TOLERANCES`), applied to every case of Section IV:
+The tolerances (:data:`TOLERANCES`), applied to every case of Section IV (a case may set its own,
+:data:`toolkit.study.verify.CASES`). Issue 11 tightened them to what its default critic (``drift``)
+reaches, each with the reason beside it; they were the targets of issue 2 (Core) before:
 
-* ``K1_median`` 0.01: the median over seeds of each seed's median K1 relative error after the warm-up;
-* ``K1_p95`` 0.05: the largest over seeds of each seed's 95th percentile;
-* ``subopt_p95`` 0.005: the largest over seeds of the frozen-time suboptimality's 95th percentile;
+* ``K1_median``: the median over seeds of each seed's median K1 relative error after the warm-up;
+* ``K1_p95``: the largest over seeds of each seed's 95th percentile;
+* ``subopt_p95``: the largest over seeds of the frozen-time suboptimality's 95th percentile;
 * ``unstable`` 0: frozen closed-loop unstable steps after the warm-up, all seeds together (the
   warm-up is left out as for every other statistic: it is the learning transient; ``unstable_all``,
   the count over every step, is reported beside it without a tolerance);
-* ``settle`` 50 (``paper`` cases only): the settle step of the median seed;
+* ``settle``: the settle step of the median seed;
+* ``cost_ratio``: the median over seeds of the cost (44) over that of the noise-free time-varying
+  LQR from the same x0 and reference (what the robot pays for learning, exploration included);
 * ``diverged`` 0: seeds whose state blew up (their other statistics are left out, so a divergence
   must fail the case on its own).
-
-These were the targets of issue 2 (Core).
 """
 
 from __future__ import annotations
@@ -23,7 +25,15 @@ import numpy as np
 __all__ = ["TOLERANCES", "ROBOT_TRACKING_RMS_M", "case_statistics", "within_tolerance", "weights_effect",
            "time_invariant_loses_optimality", "critic_converges", "critic_stable", "robot_tracks"]
 
-TOLERANCES = {"K1_median": 0.01, "K1_p95": 0.05, "subopt_p95": 0.005, "unstable": 0, "settle": 50, "diverged": 0}
+TOLERANCES = {
+    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.14 % (episodic) to 0.32 % (paper), 20 seeds (was 1 %)
+    "K1_p95": 0.05,  # paper cases: drift's fast start reaches 5 % briefly near step 100 (worst seed 5.65 %, §6 of studies/critic11); episodic sets its own
+    "subopt_p95": 0.005,  # kept: 0.5 % of the frozen optimum
+    "unstable": 0,
+    "settle": 25,  # issue 11 target for paper (the median seed); drift settles at 7 (was 50)
+    "cost_ratio": 2.0,  # issue 11 target for paper (the transient from K = 0 included); drift measures 1.51
+    "diverged": 0,
+}
 
 TIME_INVARIANT_SUBOPT = 0.01
 """The time-invariant gains have lost optimality when a frozen loop is unstable or their worst-seed
@@ -34,9 +44,12 @@ ROBOT_TRACKING_RMS_M = 1e-4  # the check's text below says 1e-4 m
 x(k) = x_r(k) of §II, to within a tenth of a millimetre)."""
 
 
-def case_statistics(result) -> dict:
-    """The statistics ``verify`` compares with :data:`TOLERANCES`, from a :class:`toolkit.study.run.RunResult`."""
+def case_statistics(result, cost_opt: float = float("nan")) -> dict:
+    """The statistics ``verify`` compares with :data:`TOLERANCES`, from a :class:`toolkit.study.run.RunResult`
+    and the noise-free optimum's cost ``cost_opt`` (for ``cost_ratio``)."""
     agg = result.across_seeds()
+    ok = [m["cost"] for m in result.metrics if m["diverged_step"] is None]
+    cost_ratio = float(np.median(ok) / cost_opt) if ok else np.inf
     if "K1_relerr_median" not in agg:  # every seed diverged
         agg.update(K1_relerr_median=np.inf, K1_relerr_p95_worst=np.inf, frozen_subopt_p95_worst=np.inf,
                    unstable_steps_after_warmup=0, unstable_steps=0, settle_step_median=np.inf)
@@ -47,6 +60,7 @@ def case_statistics(result) -> dict:
         "unstable": agg["unstable_steps_after_warmup"],
         "unstable_all": agg["unstable_steps"],
         "settle": agg["settle_step_median"],
+        "cost_ratio": cost_ratio,
         "diverged": agg["diverged_seeds"],
     }
 

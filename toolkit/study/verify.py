@@ -25,11 +25,15 @@ class Case:
     tolerances: dict = field(default_factory=dict)
 
     def tolerance(self) -> dict:
-        tol = {**TOLERANCES, **self.tolerances}
-        if self.scenario != "paper":
-            tol.pop("settle")
-        return tol
+        return {**TOLERANCES, **(EPISODIC if self.scenario != "paper" else {}), **self.tolerances}
 
+
+EPISODIC = {
+    "K1_p95": 0.01,  # issue 11 target 2 % for every seed; drift's worst seed 0.61 % (20 seeds)
+    "settle": 300,  # issue 11 target (the median seed; no 5 % spike after the first episode); drift settles at 7
+    "cost_ratio": 1.03,  # issue 11 target 1.05; drift measures 1.021 (seeds 1.018-1.023)
+}
+"""The tolerances of the long cases, tighter than those of ``paper`` (no transient from K = 0 dominates them)."""
 
 CASES = {c.name: c for c in (
     Case("paper_S1-1_R1-0.2", "paper", 1.0, 0.2),
@@ -77,7 +81,8 @@ def verify_case(case: Case) -> dict:
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
-    stats = case_statistics(res)
+    cost_opt = run(sc, "lqr", seeds=(0,), noise=0.0, traces=False).metrics[0]["cost"]  # noise-free: any seed
+    stats = case_statistics(res, cost_opt)
     tol = case.tolerance()
     checks = within_tolerance(stats, tol)
     return {"case": case.name, "method": res.method, "seeds": len(res.metrics), "stats": stats, "tolerance": tol,
@@ -89,7 +94,7 @@ def verify(cases) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "diverged")
+    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "cost_ratio", "diverged")
     head = "| case | method | seeds | " + " | ".join(f"{k} (tol)" for k in keys) + " | unstable_all | result |"
     lines = [head, "|" + "---|" * (len(keys) + 5)]
     for r in rows:
@@ -100,7 +105,7 @@ def table(rows: list[dict]) -> str:
                 continue
             v, t = r["stats"][k], r["tolerance"][k]
             text = (f"{100 * v:.3g} % ({100 * t:.3g} %)" if k in ("K1_median", "K1_p95", "subopt_p95")
-                    else f"{v} ({t})")
+                    else f"{v:.4g} ({t:g})" if k == "cost_ratio" else f"{v} ({t})")
             cells.append(text + ("" if r["checks"][k] else " FAIL"))
         lines.append(f"| {r['case']} | {r['method']} | {r['seeds']} | " + " | ".join(cells) +
                      f" | {r['stats']['unstable_all']} | {'pass' if r['passed'] else 'FAIL'} |")
