@@ -119,7 +119,7 @@ def test_the_detector_is_silent_on_episodic_and_fires_within_3_steps_of_each_abr
     assert [d["changes_detected"] for d in quiet.diagnostics] == [0, 0, 0]
     abrupt = run(build_scenario("episodic", env_file=ENV_ABRUPT), "critic", seeds=seeds, traces=False)
     for d in abrupt.diagnostics:
-        steps = d["change_steps"]
+        steps = d["first_and_last_change_steps"]
         assert d["changes_detected"] == 2, steps
         # the damping changes at step 2000 (Ae(2000) moves x(2000) to x(2001)) and at 4000
         assert 2000 <= steps[0] <= 2002 and 4000 <= steps[1] <= 4002, steps
@@ -149,7 +149,7 @@ def test_per_step_path_and_fused_ensemble_agree(tmp_path):
                 assert b[key] == pytest.approx(value, rel=1e-12, abs=0.0), key
             else:
                 assert b[key] == value, key
-    assert [d["change_steps"] for d in traced.diagnostics] == [d["change_steps"] for d in fused.diagnostics]
+    assert [d["first_and_last_change_steps"] for d in traced.diagnostics] == [d["first_and_last_change_steps"] for d in fused.diagnostics]
     assert all(d["changes_detected"] == 2 for d in traced.diagnostics)
 
 

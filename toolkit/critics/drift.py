@@ -49,29 +49,25 @@ from .base import CompiledMethod
 from .basis import QuadraticBasis, indices
 from .guard import GainWorkspace, gain_workspace, improve_held, new_guard, report, watchdog
 
-__all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL", "CHANGES_KEPT"]
+__all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL"]
 
 TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("scale_n", np.int64),
-                  ("changes", np.int64), ("ninfo", np.float64), ("resid_scale", np.float64), ("short", np.float64),
+                  ("changes", np.int64), ("first_change", np.int64), ("last_change", np.int64), ("ninfo", np.float64), ("resid_scale", np.float64), ("short", np.float64),
                   ("exc_p", np.float64), ("exc_x", np.float64), ("resid", np.float64), ("explore", np.float64)],
                  align=True)
 """Per run: the last step learned from, the samples since the start or the last detected change
 (``since``; ``ninfo`` the same as a float, for the schedule), the samples since a re-trigger of (46),
-the detector's sample count, its detections, its long-term scale and short mean of the normalised
+the detector's sample count, its detections (their number, the first's and the last's step), its long-term scale and short mean of the normalised
 TD residual (and the last one), the window's excitation of p and of x (for holding K2), and the
-exploration factor of the next step (kept in the record: a (B,) array written inside the fused driver's
-parallel loop and read by the driver lost its writes, Numba 0.60)."""
-
-CHANGES_KEPT = 8
-"""The steps of the first detections kept per run (for ``summary.json``)."""
-
+exploration factor of the next step. (They are kept in a record: (B,) and (B, 8) arrays written inside
+the fused driver's parallel loop lost their writes there, Numba 0.60, where the record's stay.)"""
 
 class DriftState(NamedTuple):
     """Per run b: the gain ``K[b]`` (m, l); ``theta[b]`` (2p,) = ``[theta0; theta1]`` of the drift model;
     the moments ``mom[b]`` (3, p, p) = ``M_a``, ``cmom[b]`` (3, p, r) = ``C_a``, ``gmom[b]`` (2, p) = ``g_a``;
     the fast estimator's ``thf[b]`` (p,) and sums ``mf`` (1, p, p), ``cf`` (1, p, r), ``gf`` (1, p) (its a = 0 moments); ``theta_init``
     (p,) (37) of H0; ``track[b]`` (:data:`TRACK`, with the exploration factor of the next step);
-    the steps of the first detections ``changes_at[b]`` (-1: none); the initial gain ``K0`` and the guard."""
+    the initial gain ``K0`` and the guard."""
 
     K: np.ndarray
     theta: np.ndarray
@@ -84,7 +80,6 @@ class DriftState(NamedTuple):
     gf: np.ndarray
     theta_init: np.ndarray
     track: np.ndarray
-    changes_at: np.ndarray
     K0: np.ndarray
     guard: np.ndarray
 
@@ -308,8 +303,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     K = st.K
     theta, mom, cmom, gmom = st.theta[b], st.mom[b], st.cmom[b], st.gmom[b]
     thf, mf, cf, gf = st.thf[b], st.mf[b], st.cf[b], st.gf[b]
-    theta_init, changes_at = st.theta_init[b], st.changes_at[b]  # views: written as st.x[b, i] inside the fused
-    rec = st.track[b]  # driver's parallel loop, the writes were lost (Numba 0.60); through a view or a record they stay
+    theta_init = st.theta_init[b]
+    rec = st.track[b]
     # --- time: every step since the last sample ages the window (a re-trigger of (46) is not learned
     # from, but its step passes) ---------------------------------------------------------------------
     gap = 1 if rec.last_k < 0 else k - rec.last_k
@@ -363,8 +358,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.scale_n += 1
     rec.after_retrigger += 1
     if changed:
-        if rec.changes < changes_at.shape[0]:
-            changes_at[rec.changes] = k
+        if rec.changes == 0:
+            rec.first_change = k
+        rec.last_change = k
         rec.changes += 1
         rec.since = 0
         rec.ninfo = 0.0
@@ -601,6 +597,7 @@ class DriftCritic(CompiledMethod):
         track = np.zeros(batch, dtype=TRACK)
         track["last_k"] = -1
         track["after_retrigger"] = 1 << 40
+        track["first_change"] = track["last_change"] = -1
         track["explore"] = settings.explore_start if settings.explore_start_steps > 0 else 1.0
         state = DriftState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
@@ -608,7 +605,7 @@ class DriftCritic(CompiledMethod):
             mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
             thf=np.broadcast_to(theta0, (batch, p)).copy(), mf=np.zeros((batch, 1, p, p)),
             cf=np.zeros((batch, 1, p, r)), gf=np.zeros((batch, 1, p)), theta_init=np.broadcast_to(theta0, (batch, p)).copy(),
-            track=track, changes_at=np.full((batch, CHANGES_KEPT), -1, dtype=np.int64),
+            track=track,
             K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch))
         super().__init__(state, settings, batch)
 
@@ -624,8 +621,8 @@ class DriftCritic(CompiledMethod):
         out = []
         for b in range(self.batch):
             rec = self.state.track[b]
-            steps = [int(s) for s in self.state.changes_at[b] if s >= 0]
+            steps = sorted({int(s) for s in (rec["first_change"], rec["last_change"]) if s >= 0})
             out.append(dict(report(self.state.guard, b, self.settings.watchdog),
-                            changes_detected=int(rec["changes"]), change_steps=steps,
+                            changes_detected=int(rec["changes"]), first_and_last_change_steps=steps,
                             exploration_factor_last=float(rec["explore"])))
         return out
