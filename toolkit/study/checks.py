@@ -27,7 +27,7 @@ __all__ = ["TOLERANCES", "ROBOT_TRACKING_RMS_M", "case_statistics", "within_tole
 
 TOLERANCES = {
     "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.14 % (episodic) to 0.32 % (paper), 20 seeds (was 1 %)
-    "K1_p95": 0.05,  # paper cases: drift's fast start reaches 5 % briefly near step 100 (worst seed 5.65 %, §6 of studies/critic11); episodic sets its own
+    "K1_p95": 0.05,  # kept (issue 2): drift's worst paper seed is 5.65 % (its fast start, studies/critic11 §6): it FAILS here; episodic sets its own
     "subopt_p95": 0.005,  # kept: 0.5 % of the frozen optimum
     "unstable": 0,
     "settle": 25,  # issue 11 target for paper (the median seed); drift settles at 7 (was 50)
