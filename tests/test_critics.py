@@ -80,7 +80,7 @@ def test_watchdog_falls_back_to_the_safe_policy(paper_scenario):
 def test_rejected_estimates_are_reported(paper_scenario):
     """Lemma 2's check rejects the early estimates (the data do not yet excite every monomial): each
     rejection is counted, and the first is named with its step and reason."""
-    res = run(paper_scenario, "critic", seeds=(0, 1, 2))
+    res = run(paper_scenario, "lstdq", seeds=(0, 1, 2))  # the LSTD-Q critic (the default before issue 11)
     for diag in res.diagnostics:
         assert diag["rejected_updates"] == diag["h_not_pd_steps"]  # every rejection here is Lemma 2's
     rejected = [d for d in res.diagnostics if d["rejected_updates"]]
