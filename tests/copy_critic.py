@@ -20,18 +20,25 @@ class CopyState(NamedTuple):
     guard: np.ndarray
 
 
-@njit(cache=True, error_model="numpy")
+# The step and workspace compiled again for this module, uncached: a cached function of the package
+# called with CopyState would record the type in the package's cache index, which a process without
+# this module on its path could not read back.
+step = njit(error_model="numpy")(lstdq.step.py_func)
+workspace = njit(error_model="numpy")(lstdq.workspace.py_func)
+
+
+@njit(error_model="numpy")
 def observe(k, eta, f, g, eta_next, state, settings):
     if not all_finite(eta, f, g, eta_next):
         return False
     st, se = CopyState(*state), lstdq.LSTDQSettings(*settings)
-    ws = lstdq.workspace(st, se, eta.shape[1], f.shape[1])
+    ws = workspace(st, se, eta.shape[1], f.shape[1])
     for b in range(eta.shape[0]):
-        lstdq.step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
+        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
     return True
 
 
-KERNEL = register(CriticKernel("lstdq-copy", CopyState, lstdq.LSTDQSettings, lstdq.step, lstdq.workspace, observe,
+KERNEL = register(CriticKernel("lstdq-copy", CopyState, lstdq.LSTDQSettings, step, workspace, observe,
                                inline=False))
 
 

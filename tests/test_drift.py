@@ -115,9 +115,9 @@ def test_a_q_function_linear_in_time_is_recovered_exactly(rng):
 
 def test_the_detector_is_silent_on_episodic_and_fires_within_3_steps_of_each_abrupt_change():
     seeds = (0, 1, 2)
-    quiet = run(build_scenario("episodic"), "critic", seeds=seeds, traces=False)
+    quiet = run(build_scenario("episodic"), "drift", seeds=seeds, traces=False)
     assert [d["changes_detected"] for d in quiet.diagnostics] == [0, 0, 0]
-    abrupt = run(build_scenario("episodic", env_file=ENV_ABRUPT), "critic", seeds=seeds, traces=False)
+    abrupt = run(build_scenario("episodic", env_file=ENV_ABRUPT), "drift", seeds=seeds, traces=False)
     for d in abrupt.diagnostics:
         steps = d["first_and_last_change_steps"]
         assert d["changes_detected"] == 2, steps
@@ -141,8 +141,8 @@ def test_per_step_path_and_fused_ensemble_agree(tmp_path):
     path = tmp_path / "abrupt4400.csv"
     path.write_text("Ae,Be\n" + "\n".join(f"{float(a)!r},{float(b)!r}" for a, b in zip(env.Ae[:, 0, 0], env.Be[:, 0, 0])))
     sc = build_scenario("episodic", env_file=str(path))
-    traced = run(sc, "critic", seeds=(0, 1, 2))
-    fused = run(sc, "critic", seeds=(0, 1, 2), traces=False, block=2)
+    traced = run(sc, "drift", seeds=(0, 1, 2))
+    fused = run(sc, "drift", seeds=(0, 1, 2), traces=False, block=2)
     for a, b in zip(traced.metrics, fused.metrics):
         for key, value in a.items():
             if isinstance(value, float):
@@ -155,13 +155,13 @@ def test_per_step_path_and_fused_ensemble_agree(tmp_path):
 
 def test_the_critic_decides_its_exploration_and_the_run_sigma_scales_it():
     sc = build_scenario("episodic", steps=700)
-    sigma = registry.spec("critic").default_noise
+    sigma = registry.spec("drift").default_noise
     xi = exploration_noise([0], sc.steps, 1, 1.0)[0, :, 0]
-    base = run(sc, "critic", seeds=(0,))
+    base = run(sc, "drift", seeds=(0,))
     factor = base.trace.e[:, 0, 0] / (sigma * xi)
     np.testing.assert_allclose(factor[:10], 4.0, rtol=1e-12)  # explore_start for the first 10 steps
     assert 1.0 < factor[-1] < factor[20] < 1.6  # then decaying from explore_info towards the floor
-    double = run(sc, "critic", seeds=(0,), noise=2 * sigma)
+    double = run(sc, "drift", seeds=(0,), noise=2 * sigma)
     np.testing.assert_array_equal(double.trace.e, 2 * base.trace.e)  # no detection: the same schedule, twice the sigma
     # a method without a schedule applies the noise as drawn, bit for bit
     lstdq = run(sc, "lstdq", seeds=(0,))
@@ -174,26 +174,26 @@ def test_the_critic_decides_its_exploration_and_the_run_sigma_scales_it():
                                          ("prior_step", 10 ** 6), ("prior_step", -2), ("first_improve", 0)])
 def test_every_setting_is_checked_and_the_error_names_it(paper_scenario, name, value):
     with pytest.raises(InputError, match=name):
-        registry.check_params("critic", paper_scenario, {name: value})
+        registry.check_params("drift", paper_scenario, {name: value})
 
 
 def test_the_nominal_prior_starts_from_the_dare_gain_of_that_step(paper_scenario):
     pb = paper_scenario.problem
-    critic = registry.make("critic", paper_scenario, None, 1, {"prior_step": 0})
+    critic = registry.make("drift", paper_scenario, None, 1, {"prior_step": 0})
     K_dare = frozen_dare(pb.A[0], pb.B[0], pb.S, pb.R).K
     np.testing.assert_allclose(critic.K[0], K_dare, rtol=1e-9)
-    assert np.all(registry.make("critic", paper_scenario, None, 1, {}).K == 0.0)  # off by default
+    assert np.all(registry.make("drift", paper_scenario, None, 1, {}).K == 0.0)  # off by default
 
 
 # --- the issue's targets, on a few seeds (benchmarks/issue11.py measures all 20) -----------------
 
 def _targets(sc, seeds, late=None, changes=()):
     cost_opt = run(sc, "lqr", seeds=(0,), noise=0.0).metrics[0]["cost"]
-    res = run(sc, "critic", seeds=seeds)
+    res = run(sc, "drift", seeds=seeds)
     after = np.arange(sc.steps) >= sc.spec.warmup
     out = []
     for s, m in zip(res.scores, res.metrics):
-        e1, e2, sub = (np.asarray(a) for a in s)
+        e1, e2, sub = (np.asarray(a) for a in s[:3])
         row = dict(cost_ratio=m["cost"] / cost_opt, K1_med=np.median(e1[after]),
                    K1_p95=np.percentile(e1[after], 95, method="inverted_cdf"), K2_med=np.median(e2[after]),
                    settle=m["settle_step"], unstable=int(np.sum(~np.isfinite(sub))))

@@ -470,7 +470,8 @@ def observe(k, eta, f, g, eta_next, state, settings):
     return True
 
 
-KERNEL = register(CriticKernel("drift", DriftState, DriftSettings, step, workspace, observe, exploration=exploration))
+KERNEL = register(CriticKernel("drift", DriftState, DriftSettings, step, workspace, observe, exploration=exploration,
+                               inline=False))  # called, not inlined: inlined, the fused driver took 8-13 min to compile
 
 
 def _range(name, value, low, high, integer=False):

@@ -106,11 +106,11 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # studies/critic11 on profile (53), the issue's prototype, or ours); its noise 0.0125 N is the floor of
     # its exploration schedule (tuned in studies/critic11: the drift of (53) needs it; x0.75 settles `paper`
     # at 90 instead of 7), and the run's --noise scales the whole schedule
-    MethodSpec("drift", "the recommended model-free critic: LSTD-Q with Q-parameters linear in time over its window, "
-               "a change detector and its own exploration schedule (issue 11)",
+    MethodSpec("drift", "LSTD-Q with Q-parameters linear in time over its window, a change detector and its own "
+               "exploration schedule: the optimum at almost no exploration cost, calibrated for S1 = 1, R1 = 0.2",
                _drift, {**_signature_defaults(DriftCritic), "prior_step": -1}, 0.0125, True, ("H0",),
                search={"forgetting": (0.9, 0.995, False), "noise": (0.002, 0.1, True)}, domains=_DOMAINS),
-    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before issue 11)",
+    MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
                domains=_DOMAINS),
@@ -135,8 +135,10 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
 
-ALIASES = {"critic": "drift"}
-"""``critic`` is the project's recommended model-free critic (``lstdq`` until issue 11, still there by name)."""
+ALIASES = {"critic": "lstdq"}
+"""``critic`` is the project's recommended model-free critic: ``lstdq``, which passes every weight case of
+``occ verify``; ``drift`` (issue 11) reaches the cost targets at S1 = 1, R1 = 0.2 but not the other
+weight cases yet (README), so it is not the default."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
 

@@ -392,6 +392,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     from ..engine.stepwise import Trace
 
     N, B, m = noise.shape
+    applied = noise if method.exploration_scale() is None else np.array(noise)  # the noise the run applies
     if B != 1:
         raise InputError(f"robot: the robot loop runs one seed at a time, got a batch of {B}")
     spec, env, ref, pb = scenario.spec, scenario.env, scenario.ref, scenario.problem
@@ -430,7 +431,10 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         eta[0, 1:] = p[k]
         K = method.gain(k)
         Ks[k, 0] = K[0]
-        f_star = float(noise[k, 0, 0] - K[0, 0] @ eta[0])  # (50)/(43): the force the robot should feel
+        scale = method.exploration_scale()
+        if scale is not None:  # the method decides its excitation: (43) times its factor
+            applied[k] = scale[:, None] * noise[k]
+        f_star = float(applied[k, 0, 0] - K[0, 0] @ eta[0])  # (50)/(43): the force the robot should feel
         Qs[k], DQs[k], XEE[k], XR[k] = arm.snapshot()
         f_mean = arm.outer_step(k, f_prev, f_star, ramp)
         TAUs[k] = arm.tau0
@@ -444,7 +448,7 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         observe(method, k, eta, f_out, g_out, eta_next, bool(valid[k]))  # a non-finite measurement: diverged
         if progress is not None:
             progress.advance(1)
-    trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=noise)
+    trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=applied)
     plant = {}
     if options.plant_report:
         from .plant import loop_gains

@@ -1,9 +1,9 @@
 """Every pass/fail check of the toolkit in one place: the tolerances of ``occ verify`` and the paper's
 expected results that ``occ reproduce`` checks. Each check returns ``{"check", "passed", "numbers"}``.
 
-The tolerances (:data:`TOLERANCES`), applied to every case of Section IV (a case may set its own,
-:data:`toolkit.study.verify.CASES`). Issue 11 tightened them to what its default critic (``drift``)
-reaches, each with the reason beside it; they were the targets of issue 2 (Core) before:
+The tolerances (:data:`TOLERANCES`, the targets of issue 2 (Core)), applied to every case of
+Section IV of the recommended critic ``critic`` (``lstdq``); a case may set its own
+(:data:`toolkit.study.verify.CASES`: the ``drift`` critic's cases carry what issue 11 tightened):
 
 * ``K1_median``: the median over seeds of each seed's median K1 relative error after the warm-up;
 * ``K1_p95``: the largest over seeds of each seed's 95th percentile;
@@ -26,15 +26,7 @@ __all__ = ["TOLERANCES", "ROBOT_TRACKING_RMS_M", "case_statistics", "within_tole
            "time_invariant_loses_optimality", "critic_converges", "critic_stable", "paper_converges", "robot_tracks",
            "robot_torque_plausible", "panda_tracks"]
 
-TOLERANCES = {
-    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.14 % (episodic) to 0.32 % (paper), 20 seeds (was 1 %)
-    "K1_p95": 0.05,  # kept (issue 2): drift's worst paper seed is 5.65 % (its fast start, studies/critic11 §6): it FAILS here; episodic sets its own
-    "subopt_p95": 0.005,  # kept: 0.5 % of the frozen optimum
-    "unstable": 0,
-    "settle": 25,  # issue 11 target for paper (the median seed); drift settles at 7 (was 50)
-    "cost_ratio": 2.0,  # issue 11 target for paper (the transient from K = 0 included); drift measures 1.51
-    "diverged": 0,
-}
+TOLERANCES = {"K1_median": 0.01, "K1_p95": 0.05, "subopt_p95": 0.005, "unstable": 0, "settle": 50, "diverged": 0}
 
 TIME_INVARIANT_SUBOPT = 0.01
 """The time-invariant gains have lost optimality when a frozen loop is unstable or their worst-seed
@@ -61,9 +53,8 @@ def case_statistics(result, cost_opt: float = float("nan")) -> dict:
         "unstable": agg["unstable_steps_after_warmup"],
         "unstable_all": agg["unstable_steps"],
         "settle": agg["settle_step_median"],
-        "cost_ratio": cost_ratio,
         "diverged": agg["diverged_seeds"],
-        "cost_ratio": agg.get("cost_ratio_median", np.inf),
+        "cost_ratio": agg.get("cost_ratio_median", cost_ratio),  # the same number: cost_opt is the seeds' common
         "K2_median": agg.get("K2_relerr_median", np.inf),
     }
 

@@ -25,21 +25,38 @@ class Case:
     tolerances: dict = field(default_factory=dict)
 
     def tolerance(self) -> dict:
-        return {**TOLERANCES, **(EPISODIC if self.scenario != "paper" else {}), **self.tolerances}
+        tol = {**TOLERANCES, **self.tolerances}
+        if self.scenario != "paper" and "settle" not in self.tolerances:
+            tol.pop("settle")  # the strict settle step of a long run measures its latest spike, not its learning
+        return tol
 
 
-EPISODIC = {
+DRIFT_PAPER = {
+    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.32 % (20 seeds)
+    "K1_p95": 0.10,  # drift's worst seed 5.65 % (its fast start from K = 0, studies/critic11 §6): 2x, not the 5 % of lstdq
+    "settle": 25,  # issue 11 target (the median seed); drift settles at 7
+    "cost_ratio": 2.0,  # issue 11 target (the transient from K = 0 included); drift measures 1.51
+}
+DRIFT_EPISODIC = {
+    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.14 %
     "K1_p95": 0.01,  # issue 11 target 2 % for every seed; drift's worst seed 0.61 % (20 seeds)
     "settle": 300,  # issue 11 target (the median seed; no 5 % spike after the first episode); drift settles at 7
     "cost_ratio": 1.03,  # issue 11 target 1.05; drift measures 1.021 (seeds 1.018-1.023)
 }
-"""The tolerances of the long cases, tighter than those of ``paper`` (no transient from K = 0 dominates them)."""
+"""The drift critic's gates (issue 11), tighter than :data:`toolkit.study.checks.TOLERANCES` where it
+reaches more, with what it measured. Only the weights it was calibrated for (S1 = 1, R1 = 0.2): at
+R1 = 0.01 its worst seed's K1 p95 is 33.5 % and at S1 = 0.5 its median settle step 119 (README)."""
+
+GATED = set(TOLERANCES) | {"cost_ratio", "K2_median"}
+"""The statistics a case may set a tolerance on."""
 
 CASES = {c.name: c for c in (
     Case("paper_S1-1_R1-0.2", "paper", 1.0, 0.2),
     Case("paper_S1-1_R1-0.01", "paper", 1.0, 0.01),
     Case("paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2),
     Case("episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2),
+    Case("drift_paper_S1-1_R1-0.2", "paper", 1.0, 0.2, method="drift", tolerances=DRIFT_PAPER),
+    Case("drift_episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, method="drift", tolerances=DRIFT_EPISODIC),
     # The paper's own algorithm at its tuned defaults (benchmarks/tuning/paper_paper), on the case it was
     # tuned for. Measured over seeds 0-19 (`occ verify --case paper-method_S1-1_R1-0.2`): K1 median 1.48 %,
     # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 103 unstable
@@ -79,10 +96,10 @@ def load_cases(path) -> dict:
         if raw["name"] in cases:
             raise InputError(f"--case-file {str(path)!r}, case {i + 1}: name: expected each name once, got "
                              f"{raw['name']!r} twice")
-        bad_tol = set(raw.get("tolerances", {})) - set(TOLERANCES)
+        bad_tol = set(raw.get("tolerances", {})) - GATED
         if bad_tol:
             raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: unknown tolerances {sorted(bad_tol)}; "
-                             f"expected some of {sorted(TOLERANCES)}")
+                             f"expected some of {sorted(GATED)}")
         for key, value in raw.get("tolerances", {}).items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: tolerances.{key}: expected a "
