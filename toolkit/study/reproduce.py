@@ -139,8 +139,8 @@ def reproduce(out, show_progress: bool = True) -> dict:
         bar.advance()
         window_title = (f"episodic, steps {WINDOW[0]}-{WINDOW[1]} (Ae dips to 0.6 at step 9425); every method at "
                         f"σ = {sigma:g}")
-        shown = {"proposed (the paper's critic)": same["paper"], "time-invariant": same["time-invariant"],
-                 "LQR (9) under the same noise": same["lqr"]}
+        shown = {"LQR (9) under the same noise": same["lqr"], "time-invariant": same["time-invariant"],
+                 "proposed (the paper's critic)": same["paper"]}  # drawn in this order: proposed on top
         files += [figures.methods_window(shown, desired, dte, WINDOW, "trajectory", tmp / "fig11_trajectories_methods.png",
                                          "Fig. 11: " + window_title),
                   figures.methods_window(shown, desired, dte, WINDOW, "force", tmp / "fig12_forces_methods.png",

@@ -1,26 +1,8 @@
 """Parameter sweeps: a grid of settings x seeds, run in chunks on local processes or a Dask cluster.
 
-The sweep file (TOML, read and checked by :mod:`toolkit.study.sweep_config`)::
+The sweep file (TOML) and its grid columns: :mod:`toolkit.study.sweep_config`, which reads and checks it.
 
-    scenario = "episodic"          # paper | episodic
-    method = "critic"              # any method of occ simulate (or a grid column)
-    steps = 2600                   # optional: the scenario's own length by default
-    seeds = [0, 1, 2, 3]           # a list, or a count N meaning 0 .. N-1
-    block = 128                    # optional: seeds per chunk (one kernel call)
-    [params]                       # optional: method parameters fixed for the whole sweep
-    reg = 1e-6
-    [grid]                         # every combination of these values is a cell
-    forgetting = [0.95, 0.98]
-    noise = [0.1, 0.3]
-
-Grid columns (:data:`GRID_NAMES`): ``method``; ``noise`` (the standard deviation of (43)); ``env``
-(``"paper"`` for the profile (53), or the path of an environment CSV, relative to the sweep file);
-the scenario fields ``S1``, ``R1`` (numbers or matrices), ``x0``, ``p0``, ``U``, ``retrigger``, ``warmup``,
-``steps``; and every parameter of the grid's methods (``forgetting``, ``reg``, ``rho0``, ``rho1``,
-``max_gain_step``, ... as ``occ simulate --param`` takes them). Every cell is checked (the scenario
-built, the method constructed) before any work starts; an error names the key and the value.
-
-Each chunk (one cell, up to ``block`` seeds) is one :func:`toolkit.ensemble.run_ensemble` call. Its
+Each chunk (one cell, up to ``block`` seeds) is one :func:`toolkit.study.run.run` call without traces. Its
 rows are saved in ``DIR/cells/<cell>/`` as soon as it finishes, so an interrupted sweep resumes where
 it stopped; ``DIR/metrics.csv`` (one row per cell and seed: the grid columns, ``seed``, and the metrics
 of ``summary.json`` under the same names) and the figures are written at the end.
