@@ -202,7 +202,8 @@ def reproduce(out, show_progress: bool = True) -> dict:
                                             pres.robot.torque_peak_ratio))
         wall = time.perf_counter() - t_start
         report = {"rows": rows, "checks": expected, "figures": [f.name for f in files], "wall_s": wall,
-                  "seeds": list(SEEDS)}
+                  "seeds": list(SEEDS), "truth_spread": {name: truth_spread(build_scenario(name))
+                                                         for name in ("paper", "episodic")}}
         (tmp / "report.json").write_text(json.dumps(_json_safe({"status": "complete", **report}), indent=2) + "\n")
         (tmp / "report.md").write_text(_markdown(report))
         result_set.commit()  # the whole folder in one swap: never new figures beside an old report
@@ -221,6 +222,19 @@ def _owned(name: str) -> bool:
     return name in ("report.md", "report.json") or name.endswith(".png")
 
 
+def truth_spread(scenario) -> dict:
+    """How far apart the three LQRs a reader may mean are, after the warm-up: the median relative K1
+    difference of the forward recursion (7) and of the frozen DARE from the backward recursion (9)."""
+    from ..truth.ground_truth import cached_ground_truth
+
+    truth = cached_ground_truth(scenario.problem)
+    n, w = scenario.problem.n, scenario.spec.warmup
+    ref = truth.K_opt[w:, :, :n]
+    rel = lambda K: float(np.median(np.linalg.norm(K[w:, :, :n] - ref, axis=(1, 2))  # noqa: E731
+                                    / np.linalg.norm(ref, axis=(1, 2))))
+    return {"forward_vs_backward_K1_median": rel(truth.forward.K), "frozen_vs_backward_K1_median": rel(truth.frozen.K)}
+
+
 def _markdown(report: dict) -> str:
     keys = ("K1_relerr_median", "K1_relerr_p95_worst", "K1_relerr_median_frozen", "K1_relerr_median_forward",
             "K2_relerr_median_excited", "K2_relerr_median", "settle_step_median", "frozen_subopt_p95_worst",
@@ -229,6 +243,11 @@ def _markdown(report: dict) -> str:
              f"`occ reproduce`, seeds {report['seeds'][0]}-{report['seeds'][-1]} (figures: seed 0), "
              f"{report['wall_s']:.1f} s. Gain errors are relative to the backward-Riccati gains (9) after the "
              "warm-up; 'worst' is the largest over seeds; the robot row is seed 0.", "",
+             "The three LQRs a reader may mean, apart (median relative K1 difference from the backward recursion "
+             "(9) after the warm-up; the `_frozen` and `_forward` columns below score the gains against them): "
+             + "; ".join(f"{name}: forward (7) {100 * d['forward_vs_backward_K1_median']:.3g} %, frozen DARE "
+                         f"{100 * d['frozen_vs_backward_K1_median']:.3g} %"
+                         for name, d in report.get("truth_spread", {}).items()) + ".", "",
              "## Expected results of the paper", ""]
     for c in report["checks"]:
         nums = json.dumps(_json_safe(c["numbers"]))
