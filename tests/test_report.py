@@ -8,9 +8,11 @@ from toolkit.cli import main
 
 
 def test_verify_passes_for_the_improved_critic(capsys):
+    from toolkit.study.verify import CASES
+
     assert main(["verify"]) == 0  # every case, 20 seeds each
     out = capsys.readouterr().out
-    assert "5 of 5 cases within tolerance" in out
+    assert f"{len(CASES)} of {len(CASES)} cases within tolerance" in out and len(CASES) == 7
 
 
 def test_verify_fails_for_a_detuned_critic(capsys):
