@@ -157,6 +157,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
     bench.add_argument("--robot", default="planar2", help="robot: planar2 (default), double_pendulum or panda")
+    bench.add_argument("--method", default="critic", choices=NAMES, help="ensemble: the method (default critic)")
     return parser
 
 
@@ -373,7 +374,7 @@ def _bench(args) -> int:
         bench.bench_robot(robot=args.robot)
     elif args.which == "ensemble":
         batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
-        bench.bench_ensemble(batch=batch, steps=steps or 26000)
+        bench.bench_ensemble(batch=batch, steps=steps or 26000, method=args.method)
     elif args.which == "dimension":
         bench.bench_dimension(steps=steps)
     else:
