@@ -1,7 +1,7 @@
 """The drift critic: LSTD-Q with a drift model of the Q-parameters, a change detector and its own
 exploration schedule, so that it learns the optimal impedance at almost no exploration cost (issue 11).
 
-The design and its calibration are the side study ``studies/critic11`` (REPORT.md there: the
+The design and its calibration are the side study ``docs/studies/critic11.md`` (REPORT.md there: the
 ablation that shows what each ingredient buys, and what failed). The equations, each marked in the code:
 
 * (35)-(38) the quadratic Q-function ``Q(z) = phi(z)' theta``, ``z = [eta; f]`` (:mod:`toolkit.critics.basis`);
@@ -508,7 +508,7 @@ class DriftCritic(CompiledMethod):
     so an environment that drifts over the window costs no lag, and the memory can be long enough to
     learn at a small exploration. The run's noise sigma (43) is the floor of the critic's schedule:
     the noise applied at step k is ``explore(k) * sigma * xi(k)`` (``occ simulate --noise`` scales the
-    whole schedule). Defaults: the calibration of ``studies/critic11`` on profile (53) (REPORT.md §2-§3).
+    whole schedule). Defaults: the calibration of ``docs/studies/critic11.md`` on profile (53) (REPORT.md §2-§3).
 
     ``n`` is the dimension of x (the columns ``n ..`` of K are K2, held while ``p`` is unexcited).
     ``H0`` is the prior of the Q-function (37) (identity: no information), also the restart after a
@@ -519,37 +519,37 @@ class DriftCritic(CompiledMethod):
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 forgetting: float = 0.97,  # tuned in studies/critic11 (0.98: K1 p95 1.19 %, 0.99: 4.2 %)
-                 drift: bool = True,  # studies/critic11 ablation: without it episodic K1 p95 9.05 %
-                 w_eps: float = 1e-3,  # studies/critic11 (the issue's prototype: 1/(|z|^2 + 1e-3)^2)
-                 w_pow: float = 2.0,  # studies/critic11 (without weights: settle 17711 on episodic)
+                 forgetting: float = 0.97,  # tuned in docs/studies/critic11.md (0.98: K1 p95 1.19 %, 0.99: 4.2 %)
+                 drift: bool = True,  # docs/studies/critic11.md ablation: without it episodic K1 p95 9.05 %
+                 w_eps: float = 1e-3,  # docs/studies/critic11.md (the issue's prototype: 1/(|z|^2 + 1e-3)^2)
+                 w_pow: float = 2.0,  # docs/studies/critic11.md (without weights: settle 17711 on episodic)
                  reg: float = 1e-6,  # as lstdq's reg (ours)
-                 reg_drift: float = 1e-4,  # studies/critic11
+                 reg_drift: float = 1e-4,  # docs/studies/critic11.md
                  reg_fast: float = 1e-6,  # as lstdq's reg (ours)
-                 reg_start: float = 1e-10,  # studies/critic11: the identity H0 is no information
-                 reg_start_steps: int = 20,  # studies/critic11
-                 solve_every: int = 1,  # studies/critic11 (2: K1 p95 0.92 % on episodic, 20 % faster)
-                 sweeps: int = 1,  # studies/critic11 (3: K1 p95 0.52 %, twice the time)
-                 sweep_tol: float = 1e-3,  # studies/critic11
-                 first_improve: int = 6,  # the issue's prototype; studies/critic11 (1: abrupt not re-learnt)
-                 fast_steps: int = 300,  # the issue's prototype; studies/critic11 (shorter: paper K1 p95 22-59 %)
+                 reg_start: float = 1e-10,  # docs/studies/critic11.md: the identity H0 is no information
+                 reg_start_steps: int = 20,  # docs/studies/critic11.md
+                 solve_every: int = 1,  # docs/studies/critic11.md (2: K1 p95 0.92 % on episodic, 20 % faster)
+                 sweeps: int = 1,  # docs/studies/critic11.md (3: K1 p95 0.52 %, twice the time)
+                 sweep_tol: float = 1e-3,  # docs/studies/critic11.md
+                 first_improve: int = 6,  # the issue's prototype; docs/studies/critic11.md (1: abrupt not re-learnt)
+                 fast_steps: int = 300,  # the issue's prototype; docs/studies/critic11.md (shorter: paper K1 p95 22-59 %)
                  forgetting_fast: float = 0.9,  # as lstdq's forgetting (ours)
                  sweeps_fast: int = 3,  # the issue's prototype
-                 k2_hold: float = 1e-3,  # studies/critic11 (without: paper 2600 K2 late 4.3 %)
+                 k2_hold: float = 1e-3,  # docs/studies/critic11.md (without: paper 2600 K2 late 4.3 %)
                  explore_start: float = 4.0,  # the issue's prototype: 0.05 N = 4 x 0.0125 for 10 steps
                  explore_start_steps: int = 10,  # the issue's prototype
-                 explore_info: float = 1.6,  # studies/critic11: 0.02 N = 1.6 x 0.0125 at n = 0
-                 explore_half: float = 100.0,  # studies/critic11
-                 explore_change: float = 8.0,  # studies/critic11: 0.1 N = 8 x 0.0125 after a change
-                 explore_change_steps: int = 20,  # studies/critic11
-                 cd_skip: int = 2,  # studies/critic11
-                 cd_clip: float = 10.0,  # studies/critic11
-                 cd_ratio: float = 400.0,  # studies/critic11: nominal peaks 75-140, changes 1e3-1e8
-                 cd_short: float = 0.7,  # studies/critic11
-                 cd_forgetting: float = 0.99,  # studies/critic11
-                 cd_keep: float = 0.0,  # studies/critic11 (0.02: re-learning 506 steps)
-                 cd_prior: bool = True,  # studies/critic11
-                 cd_warm: int = 50,  # studies/critic11
+                 explore_info: float = 1.6,  # docs/studies/critic11.md: 0.02 N = 1.6 x 0.0125 at n = 0
+                 explore_half: float = 100.0,  # docs/studies/critic11.md
+                 explore_change: float = 8.0,  # docs/studies/critic11.md: 0.1 N = 8 x 0.0125 after a change
+                 explore_change_steps: int = 20,  # docs/studies/critic11.md
+                 cd_skip: int = 2,  # docs/studies/critic11.md
+                 cd_clip: float = 10.0,  # docs/studies/critic11.md
+                 cd_ratio: float = 400.0,  # docs/studies/critic11.md: nominal peaks 75-140, changes 1e3-1e8
+                 cd_short: float = 0.7,  # docs/studies/critic11.md
+                 cd_forgetting: float = 0.99,  # docs/studies/critic11.md
+                 cd_keep: float = 0.0,  # docs/studies/critic11.md (0.02: re-learning 506 steps)
+                 cd_prior: bool = True,  # docs/studies/critic11.md
+                 cd_warm: int = 50,  # docs/studies/critic11.md
                  H0=None,  # the paper's §IV-A prior; identity (no information) by default
                  gain_limit: float = 1e3,  # as lstdq (ours)
                  require_h_pd: bool = True,  # Lemma 2

@@ -103,8 +103,8 @@ def _drift(sc, truth, batch, params):
 
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration of
-    # studies/critic11 on profile (53), the prototype, or ours); its noise 0.0125 N is the floor of
-    # its exploration schedule (tuned in studies/critic11: the drift of (53) needs it; x0.75 settles `paper`
+    # docs/studies/critic11.md on profile (53), the prototype, or ours); its noise 0.0125 N is the floor of
+    # its exploration schedule (tuned in docs/studies/critic11.md: the drift of (53) needs it; x0.75 settles `paper`
     # at 90 instead of 7), and the run's --noise scales the whole schedule
     MethodSpec("drift", "LSTD-Q with Q-parameters linear in time over its window, a change detector and its own "
                "exploration schedule: the optimum at almost no exploration cost, calibrated for S1 = 1, R1 = 0.2",

@@ -33,7 +33,7 @@ class Case:
 
 DRIFT_PAPER = {
     "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.32 % (20 seeds)
-    "K1_p95": 0.10,  # drift's worst seed 5.65 % (its fast start from K = 0, studies/critic11 §6): 2x, not the 5 % of lstdq
+    "K1_p95": 0.10,  # drift's worst seed 5.65 % (its fast start from K = 0, docs/studies/critic11.md §6): 2x, not the 5 % of lstdq
     "settle": 25,  # issue 11 target (the median seed); drift settles at 7
     "cost_ratio": 2.0,  # issue 11 target (the transient from K = 0 included); drift measures 1.51
 }
