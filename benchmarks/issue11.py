@@ -52,7 +52,7 @@ def measure(case: str, method: str, seeds, noise=None, params=None) -> dict:
     after = np.arange(sc.steps) >= sc.spec.warmup
     rows = []
     for b, (s, m) in enumerate(zip(res.scores, res.metrics)):
-        e1, e2, sub = (np.asarray(a) for a in s)
+        e1, e2, sub = (np.asarray(a) for a in s[:3])  # the K1 errors against the frozen and forward gains follow
         row = dict(cost_ratio=m["cost"] / cost_opt, K1_med=_q(e1[after], 50), K1_p95=_q(e1[after], 95),
                    K2_med=_q(e2[after], 50), settle=_settle(e1), unstable=int(np.sum(~np.isfinite(sub[after]))),
                    sigma_rms=float(np.sqrt(np.mean(res.trace.e[:, b] ** 2) / max(res.noise_sigma ** 2, 1e-300)))

@@ -55,3 +55,20 @@ plt.show()
 # %%
 for rho1 in (1e-5, 1e-3, 1e-1):
     print(f"paper critic, rho1 = {rho1:g}: K1 error median {100 * k1_error('paper', rho1=rho1):.1f} %")
+
+# %% [markdown]
+# ## What learning costs
+#
+# Gain error is half the story: the realised cost (44) over the noise-free optimum's is what the robot
+# pays. Each method at its defaults on `episodic` (seed 0): `drift`, the recommended critic, decides its own
+# exploration and pays about 4 % over the optimum; `lstdq` (σ = 0.1) about twice the optimum.
+
+# %%
+epi = build_scenario("episodic")
+fig, ax = plt.subplots(figsize=(6, 3.5))
+for method in ("paper", "lstdq", "drift"):
+    m = run(epi, method, seeds=(0,), traces=False).metrics[0]
+    ax.scatter(m["K1_relerr_median"], m["cost_ratio"], label=f"{method}: cost ratio {m['cost_ratio']:.3g}")
+ax.set(xscale="log", yscale="log", xlabel="K1 error, median", ylabel="cost / noise-free optimum")
+ax.legend(); ax.grid(alpha=0.3, which="both")
+plt.show()

@@ -30,7 +30,7 @@ def test_simulate_writes_trace_and_summary(tmp_path):
     data = json.loads((out / "summary.json").read_text())
     for key in SUMMARY_KEYS:
         assert key in data
-    assert data["method"] == "lstdq" and data["scenario"] == "paper" and data["steps"] == 500  # critic = lstdq
+    assert data["method"] == "drift" and data["scenario"] == "paper" and data["steps"] == 500  # critic = drift
 
 
 def test_same_seed_gives_byte_identical_trace(tmp_path):

@@ -80,3 +80,37 @@ def test_lqr_without_noise_costs_exactly_the_optimum(tmp_path):
     assert s["cost_ratio"] == pytest.approx(1.0, abs=1e-12)
     assert s["K1_relerr_median"] == 0.0
     assert s["K1_relerr_median_forward"] > 0.0  # the forward recursion (7) is not the optimum (9)
+
+
+def test_the_exploration_figure_ends_at_the_run_cost_ratio(tmp_path):
+    """``episodic_exploration_cost.png`` (issue 11): its cost ratio so far, summed from the trace with
+    the figure's own stage cost, ends at the run's ``cost_ratio``; its sigma(k) is the applied noise
+    (the drift critic's schedule, not the run's floor sigma)."""
+    from toolkit.engine.noise import exploration_noise
+    from toolkit.model.scenarios import build_scenario
+    from toolkit.study import figures
+    from toolkit.study.run import run
+
+    sc = build_scenario("paper")
+    opt = run(sc, "lqr", seeds=(0,), noise=0.0)
+    res = run(sc, "drift", seeds=(0,))
+    ratio = figures.stage_costs(res.trace, sc.weights.S1, sc.weights.R1).sum() / \
+        figures.stage_costs(opt.trace, sc.weights.S1, sc.weights.R1).sum()
+    assert ratio == pytest.approx(res.metrics[0]["cost_ratio"], rel=1e-9)
+    drawn = exploration_noise([0], sc.steps, 1, res.noise_sigma)[0, :, 0]
+    start = res.params["explore_start_steps"]
+    np.testing.assert_allclose(res.trace.e[:start, 0, 0], res.params["explore_start"] * drawn[:start], rtol=1e-12)
+    path = figures.exploration_and_cost({"drift": res}, opt, sc.weights, sc.spec.sample_time, tmp_path / "f.png")
+    assert path.stat().st_size > 10_000
+
+
+def test_fronts_and_dominance_count_what_they_should():
+    from toolkit.study.figures import nondominated
+    from toolkit.study.reproduce import front_dominance
+
+    pts = [(1, 5), (2, 3), (3, 4), (4, 1), (2, 3), (np.inf, 0.5), (5e3, 0.1)]
+    np.testing.assert_array_equal(nondominated(pts), [[1, 5], [2, 3], [2, 3], [4, 1]])
+    recs = {"s": {"lstdq": {"K1": [(1, 5), (2, 3), (4, 1)], "K1_p95": [(1, 1)]},
+                  "drift": {"K1": [(1, 4), (3, 0.5)], "K1_p95": [(1, 1)]}}}
+    dom = front_dominance(recs)
+    assert dom == {"s:K1": {"dominated": 2, "front": 3}, "s:K1_p95": {"dominated": 0, "front": 1}}

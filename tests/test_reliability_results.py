@@ -62,7 +62,7 @@ def test_a_diverged_rerun_does_not_leave_the_earlier_set(tmp_path, capsys):
     assert main(["simulate", "--env-file", str(env), "--out", str(out), "--no-progress"]) == 3
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
     data = _summary(out)
-    assert data["status"] == "diverged" and data["diverged_step"] == 16 and data["method"] == "lstdq"
+    assert data["status"] == "diverged" and data["diverged_step"] == 16 and data["method"] == "drift"
 
 
 def test_a_plain_run_after_inner_log_drops_the_old_inner_csv(tmp_path):

@@ -12,7 +12,7 @@ def test_verify_passes_for_the_improved_critic(capsys):
 
     assert main(["verify"]) == 0  # every case, 20 seeds each
     out = capsys.readouterr().out
-    assert f"{len(CASES)} of {len(CASES)} cases within tolerance" in out and len(CASES) == 7
+    assert f"{len(CASES)} of {len(CASES)} cases within tolerance" in out and len(CASES) == 9
 
 
 def test_verify_fails_for_a_detuned_critic(capsys):
@@ -64,6 +64,7 @@ def test_reproduce_writes_every_figure_and_the_report(tmp_path):
                 "fig12_forces_methods.png", "episodic_gains_methods.png", "episodic_errors_methods.png",
                 "episodic_trajectories_S1-1_R1-0.2.png", "episodic_gains_S1-1_R1-0.2.png", "robot_joints_torques_tracking.png",
                 "robot_arm_in_the_plane.png", "robot_panda_configuration_torques.png", "tuning_pareto.png",
+                "episodic_exploration_cost.png",
                 "report.md", "report.json"):
         assert fig in names
     assert not [n for n in names if n.startswith(".")]  # no temporary left behind

@@ -164,10 +164,13 @@ def test_exact_model_tracks_below_0_1_mm(exact_robot_run):
 
 def test_default_torques_are_plausible_and_the_critic_still_learns(exact_robot_run):
     # issue 13: with the default options (the admittance's acceleration limit of 20 m/s²) the peak torque
-    # stays within 30 N m (18.2 measured; 156 N m before), and the K1 error against the LQR of (Ae, Be) within 0.5 %
-    _, res, _ = exact_robot_run
+    # stays within 30 N m (18.2 measured; 156 N m before), and the K1 error against the LQR of (Ae, Be) within
+    # occ verify's K1 median gate, 1 %: the default critic (drift since issue 11) measures 0.50 % with the arm and
+    # 0.457 % with the ideal inner loop on seed 0, its least accurate of seeds 0-4 (lstdq: 0.33 % and 0.22 %)
+    _, res, ideal = exact_robot_run
     assert res.robot.torque_peak_Nm <= 30.0
-    assert res.metrics[0]["K1_relerr_median"] <= 0.005  # 0.33 % measured (0.22 % with the ideal inner loop)
+    assert res.metrics[0]["K1_relerr_median"] <= 0.01
+    assert res.metrics[0]["K1_relerr_median"] <= 1.25 * ideal.metrics[0]["K1_relerr_median"]  # the arm adds little
     assert res.robot.tracking_rms_m <= 1e-4
 
 

@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
                           "reference re-triggered every 300 steps (26000 steps)")
     sim.add_argument("--method", default="critic", choices=NAMES,
-                     help="critic (= lstdq, the recommended critic), paper (the paper's critic as stated), lqr "
+                     help="critic (= drift, the recommended critic), lstdq (LSTD-Q), paper (the paper's critic as stated), lqr "
                           "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
     sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
                                                                    "matrix (default 1)")
@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
                           "and time-invariant)")
     sim.add_argument("--forgetting", type=float, default=None,
                      help="forgetting factor lambda in (0, 1]: of (39) for paper, of the weighted sums for "
-                          "lstdq, of the RLS for indirect")
+                          "lstdq and of the drift estimator of drift, of the RLS for indirect")
     sim.add_argument("--rho0", type=float, default=None, help="paper: the covariance reset value of (42); "
                                                               "indirect: the initial covariance")
     sim.add_argument("--rho1", type=float, default=None, help="paper: the covariance reset threshold of (42)")

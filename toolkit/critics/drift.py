@@ -508,7 +508,10 @@ class DriftCritic(CompiledMethod):
     so an environment that drifts over the window costs no lag, and the memory can be long enough to
     learn at a small exploration. The run's noise sigma (43) is the floor of the critic's schedule:
     the noise applied at step k is ``explore(k) * sigma * xi(k)`` (``occ simulate --noise`` scales the
-    whole schedule). Defaults: the calibration of ``docs/studies/critic11.md`` on profile (53) (REPORT.md §2-§3).
+    whole schedule). Defaults: the 15 settings (and the noise) searched by
+    ``benchmarks/robust_calibration.py`` for every gated case at once (``benchmarks/calibration/drift_gates``:
+    the three weight cases of Section IV, ``episodic``, ``paper --steps 2600`` and ``envs/abrupt.csv``, tuning
+    seeds 1000-1019); the others from the side study ``docs/studies/critic11.md`` on profile (53).
 
     ``n`` is the dimension of x (the columns ``n ..`` of K are K2, held while ``p`` is unexcited).
     ``H0`` is the prior of the Q-function (37) (identity: no information), also the restart after a
@@ -519,32 +522,32 @@ class DriftCritic(CompiledMethod):
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 forgetting: float = 0.97,  # tuned in docs/studies/critic11.md (0.98: K1 p95 1.19 %, 0.99: 4.2 %)
+                 forgetting: float = 0.9341,  # benchmarks/calibration/drift_gates (was 0.97)
                  drift: bool = True,  # docs/studies/critic11.md ablation: without it episodic K1 p95 9.05 %
                  w_eps: float = 1e-3,  # docs/studies/critic11.md (the prototype: 1/(|z|^2 + 1e-3)^2)
-                 w_pow: float = 2.0,  # docs/studies/critic11.md (without weights: settle 17711 on episodic)
-                 reg: float = 1e-6,  # as lstdq's reg (ours)
-                 reg_drift: float = 1e-4,  # docs/studies/critic11.md
-                 reg_fast: float = 1e-6,  # as lstdq's reg (ours)
+                 w_pow: float = 0.9204,  # benchmarks/calibration/drift_gates (was 2.0)
+                 reg: float = 1.436e-8,  # benchmarks/calibration/drift_gates (was 1e-6)
+                 reg_drift: float = 5.912e-4,  # benchmarks/calibration/drift_gates (was 1e-4)
+                 reg_fast: float = 2.230e-6,  # benchmarks/calibration/drift_gates (was 1e-6)
                  reg_start: float = 1e-10,  # docs/studies/critic11.md: the identity H0 is no information
                  reg_start_steps: int = 20,  # docs/studies/critic11.md
                  solve_every: int = 1,  # docs/studies/critic11.md (2: K1 p95 0.92 % on episodic, 20 % faster)
-                 sweeps: int = 1,  # docs/studies/critic11.md (3: K1 p95 0.52 %, twice the time)
+                 sweeps: int = 2,  # benchmarks/calibration/drift_gates (was 1)
                  sweep_tol: float = 1e-3,  # docs/studies/critic11.md
-                 first_improve: int = 6,  # the prototype; docs/studies/critic11.md (1: abrupt not re-learnt)
-                 fast_steps: int = 300,  # the prototype; docs/studies/critic11.md (shorter: paper K1 p95 22-59 %)
-                 forgetting_fast: float = 0.9,  # as lstdq's forgetting (ours)
-                 sweeps_fast: int = 3,  # the prototype
+                 first_improve: int = 11,  # benchmarks/calibration/drift_gates (was 6)
+                 fast_steps: int = 254,  # benchmarks/calibration/drift_gates (was 300)
+                 forgetting_fast: float = 0.9058,  # benchmarks/calibration/drift_gates (was 0.9)
+                 sweeps_fast: int = 3,  # benchmarks/calibration/drift_gates (was 3)
                  k2_hold: float = 1e-3,  # docs/studies/critic11.md (without: paper 2600 K2 late 4.3 %)
-                 explore_start: float = 4.0,  # the prototype: 0.05 N = 4 x 0.0125 for 10 steps
-                 explore_start_steps: int = 10,  # the prototype
-                 explore_info: float = 1.6,  # docs/studies/critic11.md: 0.02 N = 1.6 x 0.0125 at n = 0
-                 explore_half: float = 100.0,  # docs/studies/critic11.md
+                 explore_start: float = 5.793,  # benchmarks/calibration/drift_gates (was 4.0)
+                 explore_start_steps: int = 2,  # benchmarks/calibration/drift_gates (was 10)
+                 explore_info: float = 1.19,  # benchmarks/calibration/drift_gates (was 1.6)
+                 explore_half: float = 105.2,  # benchmarks/calibration/drift_gates (was 100.0)
                  explore_change: float = 8.0,  # docs/studies/critic11.md: 0.1 N = 8 x 0.0125 after a change
                  explore_change_steps: int = 20,  # docs/studies/critic11.md
                  cd_skip: int = 2,  # docs/studies/critic11.md
                  cd_clip: float = 10.0,  # docs/studies/critic11.md
-                 cd_ratio: float = 400.0,  # docs/studies/critic11.md: nominal peaks 75-140, changes 1e3-1e8
+                 cd_ratio: float = 133.1,  # benchmarks/calibration/drift_gates (was 400.0)
                  cd_short: float = 0.7,  # docs/studies/critic11.md
                  cd_forgetting: float = 0.99,  # docs/studies/critic11.md
                  cd_keep: float = 0.0,  # docs/studies/critic11.md (0.02: re-learning 506 steps)

@@ -102,15 +102,19 @@ def _drift(sc, truth, batch, params):
 
 
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
-    # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration of
-    # docs/studies/critic11.md on profile (53), the issue's prototype, or ours); its noise 0.0125 N is the floor of
-    # its exploration schedule (tuned in docs/studies/critic11.md: the drift of (53) needs it; x0.75 settles `paper`
-    # at 90 instead of 7), and the run's --noise scales the whole schedule
-    MethodSpec("drift", "LSTD-Q with Q-parameters linear in time over its window, a change detector and its own "
-               "exploration schedule: the optimum at almost no exploration cost, calibrated for S1 = 1, R1 = 0.2",
-               _drift, {**_signature_defaults(DriftCritic), "prior_step": -1}, 0.0125, True, ("H0",),
-               search={"forgetting": (0.9, 0.995, False), "noise": (0.002, 0.1, True)}, domains=_DOMAINS),
-    MethodSpec("lstdq", "the recommended model-free critic: exponentially weighted LSTD-Q, policy iteration per step",
+    # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration over every
+    # gated case, benchmarks/calibration/drift_gates, for the 15 settings it searched; docs/studies/critic11.md, the
+    # issue's prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
+    # exploration schedule, and the run's --noise scales the whole schedule
+    MethodSpec("drift", "the recommended critic: LSTD-Q with Q-parameters linear in time over its window, a change "
+               "detector and its own exploration schedule: the optimum at almost no exploration cost",
+               _drift, {**_signature_defaults(DriftCritic), "prior_step": -1}, 0.01638, True, ("H0",),
+               search={"forgetting": (0.9, 0.995, False), "forgetting_fast": (0.8, 0.97, False),
+                       "explore_start": (1.0, 8.0, False), "explore_info": (1.0, 4.0, False),
+                       "noise": (0.002, 0.1, True)},  # its main settings; the rest keep their calibration
+               domains={**_DOMAINS, "forgetting_fast": (0.0, 1.0), "explore_start": (0.0, 1e3),
+                        "explore_info": (0.0, 1e3)}),
+    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before drift)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
                domains=_DOMAINS),
@@ -135,10 +139,11 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
 
-ALIASES = {"critic": "lstdq"}
-"""``critic`` is the project's recommended model-free critic: ``lstdq``, which passes every weight case of
-``occ verify``; ``drift`` (issue 11) reaches the cost targets at S1 = 1, R1 = 0.2 but not the other
-weight cases yet (README), so it is not the default."""
+ALIASES = {"critic": "drift"}
+"""``critic`` is the project's recommended model-free critic: ``drift`` (issue 11), which learns the optimum
+at almost no exploration cost and passes every weight case of ``occ verify`` with the settings of
+``benchmarks/calibration/drift_gates`` (README). ``lstdq``, the recommended critic before it, keeps its
+own verify cases: as accurate, at 2-10 times the realised cost."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
 

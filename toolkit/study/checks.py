@@ -2,8 +2,8 @@
 expected results that ``occ reproduce`` checks. Each check returns ``{"check", "passed", "numbers"}``.
 
 The tolerances (:data:`TOLERANCES`, the targets of issue 2 (Core)), applied to every case of
-Section IV of the recommended critic ``critic`` (``lstdq``); a case may set its own
-(:data:`toolkit.study.verify.CASES`: the ``drift`` critic's cases carry what issue 11 tightened):
+Section IV of the recommended critic ``critic`` (``drift``) and of ``lstdq``; a case may set its own
+(:data:`toolkit.study.verify.CASES`: the critic's cases at S1 = 1, R1 = 0.2 carry what issue 11 added):
 
 * ``K1_median``: the median over seeds of each seed's median K1 relative error after the warm-up;
 * ``K1_p95``: the largest over seeds of each seed's 95th percentile;

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["trajectories", "forces", "gains", "methods_window", "methods_comparison", "episodic_gains", "robot_joints",
-           "robot_arm", "sweep_lines", "sweep_heatmap", "median_band", "save", "tuning_pareto"]
+           "robot_arm", "exploration_and_cost", "sweep_lines", "sweep_heatmap", "median_band", "save", "tuning_pareto",
+           "nondominated", "tuning_fronts"]
 
 
 def _plt():
@@ -169,6 +170,44 @@ def episodic_gains(K_opt: np.ndarray, gains_used: dict, rho: dict, dt: float, pa
     axes[1].legend(ncol=2, fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
+    return save(fig, path)
+
+
+def stage_costs(trace, S1: np.ndarray, R1: np.ndarray, run: int = 0) -> np.ndarray:
+    """The summands of (44), ``(x - xd)' S1 (x - xd) + f' R1 f``, step by step for one run of a trace."""
+    err = trace.x[:, run, :] - trace.xd
+    f = trace.f[:, run, :]
+    return np.einsum("ki,ij,kj->k", err, S1, err) + np.einsum("ki,ij,kj->k", f, R1, f)
+
+
+def exploration_and_cost(results: dict, optimum, weights, dt: float, path: Path, window: int = 300) -> Path:
+    """What learning costs over time (issue 11): for each method of ``results`` (label: result, seed 0,
+    each at its own noise), the exploration it applied, ``sigma(k)`` = the RMS of the applied noise (43)
+    over the last ``window`` steps, and the realised cost ratio so far, (44) summed to step k over the
+    same sum for ``optimum`` (the noise-free LQR (9) from the same x0 and reference). The ratio at the
+    last step is the run's ``cost_ratio``."""
+    plt = _plt()
+    opt = np.cumsum(stage_costs(optimum.trace, weights.S1, weights.R1))
+    t = _time(optimum, dt)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    kernel = np.ones(window) / window
+    for i, (label, res) in enumerate(results.items()):
+        e2 = np.sum(res.trace.e[:, 0, :] ** 2, axis=1)
+        sigma = np.sqrt(np.convolve(e2, kernel)[:e2.size] * window / np.minimum(np.arange(1, e2.size + 1), window))
+        axes[0].plot(t, sigma, color=f"C{i}", lw=1, label=label)
+        ratio = np.cumsum(stage_costs(res.trace, weights.S1, weights.R1)) / np.maximum(opt, 1e-300)
+        axes[1].plot(t, ratio, color=f"C{i}", lw=1,
+                     label=f"{label}: {ratio[-1]:.3f} at the end")
+    axes[0].set_yscale("log")
+    axes[0].set(ylabel=f"exploration σ(k) (N)\nRMS over {window} steps",
+                title="what learning costs: the exploration applied and the realised cost ratio")
+    axes[1].set_yscale("log")
+    axes[1].set_ylim(bottom=0.8)  # the first steps' ratios of tiny sums are noise
+    axes[1].axhline(1.0, color="k", ls=":", lw=1, label="the noise-free optimum")
+    axes[1].set(xlabel="time (s)", ylabel="cost (44) so far over\nthe noise-free optimum's")
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, which="both")
     return save(fig, path)
 
 
@@ -354,4 +393,43 @@ def tuning_pareto(records: dict, path: Path, title: str = "") -> Path:
            ylabel="cost ratio (cost / noise-free optimum)", title=title or "tuning studies: Pareto fronts")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    return save(fig, path)
+
+
+def nondominated(points) -> np.ndarray:
+    """The points (T, 2) no other point is at least as good as in both coordinates (and better in one),
+    both minimised, sorted by the first; non-finite and diverged (>= 1e3) points left out."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < 1e3)]
+    keep = [i for i, a in enumerate(pts)
+            if not np.any(np.all(pts <= a, axis=1) & np.any(pts < a, axis=1))]
+    out = pts[keep]
+    return out[np.argsort(out[:, 0], kind="stable")]
+
+
+def tuning_fronts(records: dict, path: Path) -> Path:
+    """Every tuning study's trials and Pareto front, one row per scenario (``records[scenario][method]
+    = {"K1": (T, 2), "K1_p95": (T, 2)}``, arrays of ``(K1, cost_ratio)``): cost ratio against the K1
+    objective (the median K1 error with penalties, what the protocol minimised) and against the
+    worst seed's K1 error p95 (the front recomputed in that plane)."""
+    plt = _plt()
+    scenarios = list(records)
+    fig, axes = plt.subplots(len(scenarios), 2, figsize=(11, 4.2 * len(scenarios)), squeeze=False)
+    methods = sorted({m for sc in records.values() for m in sc})
+    for row, sc in enumerate(scenarios):
+        for col, (key, xlabel) in enumerate((("K1", "K1 objective (median K1 error + penalties)"),
+                                             ("K1_p95", "K1 error p95 of the worst tuning seed"))):
+            ax = axes[row, col]
+            for method, rec in records[sc].items():
+                color = f"C{methods.index(method)}"
+                pts = np.asarray(rec[key], dtype=float).reshape(-1, 2)
+                ok = np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < 1e3)
+                ax.scatter(pts[ok, 0], pts[ok, 1], s=7, color=color, alpha=0.3)
+                front = nondominated(pts)
+                ax.plot(front[:, 0], front[:, 1], "o-", color=color, ms=3, lw=1, label=f"{method} (front)")
+            ax.set(xscale="log", yscale="log", xlabel=xlabel, ylabel="cost ratio (cost / noise-free optimum)",
+                   title=f"{sc}: {sum(len(r['K1']) for r in records[sc].values())} trials")
+            ax.grid(alpha=0.3, which="both")
+            ax.legend(fontsize=8)
+    fig.tight_layout()
     return save(fig, path)

@@ -30,6 +30,7 @@ SEEDS = range(5)  # the report's statistics; the figures show seed 0
 PROPOSED = "paper"
 """Figs. 2-10 draw the paper's own method as "proposed" (the improved critic as an extra line)."""
 EPISODIC = ("critic", "paper", "time-invariant", "indirect")
+EXPLORATION_FIGURE = ("paper", "lstdq", "drift")  # episodic_exploration_cost.png (issue 11)
 WINDOW = (8900, 9900)
 """Figs. 11-12: the steps of ``episodic`` around the dip of (53) to Ae = 0.6 at step 9425, where the
 time-invariant gains destabilise the loop (``paper``'s 500 steps move Ae by 0.7 %: no method differs there)."""
@@ -43,15 +44,32 @@ def comparison_noise() -> float:
 
 
 def tuning_records(folder: Path = TUNING) -> dict:
-    """``{method@scenario: (points, front)}`` of the committed tuning records, as ``(K1, cost_ratio)`` arrays."""
+    """``{scenario: {method: {"K1": points, "K1_p95": points}}}`` of the committed tuning records, the
+    points ``(K1 objective, cost_ratio)`` and ``(worst seed's K1 p95, cost_ratio)`` of every trial."""
     from .tune import read_records
 
     if not folder.is_dir():
         return {}
     out = {}
-    for name, (trials, front, _) in read_records(folder).items():
-        pts = lambda rows: [(float(r["K1"]), float(r["cost_ratio"])) for r in rows]  # noqa: E731
-        out[name] = (pts(trials), pts(front))
+    for name, (trials, _, _) in read_records(folder).items():
+        method, scenario = name.split("@")
+        out.setdefault(scenario, {})[method] = {
+            "K1": [(float(r["K1"]), float(r["cost_ratio"])) for r in trials],
+            "K1_p95": [(float(r.get("K1_relerr_p95_worst") or "inf"), float(r["cost_ratio"])) for r in trials]}
+    return out
+
+
+def front_dominance(records: dict, new: str = "drift", old: str = "lstdq") -> dict:
+    """Per scenario and plane: how many points of ``old``'s Pareto front a point of ``new``'s front
+    dominates (at least as good in both, better in one: issue 11's "a front that dominates today's")."""
+    out = {}
+    for sc, recs in records.items():
+        if new not in recs or old not in recs:
+            continue
+        for key in ("K1", "K1_p95"):
+            a, b = figures.nondominated(recs[new][key]), figures.nondominated(recs[old][key])
+            hit = sum(bool(np.any(np.all(a <= q, axis=1) & np.any(a < q, axis=1))) for q in b)
+            out[f"{sc}:{key}"] = {"dominated": hit, "front": len(b)}
     return out
 
 
@@ -158,6 +176,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
                   figures.gains(lines, dte, title + f", σ = {sigma:g}", tmp / "episodic_gains_S1-1_R1-0.2.png"),
                   figures.methods_comparison({**{n: r for n, r in same.items() if n != "lqr"}, "lqr": same["lqr"]},
                                              dte, "error", tmp / "episodic_errors_methods.png", symlog=True)]
+        own = {f"{name} (σ = {registry.spec(name).default_noise:g})": run(sc, name, seeds=(0,))
+               for name in EXPLORATION_FIGURE}  # each method at its own noise: what a user of it pays
+        files.append(figures.exploration_and_cost(own, desired, sc.weights, dte, tmp / "episodic_exploration_cost.png"))
         bar.advance()
         critic_name = registry.resolve("critic")
         ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "time-invariant")
@@ -171,9 +192,9 @@ def reproduce(out, show_progress: bool = True) -> dict:
         expected.append(checks.paper_converges(paper_rows))
         # --- the tuning records: cost ratio against K1 error of every method (benchmarks/tuning) -----
         records = tuning_records()
+        dominance = front_dominance(records)
         if records:
-            files.append(figures.tuning_pareto(records, tmp / "tuning_pareto.png",
-                                               title="tuning studies (occ tune): every trial, and each Pareto front"))
+            files.append(figures.tuning_fronts(records, tmp / "tuning_pareto.png"))
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
@@ -202,6 +223,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
                                             pres.robot.torque_peak_ratio))
         wall = time.perf_counter() - t_start
         report = {"rows": rows, "checks": expected, "figures": [f.name for f in files], "wall_s": wall,
+                  "front_dominance": dominance,
                   "seeds": list(SEEDS), "truth_spread": {name: truth_spread(build_scenario(name))
                                                          for name in ("paper", "episodic")}}
         (tmp / "report.json").write_text(json.dumps(_json_safe({"status": "complete", **report}), indent=2) + "\n")
@@ -262,5 +284,12 @@ def _markdown(report: dict) -> str:
         r = robot[0]
         lines += ["", f"Robot (planar2, exact model): tracking RMS {r['tracking_rms_m']:.3g} m, max "
                       f"{r['tracking_max_m']:.3g} m, peak torque {r['torque_peak_Nm']:.4g} N m."]
+    dom = report.get("front_dominance") or {}
+    if dom:
+        lines += ["", "## Tuning fronts (`tuning_pareto.png`)", "",
+                  "Points of lstdq's Pareto front dominated by a point of drift's (cost ratio against the K1 "
+                  "objective, and against the worst tuning seed's K1 p95; each method tuned by `occ tune`, 100 "
+                  "trials, seeds 1000-1009): "
+                  + "; ".join(f"{k}: {v['dominated']} of {v['front']}" for k, v in dom.items()) + "."]
     lines += ["", "## Figures", ""] + [f"- `{f}`" for f in report["figures"]]
     return "\n".join(lines) + "\n"

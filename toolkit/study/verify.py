@@ -31,32 +31,37 @@ class Case:
         return tol
 
 
-DRIFT_PAPER = {
-    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.32 % (20 seeds)
-    "K1_p95": 0.10,  # drift's worst seed 5.65 % (its fast start from K = 0, docs/studies/critic11.md §6): 2x, not the 5 % of lstdq
-    "settle": 25,  # issue 11 target (the median seed); drift settles at 7
-    "cost_ratio": 2.0,  # issue 11 target (the transient from K = 0 included); drift measures 1.51
+CRITIC_PAPER = {
+    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.357 % (seeds 0-19)
+    "settle": 25,  # issue 11 target (the median seed); drift settles at 12
+    "cost_ratio": 2.0,  # issue 11 target (the transient from K = 0 included); drift measures 1.937
 }
-DRIFT_EPISODIC = {
-    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.14 %
-    "K1_p95": 0.01,  # issue 11 target 2 % for every seed; drift's worst seed 0.61 % (20 seeds)
-    "settle": 300,  # issue 11 target (the median seed; no 5 % spike after the first episode); drift settles at 7
-    "cost_ratio": 1.03,  # issue 11 target 1.05; drift measures 1.021 (seeds 1.018-1.023)
+CRITIC_EPISODIC = {
+    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.106 %
+    "K1_p95": 0.02,  # issue 11 target 2 % for every seed; drift's worst seed 1.07 %
+    "settle": 300,  # issue 11 target (the median seed; no 5 % spike after the first episode); drift settles at 12
+    "cost_ratio": 1.05,  # issue 11 target; drift measures 1.035 (lstdq 2.13)
+    "K2_median": 0.01,  # issue 11 target (all scored steps); drift measures 0.082 %
 }
-"""The drift critic's gates (issue 11), tighter than :data:`toolkit.study.checks.TOLERANCES` where it
-reaches more, with what it measured. Only the weights it was calibrated for (S1 = 1, R1 = 0.2): at
-R1 = 0.01 its worst seed's K1 p95 is 33.5 % and at S1 = 0.5 its median settle step 119 (README)."""
+"""What issue 11 added for the recommended critic at S1 = 1, R1 = 0.2, with what ``drift`` measured
+(seeds 0-19, ``python benchmarks/issue11.py``); the other statistics keep
+:data:`toolkit.study.checks.TOLERANCES`, and so do the other weights. The cost ratios are the issue's
+limits: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
+against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
 
 GATED = set(TOLERANCES) | {"cost_ratio", "K2_median"}
 """The statistics a case may set a tolerance on."""
 
 CASES = {c.name: c for c in (
-    Case("paper_S1-1_R1-0.2", "paper", 1.0, 0.2),
+    Case("paper_S1-1_R1-0.2", "paper", 1.0, 0.2, tolerances=CRITIC_PAPER),
     Case("paper_S1-1_R1-0.01", "paper", 1.0, 0.01),
     Case("paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2),
-    Case("episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2),
-    Case("drift_paper_S1-1_R1-0.2", "paper", 1.0, 0.2, method="drift", tolerances=DRIFT_PAPER),
-    Case("drift_episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, method="drift", tolerances=DRIFT_EPISODIC),
+    Case("episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, tolerances=CRITIC_EPISODIC),
+    # lstdq, the recommended critic before drift, keeps the gates of issue 2 at every weight
+    Case("lstdq_paper_S1-1_R1-0.2", "paper", 1.0, 0.2, method="lstdq"),
+    Case("lstdq_paper_S1-1_R1-0.01", "paper", 1.0, 0.01, method="lstdq"),
+    Case("lstdq_paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2, method="lstdq"),
+    Case("lstdq_episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, method="lstdq"),
     # The paper's own algorithm at its tuned defaults (benchmarks/tuning/paper_paper), on the case it was
     # tuned for. Measured over seeds 0-19 (`occ verify --case paper-method_S1-1_R1-0.2`): K1 median 1.48 %,
     # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 103 unstable
