@@ -132,6 +132,7 @@ def main() -> None:
     ap.add_argument("--method", default="drift", choices=sorted(SPACES))
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, default=len(SEEDS), help="tuning seeds 1000 .. 1000 + N - 1 (default 20)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--enqueue", type=Path, default=None, help="an earlier study's trials.csv: its 10 best first")
     args = ap.parse_args()
@@ -154,7 +155,7 @@ def main() -> None:
         for name, (lo, hi, log, integer) in space.items():
             params[name] = (trial.suggest_int(name, int(lo), int(hi), log=log) if integer
                             else trial.suggest_float(name, lo, hi, log=log))
-        ratios = gate_ratios(args.method, params)
+        ratios = gate_ratios(args.method, params, seeds=tuple(range(1000, 1000 + args.seeds)))
         value = max(ratios.values())
         for k, v in ratios.items():
             trial.set_user_attr(k, v if math.isfinite(v) else 1e9)
@@ -171,11 +172,12 @@ def main() -> None:
             w.writerow([t.number, t.value, *(t.params.get(k) for k in space), *(t.user_attrs.get(k) for k in keys)])
     best = study.best_trial
     (args.out / "best.json").write_text(json.dumps(
-        {"method": args.method, "seeds": list(SEEDS), "cases": CASES, "trials": len(trials),
+        {"method": args.method, "seeds": list(range(1000, 1000 + args.seeds)), "cases": CASES, "trials": len(trials),
          "rule": "the trial with the smallest largest gate ratio", "best": {
              "number": best.number, "objective": best.value, "params": best.params, "ratios": best.user_attrs},
          "command": f"python benchmarks/robust_calibration.py --method {args.method} --trials {args.trials} "
-                    f"--out {args.out}" + (f" --enqueue {args.enqueue}" if args.enqueue else "")}, indent=2) + "\n")
+                    f"--out {args.out}" + (f" --enqueue {args.enqueue}" if args.enqueue else "")
+                    + (f" --seeds {args.seeds}" if args.seeds != len(SEEDS) else "")}, indent=2) + "\n")
     print(json.dumps(best.params), best.value)
 
 

@@ -143,7 +143,7 @@ ALIASES = {"critic": "drift"}
 """``critic`` is the project's recommended model-free critic: ``drift`` (issue 11), which learns the optimum
 at almost no exploration cost and passes every weight case of ``occ verify`` with the settings of
 ``benchmarks/calibration/drift_gates`` (README). ``lstdq``, the recommended critic before it, keeps its
-own verify cases: as accurate, at 2-10 times the realised cost."""
+own verify cases: as accurate, at 2-5 times the realised cost (episodic 2.13 against 1.035, paper 10.6 against 1.94)."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
 
