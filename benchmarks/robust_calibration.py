@@ -35,10 +35,9 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
 
 from toolkit.model.scenarios import build_scenario
-from toolkit.study.checks import TOLERANCES
+from toolkit.study.checks import TOLERANCES, case_statistics
 from toolkit.study.run import run
 
 SEEDS = tuple(range(1000, 1020))
@@ -75,20 +74,6 @@ SPACES = {  # name: (low, high, log, integer)
 }
 
 
-def _stats(res):
-    m = res.metrics
-    if any(r["diverged_step"] is not None for r in m):
-        return None
-    settles = sorted(math.inf if r["settle_step"] is None else r["settle_step"] for r in m)
-    return dict(K1_median=float(np.median([r["K1_relerr_median"] for r in m])),
-                K1_p95=max(r["K1_relerr_p95"] for r in m),
-                subopt_p95=max(r["frozen_subopt_p95"] for r in m),
-                unstable=sum(r["unstable_steps_after_warmup"] for r in m),
-                settle=settles[(len(settles) - 1) // 2],
-                cost_ratio=float(np.median([r["cost_ratio"] for r in m])),
-                K2_median=float(np.median([r["K2_relerr_median"] for r in m])))
-
-
 def gate_ratios(method: str, params: dict, seeds=SEEDS) -> dict:
     """Every gate's statistic over its limit (``inf`` for a divergence or an unstable step)."""
     params = dict(params)
@@ -97,8 +82,8 @@ def gate_ratios(method: str, params: dict, seeds=SEEDS) -> dict:
     for case, (name, S1, R1) in CASES.items():
         sc = build_scenario(name, S1=S1, R1=R1)
         res = run(sc, method, seeds=seeds, params=params, noise=noise, traces=False, threads=1)
-        s = _stats(res)
-        if s is None:
+        s = case_statistics(res)  # the statistics occ verify compares with its tolerances
+        if s["diverged"]:
             out[f"{case}:diverged"] = math.inf
             continue
         out[f"{case}:unstable"] = math.inf if s["unstable"] else 0.0

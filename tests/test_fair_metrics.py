@@ -105,8 +105,8 @@ def test_the_exploration_figure_ends_at_the_run_cost_ratio(tmp_path):
 
 
 def test_fronts_and_dominance_count_what_they_should():
-    from toolkit.study.figures import nondominated
     from toolkit.study.reproduce import front_dominance
+    from toolkit.study.tune import nondominated
 
     pts = [(1, 5), (2, 3), (3, 4), (4, 1), (2, 3), (np.inf, 0.5), (5e3, 0.1)]
     np.testing.assert_array_equal(nondominated(pts), [[1, 5], [2, 3], [2, 3], [4, 1]])

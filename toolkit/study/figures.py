@@ -11,7 +11,7 @@ import numpy as np
 
 __all__ = ["trajectories", "forces", "gains", "methods_window", "methods_comparison", "episodic_gains", "robot_joints",
            "robot_arm", "exploration_and_cost", "sweep_lines", "sweep_heatmap", "median_band", "save", "tuning_pareto",
-           "nondominated", "tuning_fronts"]
+           "tuning_fronts"]
 
 
 def _plt():
@@ -396,22 +396,13 @@ def tuning_pareto(records: dict, path: Path, title: str = "") -> Path:
     return save(fig, path)
 
 
-def nondominated(points) -> np.ndarray:
-    """The points (T, 2) no other point is at least as good as in both coordinates (and better in one),
-    both minimised, sorted by the first; non-finite and diverged (>= 1e3) points left out."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < 1e3)]
-    keep = [i for i, a in enumerate(pts)
-            if not np.any(np.all(pts <= a, axis=1) & np.any(pts < a, axis=1))]
-    out = pts[keep]
-    return out[np.argsort(out[:, 0], kind="stable")]
-
-
 def tuning_fronts(records: dict, path: Path) -> Path:
     """Every tuning study's trials and Pareto front, one row per scenario (``records[scenario][method]
     = {"K1": (T, 2), "K1_p95": (T, 2)}``, arrays of ``(K1, cost_ratio)``): cost ratio against the K1
     objective (the median K1 error with penalties, what the protocol minimised) and against the
     worst seed's K1 error p95 (the front recomputed in that plane)."""
+    from .tune import nondominated, valid
+
     plt = _plt()
     scenarios = list(records)
     fig, axes = plt.subplots(len(scenarios), 2, figsize=(11, 4.2 * len(scenarios)), squeeze=False)
@@ -423,7 +414,7 @@ def tuning_fronts(records: dict, path: Path) -> Path:
             for method, rec in records[sc].items():
                 color = f"C{methods.index(method)}"
                 pts = np.asarray(rec[key], dtype=float).reshape(-1, 2)
-                ok = np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < 1e3)
+                ok = valid(pts)
                 ax.scatter(pts[ok, 0], pts[ok, 1], s=7, color=color, alpha=0.3)
                 front = nondominated(pts)
                 ax.plot(front[:, 0], front[:, 1], "o-", color=color, ms=3, lw=1, label=f"{method} (front)")

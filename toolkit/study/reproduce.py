@@ -62,14 +62,15 @@ def tuning_records(folder: Path = TUNING) -> dict:
 def front_dominance(records: dict, new: str = "drift", old: str = "lstdq") -> dict:
     """Per scenario and plane: how many points of ``old``'s Pareto front a point of ``new``'s front
     dominates (at least as good in both, better in one: issue 11's "a front that dominates today's")."""
+    from .tune import dominated, nondominated
+
     out = {}
     for sc, recs in records.items():
         if new not in recs or old not in recs:
             continue
         for key in ("K1", "K1_p95"):
-            a, b = figures.nondominated(recs[new][key]), figures.nondominated(recs[old][key])
-            hit = sum(bool(np.any(np.all(a <= q, axis=1) & np.any(a < q, axis=1))) for q in b)
-            out[f"{sc}:{key}"] = {"dominated": hit, "front": len(b)}
+            a, b = nondominated(recs[new][key]), nondominated(recs[old][key])
+            out[f"{sc}:{key}"] = {"dominated": sum(dominated(a, q) for q in b), "front": len(b)}
     return out
 
 

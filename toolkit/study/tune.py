@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..model.scenarios import SCENARIOS, build_scenario
 
 __all__ = ["TuneConfig", "DIVERGED", "UNSTABLE_PENALTY", "FALLBACK_PENALTY", "objectives", "evaluate", "tune",
-           "pareto_front", "choose"]
+           "valid", "dominated", "nondominated_mask", "nondominated", "pareto_front", "choose"]
 
 DIVERGED = 1e3
 """Both objectives of a trial in which a seed diverged."""
@@ -302,15 +302,40 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     return record
 
 
+def valid(points) -> np.ndarray:
+    """Which rows of ``points`` (T, 2) are trials that ran: finite, first objective below :data:`DIVERGED`."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < DIVERGED)
+
+
+def dominated(points, q) -> bool:
+    """Whether a row of ``points`` (T, 2) dominates ``q``: no worse in both objectives (both minimised),
+    better in one."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return bool(np.any(np.all(pts <= q, axis=1) & np.any(pts < q, axis=1)))
+
+
+def nondominated_mask(points) -> np.ndarray:
+    """Which rows of ``points`` (T, 2) are on the Pareto front: valid (:func:`valid`) and dominated by no
+    other valid row."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    ok = valid(pts)
+    mask = np.zeros(len(pts), dtype=bool)
+    mask[ok] = [not dominated(pts[ok], q) for q in pts[ok]]
+    return mask
+
+
+def nondominated(points) -> np.ndarray:
+    """The Pareto front of ``points`` (T, 2) (:func:`nondominated_mask`), sorted by the first objective."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    front = pts[nondominated_mask(pts)]
+    return front[np.argsort(front[:, 0], kind="stable")]
+
+
 def pareto_front(trials) -> list:
     """The trials no other trial dominates (both objectives no worse, one better), in trial order."""
-    values = np.array([t.values for t in trials], dtype=float).reshape(-1, 2)
-    keep = []
-    for i, v in enumerate(values):
-        dominated = np.any(np.all(values <= v, axis=1) & np.any(values < v, axis=1))
-        if not dominated and v[0] < DIVERGED:
-            keep.append(trials[i])
-    return keep
+    mask = nondominated_mask([t.values for t in trials])
+    return [t for t, keep in zip(trials, mask) if keep]
 
 
 def choose(front: list, max_cost_ratio: float = math.inf):
