@@ -27,7 +27,7 @@ def _assert_same_metrics(ens: dict, single: dict, rtol: float = 1e-12):
             assert a == pytest.approx(b, rel=rtol, abs=0.0), key
 
 
-@pytest.mark.parametrize("method", ["critic", "paper", "lqr", "time-invariant"])
+@pytest.mark.parametrize("method", ["critic", "paper", "lqr", "time-invariant", "indirect"])
 def test_a_batch_of_one_equals_the_single_run(method):
     """One implementation of each equation: the fused ensemble kernel and the step-by-step path call
     the same per-run functions, so seed s alone, seed s in a batch and ``run`` agree (to 1e-12)."""
@@ -51,10 +51,29 @@ def test_every_seed_of_an_ensemble_equals_its_own_run(paper_scenario):
     assert summary["K1_relerr_median"] == pytest.approx(np.median([m["K1_relerr_median"] for m in ref.metrics]))
 
 
-def test_methods_without_a_fused_kernel_run_step_by_step(paper_scenario):
+def test_methods_without_a_fused_kernel_run_step_by_step(monkeypatch):
+    """A method written in Python (no compiled kernel) runs through the per-step path with the same scores:
+    the time-invariant gain as a plain :class:`toolkit.critics.base.Method` against the compiled schedule."""
+    from toolkit.critics import registry
+    from toolkit.critics.base import Method
+
+    class FixedGain(Method):
+        name = "fixed-python"
+
+        def __init__(self, K, batch):
+            self.K, self.batch = K, batch
+
+        def gain(self, k):
+            return self.K
+
+    base = registry.spec("time-invariant")
+    spec = registry.MethodSpec("fixed-python", "the time-invariant gain, in Python",
+                               lambda sc, truth, batch, params: FixedGain(base.build(sc, truth, batch, params)._K, batch),
+                               {}, 0.0, False)
+    monkeypatch.setitem(registry.METHODS, "fixed-python", spec)
     sc = build_scenario("paper", steps=120)
-    ens = run_ensemble(sc, "indirect", seeds=[0, 1])
-    ref = run(sc, "indirect", seeds=(0, 1))
+    ens = run_ensemble(sc, "fixed-python", seeds=[0, 1])
+    ref = run_ensemble(sc, "time-invariant", seeds=[0, 1])
     for a, b in zip(ens.metrics, ref.metrics):
         _assert_same_metrics(a, b)
 

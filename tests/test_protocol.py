@@ -37,3 +37,30 @@ def test_an_added_critic_runs_in_both_drivers_and_they_agree(copy_registered):
             else:
                 assert b[key] == value == c[key], key
     np.testing.assert_array_equal(traced.trace.K, original.trace.K)
+
+
+def test_the_cached_kernels_share_the_package_stamp(tmp_path, monkeypatch):
+    """Was: numba 0.68 has no ``caching._CacheImpl``, the stamp was silently not installed, and the cached
+    fused driver kept running a critic's old step after the critic's file changed (found when a new
+    ``indirect`` step ran in the per-step path but not in the fused one). Every cached kernel of the
+    package is located by the package's locator, whose stamp changes with any file of engine/ or critics/."""
+    import shutil
+
+    from toolkit.critics import drift, lstdq
+    from toolkit.engine import config, fused
+
+    assert config.installed()
+    stamp = config._package_stamp()
+    for kernel in (fused.run_block, drift.step, lstdq.step):
+        locator = kernel._cache._impl.locator
+        assert getattr(type(locator), "_occ_package_stamp", False), type(locator)
+        assert locator.get_source_stamp() == stamp
+    copies = []
+    for folder in config._KERNEL_DIRS:
+        copies.append(tmp_path / folder.name)
+        shutil.copytree(folder, copies[-1], ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(config, "_KERNEL_DIRS", tuple(copies))
+    assert config._package_stamp() == stamp  # the same sources, the same stamp
+    critic = copies[1] / "drift.py"
+    critic.write_text(critic.read_text() + "\n# an edit\n")
+    assert config._package_stamp() != stamp

@@ -104,8 +104,8 @@ def test_an_input_error_before_the_run_leaves_the_earlier_set_untouched(tmp_path
 
 def test_sigterm_marks_the_set_interrupted_and_removes_the_temporary_folder(tmp_path):
     out = tmp_path / "o"
-    proc = subprocess.Popen([*PY, "simulate", "--method", "indirect", "--steps", "3000", "--out", str(out),
-                             "--no-progress"], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([*PY, "simulate", "--method", "lstdq", "--steps", "300000", "--out", str(out),
+                             "--no-progress"], stderr=subprocess.PIPE, text=True)  # seconds of per-step work
     deadline = time.time() + 60
     while not (out / "summary.json").exists() and time.time() < deadline:
         time.sleep(0.05)

@@ -126,8 +126,7 @@ def _alive(pid: int) -> bool:
 def test_sigkill_of_the_parent_ends_its_workers(tmp_path):
     """Was: SIGKILL of the sweep's process left its worker processes running."""
     config = _setup(tmp_path)
-    text = config.read_text().replace("seeds = 4", "seeds = 40")
-    config.write_text(text.replace('"critic"', '"indirect"'))  # slow enough to kill while workers run
+    config.write_text(config.read_text().replace("seeds = 4", "seeds = 400"))  # 400 chunks: long enough to kill
     proc = subprocess.Popen([*PY, "sweep", "--config", str(config), "--out", str(tmp_path / "out"), "--workers", "2",
                              "--no-progress", "--no-figures"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60

@@ -1,5 +1,7 @@
 """Rungs 1-3 for Section III-A: closed forms, residuals, agreement with python-control."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -61,6 +63,53 @@ def test_frozen_dare_rejects_unstabilisable():
     B = np.array([[0.0], [1.0]])
     with pytest.raises(ValueError, match="no stabilising solution"):
         frozen_dare(A, B, np.eye(2), np.eye(1))
+
+
+@functools.lru_cache(maxsize=None)
+def _dare_kernel():
+    from numba import njit
+
+    from toolkit.engine.dare import dare_gain
+
+    return njit(lambda A, B, S, R, K, ws: dare_gain(A, B, S, R, 1e-13, 100, K, ws))
+
+
+def _compiled_dare(A, B, S, R):
+    from toolkit.engine.dare import dare_workspace
+
+    K = np.empty((B.shape[1], A.shape[0]))
+    ok = _dare_kernel()(A, B, S, R, K, dare_workspace(A.shape[0], B.shape[1]))
+    return ok, K
+
+
+def test_compiled_dare_equals_frozen_dare_and_python_control(rng):
+    """The compiled doubling ``indirect`` solves at every step (toolkit/engine/dare.py) against the NumPy one
+    and python-control's ``dare``: the paper's frozen systems, a 2-force matrix case and random stabilisable
+    ones; a system without a stabilising solution is refused (False), where frozen_dare says NaN."""
+    env = paper_profile(26000)
+    pb = augment(env, Reference(0.99, 1.0, 0.4), Weights(1.0, 0.2))
+    cases = [(pb.A[k], pb.B[k], pb.S, pb.R) for k in (0, 9425, 20000)]
+    Ae = np.array([[0.9, 0.1], [-0.05, 0.8]])
+    Be = np.array([[-0.1, 0.02], [0.0, -0.2]])
+    pb2 = augment(constant_environment(Ae, Be, 3), Reference(np.array([[0.99]]), np.array([[1.0], [0.5]]), [0.4]),
+                  Weights(np.diag([1.0, 0.5]), np.diag([0.2, 0.1])))
+    cases.append((pb2.A[0], pb2.B[0], pb2.S, pb2.R))
+    for _ in range(20):
+        l, m = int(rng.integers(1, 5)), int(rng.integers(1, 3))
+        A = rng.standard_normal((l, l)) * 0.7
+        B = rng.standard_normal((l, m))
+        Q = rng.standard_normal((l, l))
+        cases.append((A, B, Q @ Q.T + 0.1 * np.eye(l), np.eye(m) * rng.uniform(0.1, 2.0)))
+    for A, B, S, R in cases:
+        ok, K = _compiled_dare(A, B, S, R)
+        assert ok
+        np.testing.assert_allclose(K, frozen_dare(A, B, S, R).K, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(K, frozen_dare_control(A, B, S, R).K, rtol=1e-8, atol=1e-10)
+    A = np.array([[1.2, 0.0], [0.0, 0.5]])
+    B = np.array([[0.0], [1.0]])
+    assert np.isnan(frozen_dare(A, B, np.eye(2), np.eye(1), strict=False).K).all()
+    assert not _compiled_dare(A, B, np.eye(2), np.eye(1))[0]
+    assert not _compiled_dare(np.eye(2), np.zeros((2, 1)), np.eye(2), np.eye(1))[0]  # B = 0: the estimate at the start
 
 
 def test_backward_recursion_equals_dare_on_frozen_environment():

@@ -60,7 +60,9 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
 the detector's sample count, its detections (their number, the first's and the last's step), its long-term scale and short mean of the normalised
 TD residual (and the last one), the window's excitation of p and of x (for holding K2), and the
 exploration factor of the next step. (They are kept in a record: (B,) and (B, 8) arrays written inside
-the fused driver's parallel loop lost their writes there, Numba 0.60, where the record's stay.)"""
+the fused driver's parallel loop were seen to lose their writes there, where the record's stay. That was
+while the package's cache stamp was not installed (numba 0.68, :mod:`toolkit.engine.config`), when the fused
+driver could run an older step: the same symptom a new ``indirect`` step showed; not re-checked since.)"""
 
 class DriftState(NamedTuple):
     """Per run b: the gain ``K[b]`` (m, l); ``theta[b]`` (2p,) = ``[theta0; theta1]`` of the drift model;

@@ -10,8 +10,10 @@ The cache stamp. Numba keys a cached function on *its own* source file only, so 
 calls a critic's step from another file would keep running the old step after that file changed.
 :class:`_PackageCacheLocator` gives every kernel under ``engine/`` and ``critics/`` one stamp: the
 hash of all the ``.py`` files of those two folders, so a change to any of them recompiles what
-depends on it. It plugs into Numba's cache machinery (``numba.core.caching``, stable since 0.49);
-where that is not available the per-file stamp of Numba stays (correct for unchanged sources).
+depends on it. It plugs into Numba's cache machinery (``numba.core.caching``: ``CacheImpl._locator_classes``, named
+``_CacheImpl`` in numba 0.60); where that is not available the import fails with the reason, because the
+per-file stamp of Numba would let the fused driver run a critic's old step after the critic changed (it
+did, silently, with numba 0.68.1, until this was found: tests/test_protocol.py now checks the stamp).
 A critic defined outside the package (a test's) keeps the per-file stamp.
 """
 
@@ -38,13 +40,35 @@ def _package_stamp() -> bytes:
     return digest.digest()
 
 
+def _locator_classes():
+    """Numba's list of cache locator classes (``CacheImpl._locator_classes``; ``_CacheImpl`` in 0.60)."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list):
+        raise ImportError(f"numba {numba_version()}: its cache has no list of locator classes (numba.core.caching."
+                          "CacheImpl._locator_classes); without it a kernel calling another file's kernel would run "
+                          "stale machine code after that file changed. Install a numba that has it (0.60 and 0.68.1 "
+                          "do)")
+    return caching, classes
+
+
+def numba_version() -> str:
+    import numba
+
+    return numba.__version__
+
+
+def installed() -> bool:
+    """Whether the package's cache stamp is in Numba's locator list (the tests check it)."""
+    _, classes = _locator_classes()
+    return any(getattr(c, "_occ_package_stamp", False) for c in classes)
+
+
 def _install_locator() -> None:
-    try:
-        from numba.core import caching
-        bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator)
-        classes = caching._CacheImpl._locator_classes
-    except (ImportError, AttributeError):  # another Numba: the per-file stamps stay
-        return
+    caching, classes = _locator_classes()  # was: a silent fallback, and numba 0.68 has no _CacheImpl
+    bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator)
     if any(getattr(c, "_occ_package_stamp", False) for c in classes):
         return
     stamp = _package_stamp()

@@ -44,7 +44,7 @@ def bench_core(repeats: int = 3) -> None:
     for name, spec in registry.METHODS.items():
         e = exploration_noise([0], sc.steps, sc.problem.m, spec.default_noise).transpose(1, 0, 2)
         best = np.inf
-        for _ in range(repeats if name != "indirect" else 1):
+        for _ in range(repeats):
             method = registry.make(name, sc, truth, 1, {})
             t0 = time.perf_counter()
             simulate(sc.problem, sc.env, sc.ref, method, sc.x0, e)
