@@ -162,3 +162,13 @@ def test_sigterm_of_reproduce_leaves_no_temporary_folder_and_no_old_report(tmp_p
     assert json.loads((out / "report.json").read_text())["status"] == "interrupted"
     assert sorted(p.name for p in out.iterdir()) == ["report.json"]
     assert not list(tmp_path.glob(".rep.*")), list(tmp_path.glob(".rep.*"))
+
+
+def test_a_closed_pipe_ends_quietly():
+    """Was: ``occ compare ... | head -1`` ended in 'occ: internal error: BrokenPipeError' (exit 1)."""
+    proc = subprocess.Popen([*PY, "compare", "--scenario", "paper", "--seeds", "2", "--method", "lqr"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader goes away before the table is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert "error" not in err and "Traceback" not in err, err

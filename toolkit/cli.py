@@ -14,7 +14,7 @@ from .errors import DivergenceError, InputError
 __all__ = ["main", "EXIT_CODES"]
 
 EXIT_CODES = "exit codes: 0 done; 1 a check failed (or an internal error); 2 bad input (the message names it); " \
-             "3 a run diverged (the message names the step)"
+             "3 a run diverged (the message names the step); 130 interrupted; 141 the output's reader closed the pipe"
 SCENARIOS = ("paper", "episodic")
 ROBOTS = "planar2, double_pendulum or the path of a URDF file"
 
@@ -398,7 +398,8 @@ def _terminate(signum, frame):
 
 def main(argv=None) -> int:
     """Run ``occ`` with ``argv`` (default: the command line) and return its exit code: 0 done, 1 a check
-    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged; 0 after ``--help``/``--version``."""
+    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted, 141 its output's
+    reader closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:
@@ -421,6 +422,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:
         print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (occ ... | head): stop quietly, as a SIGPIPE would
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush must not fail again
+        return 141
     except Exception as exc:  # noqa: BLE001 - the user sees a message, not a traceback
         from .study.sweep import ChunkError
 
