@@ -67,9 +67,10 @@ def test_methods_without_a_fused_kernel_run_step_by_step(monkeypatch):
             return self.K
 
     base = registry.spec("time-invariant")
-    spec = registry.MethodSpec("fixed-python", "the time-invariant gain, in Python",
-                               lambda sc, truth, batch, params: FixedGain(base.build(sc, truth, batch, params)._K, batch),
-                               {}, 0.0, False)
+    def build(sc, truth, batch, params):
+        return FixedGain(base.build(sc, truth, batch, params).gain(0), batch)
+
+    spec = registry.MethodSpec("fixed-python", "the time-invariant gain, in Python", build, {}, 0.0, False)
     monkeypatch.setitem(registry.METHODS, "fixed-python", spec)
     sc = build_scenario("paper", steps=120)
     ens = run_ensemble(sc, "fixed-python", seeds=[0, 1])

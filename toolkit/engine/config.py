@@ -42,22 +42,17 @@ def _package_stamp() -> bytes:
 
 def _locator_classes():
     """Numba's list of cache locator classes (``CacheImpl._locator_classes``; ``_CacheImpl`` in 0.60)."""
+    import numba
     from numba.core import caching
 
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     classes = getattr(impl, "_locator_classes", None)
     if not isinstance(classes, list):
-        raise ImportError(f"numba {numba_version()}: its cache has no list of locator classes (numba.core.caching."
+        raise ImportError(f"numba {numba.__version__}: its cache has no list of locator classes (numba.core.caching."
                           "CacheImpl._locator_classes); without it a kernel calling another file's kernel would run "
                           "stale machine code after that file changed. Install a numba that has it (0.60 and 0.68.1 "
                           "do)")
     return caching, classes
-
-
-def numba_version() -> str:
-    import numba
-
-    return numba.__version__
 
 
 def installed() -> bool:
@@ -67,10 +62,10 @@ def installed() -> bool:
 
 
 def _install_locator() -> None:
+    if installed():
+        return
     caching, classes = _locator_classes()  # was: a silent fallback, and numba 0.68 has no _CacheImpl
     bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator)
-    if any(getattr(c, "_occ_package_stamp", False) for c in classes):
-        return
     stamp = _package_stamp()
     for base in bases:  # NUMBA_CACHE_DIR first, as Numba does, then the folder beside the sources
 

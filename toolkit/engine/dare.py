@@ -123,12 +123,10 @@ def dare_gain(A, B, S, R, tol, max_iter, K, ws):
         for i in range(l):
             for j in range(l):
                 Ak[i, j] = T[i, j]
-                h = 0.5 * (Hn[i, j] + Hn[j, i])
+                h = 0.5 * (Hn[i, j] + Hn[j, i])  # the new H, symmetrised
                 change = max(change, abs(h - H[i, j]))
                 scale = max(scale, abs(h))
-        for i in range(l):
-            for j in range(l):
-                H[i, j] = 0.5 * (Hn[i, j] + Hn[j, i])
+                H[i, j] = h
         if not (np.isfinite(scale) and scale < 1e150 and np.isfinite(change)):
             return False
         if change <= tol * max(scale, 1.0):
