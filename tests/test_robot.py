@@ -8,7 +8,8 @@ import pytest
 from toolkit.errors import DivergenceError, InputError
 from toolkit.robot.contact import admittance_stability, loop_matrix, spring_damper
 from toolkit.robot.kinematics import WorkspaceError, inverse_kinematics
-from toolkit.robot.model import load_robot, planar_ik
+from toolkit.robot.catalog import load_robot
+from toolkit.robot.kinematics import planar_ik
 from toolkit.robot.symbolic import planar_arm_symbolic
 
 

@@ -1,3 +1,5 @@
 """Optimal critic learning for robot interaction control (Wang, Li, Ge, Lee): ground truth, critics, metrics."""
 
-__version__ = "0.1.0"
+from .version import __version__
+
+__all__ = ["__version__"]

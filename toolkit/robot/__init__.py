@@ -4,15 +4,15 @@ adaptive inner loop, the Panda, contact and admittance, the plant the critic see
 Names are imported on first use (PEP 562), so ``toolkit.robot.cli_args`` stays cheap to import.
 """
 
+import importlib
+
 __all__ = ["ROBOTS", "Robot", "load_robot", "RobotOptions", "RobotTrace", "simulate_robot"]
 
-_WHERE = {"ROBOTS": "model", "Robot": "model", "load_robot": "model",
+_WHERE = {"ROBOTS": "catalog", "Robot": "model", "load_robot": "catalog",
           "RobotOptions": "loop", "RobotTrace": "loop", "simulate_robot": "loop"}
 
 
 def __getattr__(name):
     if name in _WHERE:
-        import importlib
-
         return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

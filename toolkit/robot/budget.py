@@ -19,6 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .kinematics import inverse_kinematics
+from .panda import PANDA_READY, task_inverse_kinematics
+
 __all__ = ["AccelerationBudget", "acceleration_budget"]
 
 
@@ -46,8 +49,6 @@ def acceleration_budget(robot, torque_budget, offset=None, s_range=(-0.05, 0.45)
     s = np.linspace(s_range[0], s_range[1], points)
     grav, sens = [], []
     if robot.joint_space_control:
-        from .kinematics import inverse_kinematics
-
         q = np.zeros(robot.nv)
         for si in s:
             q = inverse_kinematics(robot, off + [si, 0.0], q)
@@ -55,8 +56,6 @@ def acceleration_budget(robot, torque_budget, offset=None, s_range=(-0.05, 0.45)
             grav.append(np.abs(robot.gravity(q)))
             sens.append(np.abs(M @ np.linalg.solve(J, [1.0, 0.0])))
     else:
-        from .panda import PANDA_READY, task_inverse_kinematics
-
         q = np.array(PANDA_READY)
         R = robot.tcp(q).rotation.copy()
         for si in s:

@@ -67,8 +67,8 @@ class RobotSetup(NamedTuple):
 
 def from_args(args) -> RobotSetup:
     """The robot and :class:`~toolkit.robot.loop.RobotOptions` of parsed ``occ simulate`` arguments."""
-    from .loop import INNER_LOOPS, RobotOptions
-    from .model import load_robot
+    from .catalog import load_robot  # lazy: Pinocchio (1 s), which `occ --help` does not need
+    from .loop import INNER_LOOPS, RobotOptions  # lazy: Pinocchio
 
     if args.inner_loop not in INNER_LOOPS:
         raise InputError(f"--inner-loop: expected one of {', '.join(INNER_LOOPS)}, got {args.inner_loop!r}")

@@ -119,7 +119,7 @@ def admittance_stability(contact: SpringDamper, admittance_mass: float, kp: floa
                          dt: float) -> AdmittanceStability:
     """The inner-rate loop's stability at every outer step (frozen ``c, k``), the worst step's poles from
     python-control (a discrete ``ss`` with sample time ``dt``)."""
-    import control
+    import control  # lazy: python-control takes 1.4 s to import, and only this check needs it
 
     rho = np.array([np.max(np.abs(np.linalg.eigvals(loop_matrix(c, k, admittance_mass, kp, kd, dt))))
                     for c, k in zip(contact.damping, contact.stiffness)])

@@ -7,28 +7,24 @@ import math
 
 import numpy as np
 
-from ..errors import InputError
-from .model import Robot, planar_ik
+from .limits import JointLimitError, WorkspaceError
+from .model import Robot
 
-__all__ = ["WorkspaceError", "JointLimitError", "inverse_kinematics", "planar_reference", "reference_motion"]
-
-
-class WorkspaceError(InputError):
-    """A Cartesian reference the arm cannot reach, or one too close to a singularity."""
-
-    def __init__(self, step, point, reason: str):
-        self.step, self.point = step, np.asarray(point, dtype=float)
-        where = "" if step is None else f" at step {step}"
-        super().__init__(f"workspace{where}: the point {self.point.round(6).tolist()} m {reason}")
+__all__ = ["WorkspaceError", "JointLimitError", "planar_ik", "inverse_kinematics", "planar_reference", "reference_motion"]
 
 
-class JointLimitError(InputError):
-    """A joint that left its limits during a run: the outer step, the inner step and the joint are named."""
+def planar_ik(target: np.ndarray, l1: float, l2: float, elbow: int = -1) -> np.ndarray:
+    """Closed-form inverse kinematics ``q = φ⁻¹(x)`` of a planar 2-link arm (§II).
 
-    def __init__(self, step: int, inner_step: int, joint: str, value: float, lower: float, upper: float):
-        self.step, self.inner_step, self.joint = step, inner_step, joint
-        super().__init__(f"joint limit at step {step} (inner step {inner_step}): joint {joint} at {value:.4f} rad, "
-                         f"outside its limits [{lower:.4f}, {upper:.4f}] rad")
+    ``elbow = -1`` takes ``q2 <= 0`` (the branch of the paper's ``q(0) = (π/3, -2π/3)``), ``+1`` the other.
+    The caller checks reachability (:func:`inverse_kinematics`).
+    """
+    x, y = float(target[0]), float(target[1])
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    c2 = min(1.0, max(-1.0, c2))
+    q2 = elbow * math.acos(c2)
+    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    return np.array([q1, q2])
 
 
 def inverse_kinematics(robot: Robot, target: np.ndarray, q_guess: np.ndarray, elbow: int = -1,
@@ -69,7 +65,7 @@ def inverse_kinematics(robot: Robot, target: np.ndarray, q_guess: np.ndarray, el
 def planar_reference(l1: float, l2: float, elbow: int, margin: float, x: float, y: float, vx: float, vy: float,
                      ax: float, ay: float, step) -> tuple:
     """The joint reference of a planar 2R arm at the origin, in floats (the inner loop's hot path):
-    ``q_r = φ⁻¹(x_r)`` (:func:`toolkit.robot.model.planar_ik`, the annulus check of :func:`inverse_kinematics`),
+    ``q_r = φ⁻¹(x_r)`` (:func:`planar_ik`, the annulus check of :func:`inverse_kinematics`),
     ``q̇_r = J⁻¹ ẋ_r``, ``q̈_r = J⁻¹ (ẍ_r - J̇ q̇_r)``. Returns ``(q1, q2, dq1, dq2, ddq1, ddq2)``."""
     r2 = x * x + y * y
     lo, hi = abs(l1 - l2) + margin, l1 + l2 - margin

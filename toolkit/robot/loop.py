@@ -15,19 +15,20 @@ acceleration and torque.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
 
-from ..critics.base import Method
+from ..engine.stepwise import Trace, observe
 from ..errors import DivergenceError, InputError
 from ..progress import Progress
-from ..engine.stepwise import observe
 from ..validation import check_nonnegative, check_positive
+from .adaptive import AdaptiveComputedTorque
 from .contact import force_ramp, spring_damper
 from .kinematics import inverse_kinematics, planar_reference, reference_motion
 from .model import Robot
+from .panda import TaskSpaceArm
 
 __all__ = ["INNER_LOOPS", "RobotOptions", "RobotTrace", "simulate_robot"]
 
@@ -67,8 +68,8 @@ class RobotOptions:
       white sensor noise, drawn from ``sensor_seed``; ``torque_limit`` N m per joint.
     * ``margin`` 0.02 m: the workspace margin of ``kinematics.inverse_kinematics``; ``elbow`` -1.
     * ``inner_log``: keep the inner-rate samples (``RobotTrace.inner``).
-    * ``plant_report``: score the learned gains against the LQR of the plant in the loop too
-      (``plant.loop_gains``, about 0.5 s for ``paper``; the benchmark leaves it out).
+    * ``plant_report``: ``toolkit.study.run`` scores the learned gains against the LQR of the plant in the
+      loop too (``study/plant_gains.py``, about 0.5 s for ``paper``).
     """
 
     inner_rate_hz: float = 1000.0
@@ -96,8 +97,6 @@ class RobotOptions:
 
     def for_robot(self, robot) -> "RobotOptions":
         """These options with the robot's defaults filled in (``offset``, ``accel_limit``)."""
-        from dataclasses import replace
-
         return replace(self, offset=robot.default_offset if self.offset is None else tuple(self.offset),
                        accel_limit=robot.default_accel_limit if self.accel_limit is None else self.accel_limit)
 
@@ -153,7 +152,8 @@ class RobotTrace:
     for the identifiable part (the projection onto the regressor's row space, ``adaptive.py``); and
     ``lyapunov_margin_min``: the smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
     ``x_r`` (N,) the admittance's virtual trajectory at the start of each step; ``offset`` the one used.
-    The plant in the loop (``plant.loop_gains``, with ``plant_report``): ``K1_relerr_median_loop`` the
+    The plant in the loop (filled by ``toolkit.study.run`` with ``plant_report``, ``study/plant_gains.py``;
+    None from :func:`simulate_robot` alone): ``K1_relerr_median_loop`` the
     learned K1 against the LQR of the plant in the loop (on the critic's coordinates);
     ``loop_lqr_apart_median`` how far that LQR is from the LQR of ``(Ae, Be)``; ``loop_memory_rel_median``
     the plant's memory of ``f*(k-1)`` over ``|Be|``; ``loop_full_Ks_apart_median`` / ``loop_full_Kf_median``
@@ -237,8 +237,6 @@ class _PlanarArm:
         self.lower, self.upper = robot.lower_limit, robot.upper_limit
         self.adaptive = None
         if options.inner_loop == "adaptive":
-            from .adaptive import AdaptiveComputedTorque
-
             self.adaptive = AdaptiveComputedTorque(robot, self.ctrl, options.kp, options.kd, options.adaptation_gain)
 
     def start(self, s0: float) -> None:
@@ -376,9 +374,10 @@ class _PlanarArm:
         return self.adaptive.report()
 
 
-def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions, noise: np.ndarray,
+def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise: np.ndarray,
                    progress: Progress | None = None):
-    """Run ``method`` with ``robot`` in the loop; returns ``(Trace, RobotTrace)``. Batch size 1.
+    """Run ``method`` (a :class:`toolkit.critics.base.Method`) with ``robot`` in the loop; returns
+    ``(Trace, RobotTrace)``. Batch size 1.
 
     Raises
     ------
@@ -389,8 +388,6 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     DivergenceError
         where the arm's state or torque becomes non-finite.
     """
-    from ..engine.stepwise import Trace
-
     N, B, m = noise.shape
     applied = noise if method.exploration_scale() is None else np.array(noise)  # the noise the run applies
     if B != 1:
@@ -406,8 +403,6 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
     if robot.joint_space_control:
         arm = _PlanarArm(robot, options, n_inner, dt, contact, stats, sensors)
     else:
-        from .panda import TaskSpaceArm
-
         arm = TaskSpaceArm(robot, options, n_inner, dt, contact, stats, sensors)
     ramp = force_ramp(n_inner, dt, options.force_ramp_s).tolist()  # Python floats: NumPy scalars are slower
     S, R = pb.S, pb.R
@@ -449,15 +444,6 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
         if progress is not None:
             progress.advance(1)
     trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=applied)
-    plant = {}
-    if options.plant_report:
-        from .plant import loop_gains
-
-        g = loop_gains(scenario, contact, options.admittance_mass, options.kp, options.kd, dt, n_inner,
-                       options.force_ramp_s, Ks[:, 0])
-        plant = {"K1_relerr_median_loop": g.K1_relerr_median_loop, "loop_lqr_apart_median": g.lqr_apart_median,
-                 "loop_memory_rel_median": g.memory_rel_median, "loop_full_Ks_apart_median": g.full_Ks_apart_median,
-                 "loop_full_Kf_median": g.full_Kf_median}
     limits = np.asarray(robot.effort_limit, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = float(np.max(stats.tau_peak / limits)) if np.all(limits > 0) else None
@@ -467,5 +453,5 @@ def simulate_robot(scenario, method: Method, robot: Robot, options: RobotOptions
                         inner={k2: np.asarray(v2) for k2, v2 in stats.log.items()},
                         torque_peak_per_joint_Nm=stats.tau_peak.copy(), effort_limit_Nm=limits,
                         torque_peak_ratio=ratio, inner_loop=options.inner_loop, joint_names=robot.joint_names,
-                        x_r=XR, offset=tuple(options.offset), **plant, **arm.finish())
+                        x_r=XR, offset=tuple(options.offset), **arm.finish())
     return trace, rtrace

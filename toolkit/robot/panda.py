@@ -31,6 +31,7 @@ import pinocchio as pin
 from numba import njit
 
 from ..errors import DivergenceError, InputError
+from .limits import WorkspaceError
 from .model import GRAVITY, Robot
 
 __all__ = ["PANDA_READY", "PANDA_OFFSET", "Panda", "load_panda", "TaskSpaceArm", "task_inverse_kinematics"]
@@ -69,7 +70,7 @@ class Panda(Robot):
 
 def load_panda(ee_frame: str | None = None, gravity="vertical", finger_position: float = 0.0) -> Panda:
     """The Panda of example-robot-data, fingers locked at ``finger_position`` (m) by ``buildReducedModel``."""
-    import example_robot_data
+    import example_robot_data  # lazy: its model loaders take 0.5 s to import, and only the Panda needs them
 
     full = example_robot_data.load("panda").model
     lock = [full.getJointId(name) for name in FINGERS]
@@ -97,8 +98,6 @@ def load_panda(ee_frame: str | None = None, gravity="vertical", finger_position:
 def task_inverse_kinematics(robot: Panda, position: np.ndarray, rotation: np.ndarray, q_guess: np.ndarray,
                             tol: float = 1e-10, max_iter: int = 200) -> np.ndarray:
     """A configuration putting the TCP at ``position`` with ``rotation`` (damped least squares from ``q_guess``)."""
-    from .kinematics import WorkspaceError
-
     q = np.array(q_guess, dtype=float)
     m, d, fid = robot.model, robot.data, robot.fid
     err = np.inf

@@ -31,13 +31,15 @@ cross term between state and input, solved by the DARE with cross weight. It has
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
+from ..model.environment import Environment
 from .contact import force_ramp, loop_input, loop_matrix
 
-__all__ = ["OuterPlant", "outer_plant", "outer_plant_profile", "seen_environment", "LoopGains", "loop_gains", "LoopLQR", "loop_lqr", "loop_lqr_profile"]
+__all__ = ["OuterPlant", "outer_plant", "outer_plant_profile", "seen_environment", "LoopLQR", "loop_lqr",
+           "loop_lqr_profile"]
 
 
 @dataclass(frozen=True)
@@ -146,10 +148,8 @@ def outer_plant_profile(contact, admittance_mass: float, kp: float, kd: float, d
     return out
 
 
-def seen_environment(plants: list[OuterPlant], name: str = "plant in the loop"):
+def seen_environment(plants: list[OuterPlant], name: str = "plant in the loop") -> Environment:
     """The environment ``(a_seen(k), b_seen(k))`` per step: (1) as the critic sees it through the loop."""
-    from ..model.environment import Environment
-
     return Environment(Ae=np.array([p.a_seen for p in plants]), Be=np.array([p.b_seen for p in plants]), name=name)
 
 
@@ -175,8 +175,6 @@ def loop_lqr(plant: OuterPlant, U: np.ndarray, G: np.ndarray, S1: float, R1: flo
     i.e. ``Q = S̄ + Cᵀ R1 C``, cross weight ``N = Cᵀ R1 d_*``, ``R = d_*ᵀ R1 d_*``; the DARE with cross
     term (SciPy's ``solve_discrete_are(..., s=N)``), ``K = (R + BᵀPB)⁻¹ (BᵀPA + Nᵀ)``.
     """
-    from scipy.linalg import solve_discrete_are
-
     U, G = np.atleast_2d(np.asarray(U, dtype=float)), np.atleast_2d(np.asarray(G, dtype=float))
     q = U.shape[0]
     n = 2 + q
@@ -207,65 +205,3 @@ def loop_lqr_profile(plants: list[OuterPlant], U, G, S1, R1) -> np.ndarray:
         r = loop_lqr(pl, U, G, S1, R1)
         rows.append(np.concatenate([[r.K_s, r.K_f], r.K_p]))
     return np.array(rows)
-
-
-class LoopGains(NamedTuple):
-    """A run's learned gains against the two optima, per the metric of ``metrics.gain_metrics`` (median
-    over the scored steps of ``|K1 - K1*| / |K1*|``):
-
-    * ``K1_relerr_median_ideal``: against the LQR of ``(Ae, Be)`` (the paper's ideal inner loop);
-    * ``K1_relerr_median_loop``: against the LQR of the plant in the loop on the critic's coordinates,
-      ``(a_seen, b_seen)`` (backward Riccati (9) on it, as for ``(Ae, Be)``);
-    * ``lqr_apart_median``: how far apart the two optima are, ``|K1_loop - K1_ideal| / |K1_ideal|``;
-    * ``memory_rel_median``: ``|memory| / |Be|``, what the critic's first-order model cannot hold;
-    * ``full_Ks_apart_median``, ``full_Kf_median``: the full-state LQR of :func:`loop_lqr` (it also feeds
-      back ``f*(k-1)``): its ``K_s`` against ``K1_ideal``, and its gain on ``f*(k-1)``.
-    """
-
-    K1_relerr_median_ideal: float
-    K1_relerr_median_loop: float
-    lqr_apart_median: float
-    memory_rel_median: float
-    full_Ks_apart_median: float
-    full_Kf_median: float
-
-
-def loop_gains(scenario, contact, admittance_mass: float, kp: float, kd: float, dt: float, n_inner: int,
-               ramp_s: float, K: np.ndarray, every: int = 0) -> LoopGains:
-    """:class:`LoopGains` of the gains ``K`` (N, 1, l) a run applied; the full-state LQR (SciPy, one DARE
-    per step) at every ``every``-th scored step (0: about 50 of them), all steps for the rest."""
-    from ..model.augmented import augment
-    from ..study.metrics import gain_metrics
-    from ..truth.ground_truth import ground_truth
-
-    spec, env, ref = scenario.spec, scenario.env, scenario.ref
-    N = env.steps
-    plants = outer_plant_profile(contact, admittance_mass, kp, kd, dt, n_inner, ramp_s)
-    seen = seen_environment(plants)
-    pb = augment(seen, ref, scenario.weights)
-    truth = ground_truth(pb)
-    p, _ = ref.states(N)
-    ideal = gain_metrics(scenario.problem, _truth(scenario), K, p[:N], ref.p0, spec.warmup)
-    loop = gain_metrics(pb, truth, K, p[:N], ref.p0, spec.warmup)
-    w = min(spec.warmup, N - 1)
-    K1_ideal = _truth(scenario).K_opt[:, 0, 0]
-    K1_loop = truth.K_opt[:, 0, 0]
-    Be = env.Be[:, 0, 0]
-    memory = np.array([pl.memory for pl in plants])
-    S1, R1 = scenario.weights.S1, scenario.weights.R1
-    idx = np.arange(w, N, max(1, every if every else (N - w) // 50))
-    full = np.array([[r.K_s, r.K_f] for r in (loop_lqr(plants[k], ref.U, ref.G, S1, R1) for k in idx)])
-    K1_frozen = _truth(scenario).frozen.K[idx, 0, 0]
-    return LoopGains(
-        K1_relerr_median_ideal=float(ideal["K1_relerr_median"]),
-        K1_relerr_median_loop=float(loop["K1_relerr_median"]),
-        lqr_apart_median=float(np.median(np.abs(K1_loop[w:] - K1_ideal[w:]) / np.abs(K1_ideal[w:]))),
-        memory_rel_median=float(np.median(np.abs(memory[w:]) / np.abs(Be[w:]))),
-        full_Ks_apart_median=float(np.median(np.abs(full[:, 0] - K1_frozen) / np.abs(K1_frozen))),
-        full_Kf_median=float(np.median(full[:, 1])))
-
-
-def _truth(scenario):
-    from ..truth.ground_truth import cached_ground_truth
-
-    return cached_ground_truth(scenario.problem)

@@ -15,8 +15,24 @@ import resource
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
+import numba
 import numpy as np
+
+from ..critics import registry
+from ..engine.noise import exploration_noise
+from ..engine.stepwise import simulate, simulate_chunks
+from ..model.augmented import Weights, augment
+from ..model.environment import Environment, paper_profile
+from ..model.reference import Reference
+from ..model.scenarios import SCENARIOS, Scenario, build_scenario
+from ..robot.catalog import load_robot
+from ..robot.loop import RobotOptions, simulate_robot
+from ..truth.ground_truth import cached_ground_truth
+from ..truth.riccati import frozen_dare
+from .metrics import relative_error
+from .run import engine_inputs, fused_block, run
 
 __all__ = ["bench_core", "bench_longrun", "bench_robot", "bench_ensemble", "bench_dimension", "dimension_scenario"]
 
@@ -32,12 +48,6 @@ def _rss_mb() -> float:
 
 
 def bench_core(repeats: int = 3) -> None:
-    from ..critics import registry
-    from ..engine.noise import exploration_noise
-    from ..engine.stepwise import simulate
-    from ..model.scenarios import build_scenario
-    from ..truth.ground_truth import cached_ground_truth
-
     sc = build_scenario("episodic")
     truth = cached_ground_truth(sc.problem)
     dt = sc.spec.sample_time
@@ -69,13 +79,6 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
     The reference for the gain error is the frozen-time DARE (the backward recursion needs the
     whole horizon); metrics are accumulated per chunk, nothing of the trace is kept.
     """
-    from ..critics import registry
-    from ..engine.stepwise import simulate_chunks
-    from ..model.environment import paper_profile
-    from ..model.scenarios import build_scenario
-    from ..truth.riccati import frozen_dare
-    from .metrics import relative_error
-
     sc = build_scenario("episodic", steps=chunk)
     method = registry.make("critic", sc, None, 1, {})
     sigma = registry.spec("critic").default_noise
@@ -111,10 +114,25 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
 
 
 def bench_robot(repeats: int = 2, robot: str = "planar2") -> None:
-    """The critic with an arm in the loop on ``paper``: 50 s simulated at the 1 kHz inner rate (robot/bench.py)."""
-    from ..robot.bench import bench_robot as run_bench
-
-    _emit(run_bench(robot, repeats))
+    """``occ bench robot [--robot planar2|panda]``: the critic with the arm in the loop on ``paper``, 50 s
+    simulated at the 1 kHz inner rate; the best of ``repeats`` wall times and the real-time factor."""
+    arm = load_robot(robot)
+    sc = build_scenario("paper", x0=arm.default_start, p0=arm.default_start)
+    truth = cached_ground_truth(sc.problem)
+    options = RobotOptions(plant_report=False).for_robot(arm)
+    e = exploration_noise([0], sc.steps, 1, registry.spec("lstdq").default_noise).transpose(1, 0, 2)
+    best = np.inf
+    for _ in range(repeats):
+        method = registry.make("lstdq", sc, truth, 1, {})
+        t0 = time.perf_counter()
+        simulate_robot(sc, method, arm, options, e)
+        best = min(best, time.perf_counter() - t0)
+    simulated = sc.steps * sc.spec.sample_time
+    inner = int(round(simulated * options.inner_rate_hz))
+    _emit({"bench": "robot", "robot": arm.name, "method": "lstdq", "inner_loop": options.inner_loop,
+           "simulated_s": simulated, "inner_rate_hz": options.inner_rate_hz, "inner_steps": inner,
+           "wall_s": round(best, 3), "us_per_inner_step": round(best / inner * 1e6, 2),
+           "real_time_factor": round(simulated / best, 1)})
 
 
 def _peak_rss_mb() -> float:
@@ -133,13 +151,6 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
             subprocess.run([sys.executable, "-m", "toolkit", "bench", "ensemble", "--batch", str(b), "--steps",
                             str(steps)], check=True)
         return
-    import numba
-
-    from ..critics import registry
-    from ..model.scenarios import build_scenario
-    from ..truth.ground_truth import cached_ground_truth
-    from .run import run
-
     sc = build_scenario("episodic", steps=steps)
     t0 = time.perf_counter()
     cached_ground_truth(sc.problem)
@@ -164,13 +175,6 @@ def dimension_scenario(n: int, steps: int):
     """The paper's profile (53) in n dimensions: ``Ae(k) = a(k) I + 0.01 N`` (N the upper shift, a weak
     coupling), ``Be(k) = b(k) I`` (m = n), ``U = 0.99 I``, ``G = I``, ``S1 = I``, ``R1 = 0.2 I``,
     re-triggered every 300 steps: l = 2n, and the Q-function has (3n)(3n+1)/2 parameters."""
-    from dataclasses import replace
-
-    from ..model.augmented import Weights, augment
-    from ..model.environment import Environment, paper_profile
-    from ..model.reference import Reference
-    from ..model.scenarios import SCENARIOS, Scenario
-
     base = paper_profile(steps)
     eye = np.eye(n)
     Ae = base.Ae[:, :1, :1] * eye + 0.01 * np.eye(n, k=1)
@@ -189,13 +193,6 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2)
     least-squares fit ``us ~ p^a`` over the parameter counts p = (l+m)(l+m+1)/2. Each size runs
     ``steps`` steps (default ``max(300, 60000 // p)``, so that small sizes are timed long enough),
     best of five."""
-    import numba
-
-    from ..critics import registry
-    from ..engine.noise import exploration_noise
-    from ..truth.ground_truth import cached_ground_truth
-    from .run import engine_inputs, fused_block
-
     numba.set_num_threads(1)  # one critic on one core
     fits = {}
     for n in dims:

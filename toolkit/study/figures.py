@@ -9,16 +9,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .pareto import nondominated, valid
+
 __all__ = ["trajectories", "forces", "gains", "methods_window", "methods_comparison", "episodic_gains", "robot_joints",
            "robot_arm", "exploration_and_cost", "sweep_lines", "sweep_heatmap", "median_band", "save", "tuning_pareto",
            "tuning_fronts"]
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # lazy: matplotlib takes 1.5 s to import (2 s with pyplot); only the figures need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: as above, after the backend is chosen
 
     return plt
 
@@ -243,7 +245,7 @@ def robot_arm(result, robot, instants, dt: float, path: Path) -> Path:
     plt = _plt()
     rt = result.robot
     off = np.asarray(result.robot.offset)  # the offset the run used (RobotTrace)
-    import pinocchio as pin
+    import pinocchio as pin  # lazy: Pinocchio (1 s), which only the robot's figures need
 
     fig, ax = plt.subplots(figsize=(5.5, 5))
     for j, k in enumerate(instants):
@@ -348,7 +350,7 @@ def sweep_lines(rows: list[dict], name: str, others: list[str], grid: dict, plot
 def sweep_heatmap(rows: list[dict], a: str, b: str, grid: dict, plotted, path: Path, title: str = "") -> Path:
     """The median of each metric of ``plotted`` over the rows (seeds and the other columns pooled) for
     every pair of values of the grid columns ``a`` (rows) and ``b`` (columns), annotated."""
-    from matplotlib.colors import LogNorm
+    from matplotlib.colors import LogNorm  # lazy: matplotlib, as in _plt
 
     plt = _plt()
     fig, axes = plt.subplots(1, len(plotted), figsize=(5.2 * len(plotted), 4.2), squeeze=False)
@@ -401,8 +403,6 @@ def tuning_fronts(records: dict, path: Path) -> Path:
     = {"K1": (T, 2), "K1_p95": (T, 2)}``, arrays of ``(K1, cost_ratio)``): cost ratio against the K1
     objective (the median K1 error with penalties, what the protocol minimised) and against the
     worst seed's K1 error p95 (the front recomputed in that plane)."""
-    from .tune import nondominated, valid
-
     plt = _plt()
     scenarios = list(records)
     fig, axes = plt.subplots(len(scenarios), 2, figsize=(11, 4.2 * len(scenarios)), squeeze=False)

@@ -14,10 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..progress import Progress
 from ..critics import registry
+from ..model.scenarios import build_scenario
+from ..progress import Progress
+from ..robot.catalog import load_robot
+from ..robot.loop import RobotOptions
+from ..truth.ground_truth import cached_ground_truth
+from ..truth.stability import spectral_radius
 from . import checks, figures
+from .metrics import across_seeds
 from .output import ResultSet, _json_safe
+from .pareto import dominated, nondominated
+from .robot_figures import panda_configuration_and_torques
+from .run import run
+from .tune import read_records
 
 __all__ = ["WEIGHT_CASES", "reproduce"]
 
@@ -46,8 +56,6 @@ def comparison_noise() -> float:
 def tuning_records(folder: Path = TUNING) -> dict:
     """``{scenario: {method: {"K1": points, "K1_p95": points}}}`` of the committed tuning records, the
     points ``(K1 objective, cost_ratio)`` and ``(worst seed's K1 p95, cost_ratio)`` of every trial."""
-    from .tune import read_records
-
     if not folder.is_dir():
         return {}
     out = {}
@@ -62,8 +70,6 @@ def tuning_records(folder: Path = TUNING) -> dict:
 def front_dominance(records: dict, new: str = "drift", old: str = "lstdq") -> dict:
     """Per scenario and plane: how many points of ``old``'s Pareto front a point of ``new``'s front
     dominates (at least as good in both, better in one: issue 11's "a front that dominates today's")."""
-    from .tune import dominated, nondominated
-
     out = {}
     for sc, recs in records.items():
         if new not in recs or old not in recs:
@@ -79,8 +85,6 @@ def _label(S1, R1) -> str:
 
 
 def _row(case: str, res) -> dict:
-    from .metrics import across_seeds
-
     return {"case": case, "method": res.method, "seeds": len(res.metrics), **across_seeds(res.metrics),
             "wall_s": res.wall_s}
 
@@ -96,11 +100,6 @@ def _fmt(key, v) -> str:
 
 
 def reproduce(out, show_progress: bool = True) -> dict:
-    from ..model.scenarios import build_scenario
-    from ..robot import RobotOptions, load_robot
-    from ..truth.stability import spectral_radius
-    from .run import run
-
     result_set = ResultSet(out, "report.json", _owned)
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
@@ -210,8 +209,6 @@ def reproduce(out, show_progress: bool = True) -> dict:
         bar.advance()
         expected += [checks.robot_tracks(rres.robot.tracking_rms_m, rres.robot.torque_peak_Nm),
                      checks.robot_torque_plausible(rres.robot.torque_peak_Nm)]
-        from ..robot.figures import panda_configuration_and_torques  # the Panda (issue 13)
-
         panda = load_robot("panda")
         pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
         prow = _row("paper_S1-1_R1-0.2_robot-panda", pres)
@@ -248,8 +245,6 @@ def _owned(name: str) -> bool:
 def truth_spread(scenario) -> dict:
     """How far apart the three LQRs a reader may mean are, after the warm-up: the median relative K1
     difference of the forward recursion (7) and of the frozen DARE from the backward recursion (9)."""
-    from ..truth.ground_truth import cached_ground_truth
-
     truth = cached_ground_truth(scenario.problem)
     n, w = scenario.problem.n, scenario.spec.warmup
     ref = truth.K_opt[w:, :, :n]

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
+import numba
 import numpy as np
 
 from ..critics import registry
@@ -99,8 +100,6 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         return RunResult(**common, **out, wall_s=time.perf_counter() - start, robot_settings=robot_settings)
     block = check_nonnegative_int("block", block, minimum=1)
     if threads is not None:
-        import numba
-
         numba.set_num_threads(min(check_nonnegative_int("threads", threads, minimum=1), numba.config.NUMBA_NUM_THREADS))
     inputs, scoring = engine_inputs(scenario, truth)
     c_opt = optimum_cost(scenario, truth)
@@ -138,9 +137,12 @@ def _traced(scenario, name, truth, seeds, params, sigma, progress, robot, robot_
     runner = registry.make(name, scenario, truth, batch, params)
     robot_trace = None
     if robot is not None:
-        from ..robot.loop import simulate_robot
+        from ..robot.loop import simulate_robot  # lazy: the robot loop imports Pinocchio (1 s)
+        from .plant_gains import plant_report  # lazy: SciPy's DARE (0.8 s to import)
 
         trace, robot_trace = simulate_robot(scenario, runner, robot, robot_options, e, progress=progress)
+        if robot_options.plant_report:
+            robot_trace = replace(robot_trace, **plant_report(scenario, robot, robot_options, trace.K[:, 0]))
     else:
         trace = simulate(pb, scenario.env, scenario.ref, runner, scenario.x0, e, progress=progress)
     lqr_trace = trace if name == "lqr" else simulate(pb, scenario.env, scenario.ref, LQRMethod(truth.K_opt, batch),

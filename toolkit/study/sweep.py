@@ -10,17 +10,32 @@ of ``summary.json`` under the same names) and the figures are written at the end
 
 from __future__ import annotations
 
+import csv
+import ctypes
 import hashlib
+import io
 import itertools
 import json
 import math
+import multiprocessing
 import os
+import signal
+import sys
+import threading
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import lru_cache
 from pathlib import Path
 
 from ..errors import InputError
-from .sweep_config import Cell, SweepConfig
+from ..model.scenarios import build_scenario
+from ..progress import Progress
+from ..validation import check_nonnegative_int
+from .figures import sweep_heatmap, sweep_lines
+from .metrics import METRIC_KEYS
+from .output import _json_safe, atomic_write_text, prepare_out_dir
+from .run import run
+from .sweep_config import Cell, SweepConfig, file_digest
 
 __all__ = ["ChunkError", "plan", "run_sweep", "run_chunk", "write_metrics", "read_metrics", "connect"]
 
@@ -57,8 +72,6 @@ def plan(config: SweepConfig, out: Path, done: dict | None = None) -> list[dict]
 def _scenario(name: str, overrides_json: str, files_json: str = "{}"):
     """The chunk's scenario, cached by its settings and by the content hash of its files (``files_json``):
     an env file edited in place is a new scenario, not the cached one of the same path."""
-    from ..model.scenarios import build_scenario
-
     return build_scenario(name, **json.loads(overrides_json))
 
 
@@ -70,16 +83,12 @@ def _scenario_of(chunk: dict):
 def run_chunk(chunk: dict) -> dict:
     """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
     processes and Dask workers alike (plain data in, plain data out)."""
-    from .run import run
-
     threads = chunk.get("threads")
     if threads is None:
         threads = _dask_worker_threads()
     env_file = chunk["overrides"].get("env_file")
     expected = chunk.get("inputs", {}).get("files_sha256", {}).get("env")
     if env_file is not None and expected is not None:
-        from .sweep_config import file_digest
-
         if file_digest(env_file) != expected:  # the rows must be those of the file the inputs name
             raise InputError(f"grid.env: the environment file {env_file!r} changed while the sweep ran")
     scenario = _scenario_of(chunk)
@@ -93,7 +102,7 @@ def run_chunk(chunk: dict) -> dict:
 def _dask_worker_threads():
     """1 inside a Dask worker (its own threads run several chunks at once), else None (one per core)."""
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # lazy: Dask is optional (the `dask` extra), 1.4 s to import
 
         get_worker()
     except (ImportError, ValueError):
@@ -151,8 +160,6 @@ def _from_json(v):
 
 
 def _save_chunk(out: Path, result: dict) -> None:
-    from .output import _json_safe, atomic_write_text
-
     folder = _cell_dir(out, result["cell"])
     folder.mkdir(parents=True, exist_ok=True)
     seeds = [r["seed"] for r in result["rows"]]
@@ -172,7 +179,7 @@ def _foreign_cells(config: SweepConfig, out: Path) -> list[str]:
 def connect(address: str, timeout: float = 10.0):
     """A ``distributed.Client`` for the scheduler at ``address``, or an :class:`InputError` saying why not."""
     try:
-        from distributed import Client
+        from distributed import Client  # lazy: Dask is optional (the `dask` extra)
     except ImportError:
         raise InputError("--scheduler: Dask is not installed (pip install 'dask[distributed]')") from None
     if not isinstance(address, str) or not address.strip():
@@ -196,10 +203,6 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     Chunks run on ``workers`` local processes (default: one per core; 1 runs in this process), or on
     the Dask cluster at ``scheduler`` (or an existing ``client``). Returns a small summary.
     """
-    from ..progress import Progress
-    from ..validation import check_nonnegative_int
-    from .output import prepare_out_dir
-
     out = prepare_out_dir(out)
     cores = _cores()
     workers = cores if workers is None else check_nonnegative_int("--workers", workers, minimum=1)
@@ -252,8 +255,6 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
 def _write_status(config: SweepConfig, out: Path, status: dict) -> None:
     """``sweep.json``: the sweep's settings and cells with its ``status`` (running, failed, interrupted or
     complete); ``metrics.csv`` is current only beside ``"status": "complete"``."""
-    from .output import _json_safe, atomic_write_text
-
     atomic_write_text(out / "sweep.json", json.dumps(_json_safe({
         "status": status["status"], "config": str(config.path.resolve()), "scenario": config.scenario,
         "seeds": list(config.seeds), "grid": config.grid,
@@ -271,9 +272,6 @@ def _cores() -> int:
 
 
 def _on_processes(chunks: list[dict], workers: int, threads: int):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
     with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_worker_start,
                              initargs=(os.getpid(),)) as pool:
@@ -294,13 +292,7 @@ def _worker_start(parent: int) -> None:
     """In each local worker process: end when the sweep's process ends, even by SIGKILL (which runs no
     code in the parent). On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
     everywhere a daemon thread polls ``os.getppid()`` and exits once the parent is gone."""
-    import sys
-    import threading
-
     if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
         try:
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
         except (OSError, AttributeError):
@@ -318,11 +310,11 @@ def _worker_start(parent: int) -> None:
 
 
 def _on_dask(client, chunks: list[dict]):
-    from distributed import as_completed
+    from distributed import as_completed as finished  # lazy: Dask is optional (the `dask` extra)
 
     futures = {client.submit(run_chunk, c, pure=False): c for c in chunks}
     try:
-        for fut in as_completed(list(futures)):
+        for fut in finished(list(futures)):
             try:
                 yield fut.result()
             except Exception as exc:
@@ -337,19 +329,12 @@ def _on_dask(client, chunks: list[dict]):
 
 
 def _metric_keys() -> tuple:
-    from .metrics import METRIC_KEYS
-
     return METRIC_KEYS
 
 
 def write_metrics(config: SweepConfig, out: Path) -> list[dict]:
     """``out/metrics.csv``: for each cell in grid order and each seed in the file's order, the grid
     columns, ``seed`` and the metrics. Returns the rows (values as Python objects)."""
-    import csv
-    import io
-
-    from .output import atomic_write_text
-
     order = {s: i for i, s in enumerate(config.seeds)}
     rows = []
     for cell in config.cells:
@@ -381,8 +366,6 @@ def _csv_value(v) -> str:
 
 def read_metrics(path) -> list[dict]:
     """``metrics.csv`` back as dicts: numbers as int or float, empty as ``None``, JSON matrices as lists."""
-    import csv
-
     def parse(text: str):
         if text == "":
             return None
@@ -413,8 +396,6 @@ PLOTTED = (("K1_relerr_median", "K1 relative error, median over steps"),
 def write_figures(config: SweepConfig, rows: list[dict], folder: Path) -> list[str]:
     """Metric against each grid column (median across seeds, 95 % bootstrap band of the median), and a
     heatmap of the median over each pair of columns. Returns the files written."""
-    from .figures import sweep_heatmap, sweep_lines
-
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     varied = [name for name in config.columns if len(config.grid[name]) > 1]

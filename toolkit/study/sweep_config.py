@@ -30,7 +30,12 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..critics import registry
 from ..errors import InputError
+from ..model.scenarios import SCENARIOS, build_scenario
+from ..validation import check_nonnegative, check_nonnegative_int
+from ..version import __version__
+from .run import DEFAULT_BLOCK
 
 __all__ = ["GRID_NAMES", "SCENARIO_GRID_NAMES", "SweepConfig", "Cell", "load_config"]
 
@@ -77,13 +82,6 @@ class SweepConfig:
 def load_config(path) -> SweepConfig:
     """Read and check a sweep file; every cell is built once (scenario and method) so that a bad value
     fails here, before any work, with an :class:`InputError` naming it."""
-    from ..critics import registry
-    from ..model.scenarios import SCENARIOS, build_scenario
-    from ..validation import check_nonnegative, check_nonnegative_int
-    from .run import DEFAULT_BLOCK
-
-    from .. import __version__
-
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
@@ -189,6 +187,4 @@ def file_digest(file) -> str:
 
 
 def _method_param_names(method: str) -> set:
-    from ..critics import registry
-
     return set(registry.defaults(method))

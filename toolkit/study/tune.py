@@ -33,8 +33,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import multiprocessing as mp
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -43,12 +45,12 @@ import numpy as np
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import SCENARIOS, build_scenario
+from .figures import tuning_pareto
+from .pareto import DIVERGED, dominated, nondominated, nondominated_mask, valid
+from .run import run
 
 __all__ = ["TuneConfig", "DIVERGED", "UNSTABLE_PENALTY", "FALLBACK_PENALTY", "objectives", "evaluate", "tune",
            "valid", "dominated", "nondominated_mask", "nondominated", "pareto_front", "choose"]
-
-DIVERGED = 1e3
-"""Both objectives of a trial in which a seed diverged."""
 
 UNSTABLE_PENALTY = 10.0
 """Added to the K1 objective per unit fraction of unstable frozen closed loops after the warm-up."""
@@ -165,8 +167,6 @@ def _split(params: dict) -> tuple[dict, float | None]:
 def evaluate(config: dict, params: dict) -> tuple[tuple[float, float], dict]:
     """One trial (picklable: a worker process or a Dask worker runs it): the method with ``params`` on
     the tuning seeds, one thread."""
-    from .run import run
-
     cfg = TuneConfig(**{**config, "seeds": tuple(config["seeds"])})
     sc = build_scenario(cfg.scenario, steps=cfg.steps)
     method_params, noise = _split(params)
@@ -175,9 +175,14 @@ def evaluate(config: dict, params: dict) -> tuple[tuple[float, float], dict]:
     return objectives(res.metrics, res.diagnostics, steps_after)
 
 
-def _distributions(space: dict):
-    from optuna.distributions import FloatDistribution
+def _optuna():
+    import optuna  # lazy: 0.7 s to import, and only `occ tune` needs it
 
+    return optuna
+
+
+def _distributions(space: dict):
+    FloatDistribution = _optuna().distributions.FloatDistribution
     return {name: FloatDistribution(low, high, log=log) for name, (low, high, log) in space.items()}
 
 
@@ -186,8 +191,7 @@ def _storage(out: Path) -> str:
 
 
 def _open_study(config: TuneConfig, out: Path, sampler=None):
-    import optuna
-
+    optuna = _optuna()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=config.name, storage=_storage(out), directions=["minimize", "minimize"],
                                 sampler=sampler, load_if_exists=True)
@@ -205,24 +209,19 @@ def _open_study(config: TuneConfig, out: Path, sampler=None):
 def _sampler(config: TuneConfig, number: int):
     """The sampler that asks trial ``number``: seeded by the study's seed and the number, so what it asks
     depends on the finished trials only (TPE ignores running ones), not on when the process started."""
-    import optuna
-
-    return optuna.samplers.TPESampler(seed=config.seed * 1_000_003 + number, multivariate=True,
+    return _optuna().samplers.TPESampler(seed=config.seed * 1_000_003 + number, multivariate=True,
                                       n_startup_trials=min(10, config.trials))
 
 
 def _runner(workers: int | None, scheduler: str | None):
     """A function mapping a list of parameter dicts to their results, in order, and a closer."""
     if scheduler is not None:
-        from distributed import Client
+        from distributed import Client  # lazy: Dask is an optional dependency (the `dask` extra)
 
         client = Client(scheduler, timeout=10)
         return (lambda cfg, ps: client.gather([client.submit(evaluate, cfg, p, pure=False) for p in ps])), client.close
     if workers is None or workers <= 1:
         return (lambda cfg, ps: [evaluate(cfg, p) for p in ps]), (lambda: None)
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
     return (lambda cfg, ps: list(pool.map(evaluate, [cfg] * len(ps), ps))), (lambda: pool.shutdown(cancel_futures=True))
 
@@ -231,9 +230,8 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
          max_cost_ratio: float = math.inf, progress=None) -> dict:
     """Run (or resume) the study of ``config`` into ``out``; write ``trials.csv``, ``pareto.csv``,
     ``best.json`` and ``pareto.png``; return the chosen trial and the timing."""
-    import optuna
-    from optuna.trial import TrialState
-
+    optuna = _optuna()
+    TrialState = optuna.trial.TrialState
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -293,43 +291,11 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
               "wall_s": round(wall, 2), "optuna": optuna.__version__}
     (out / "best.json").write_text(json.dumps(record, indent=2) + "\n")
     try:
-        from .figures import tuning_pareto
-
         tuning_pareto({config.method: ([t.values for t in trials], [t.values for t in front])}, out / "pareto.png",
                       title=f"{config.name}: {len(trials)} trials")
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         pass
     return record
-
-
-def valid(points) -> np.ndarray:
-    """Which rows of ``points`` (T, 2) are trials that ran: finite, first objective below :data:`DIVERGED`."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return np.all(np.isfinite(pts), axis=1) & (pts[:, 0] < DIVERGED)
-
-
-def dominated(points, q) -> bool:
-    """Whether a row of ``points`` (T, 2) dominates ``q``: no worse in both objectives (both minimised),
-    better in one."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return bool(np.any(np.all(pts <= q, axis=1) & np.any(pts < q, axis=1)))
-
-
-def nondominated_mask(points) -> np.ndarray:
-    """Which rows of ``points`` (T, 2) are on the Pareto front: valid (:func:`valid`) and dominated by no
-    other valid row."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    ok = valid(pts)
-    mask = np.zeros(len(pts), dtype=bool)
-    mask[ok] = [not dominated(pts[ok], q) for q in pts[ok]]
-    return mask
-
-
-def nondominated(points) -> np.ndarray:
-    """The Pareto front of ``points`` (T, 2) (:func:`nondominated_mask`), sorted by the first objective."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    front = pts[nondominated_mask(pts)]
-    return front[np.argsort(front[:, 0], kind="stable")]
 
 
 def pareto_front(trials) -> list:

@@ -50,7 +50,7 @@ def solve_tracking_qp(problem: AugmentedProblem, eta0: np.ndarray, P_terminal: n
 
     Decision vector ``w = [eta(0..N), f(0..N-1)]``; the dynamics and ``eta(0)`` are equality constraints.
     """
-    import casadi as ca
+    import casadi as ca  # lazy: CasADi (0.3 s to import) serves only this independent check
 
     N, l, m = problem.steps, problem.l, problem.m
     ne, nf = (N + 1) * l, N * m

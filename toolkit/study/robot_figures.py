@@ -8,26 +8,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .figures import _plt, save
+
 __all__ = ["panda_configuration_and_torques"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    """Write to a temporary name, then rename (never a half-written figure)."""
-    path = Path(path)
-    tmp = path.with_name("." + path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    tmp.replace(path)
-    _plt().close(fig)
-    return path
 
 
 def panda_configuration_and_torques(result, robot, instants, dt: float, path: Path) -> Path:
@@ -75,4 +58,4 @@ def panda_configuration_and_torques(result, robot, instants, dt: float, path: Pa
     ax2.set(xlabel="joint", ylabel="peak |τ_j| / τ_max,j", title="peak torque (N m) per joint", ylim=(0, 1.15))
     ax2.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, Path(path))
