@@ -42,6 +42,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ..engine.linalg import is_pd
 from ..errors import InputError
 
 __all__ = ["pseudo_inertia", "pseudo_inertia_map", "dynamic_parameters", "project_physical", "adapt_step",
@@ -94,24 +95,6 @@ def _scaled_pseudo_inertia(theta: np.ndarray, b: int, inv_len: float, J: np.ndar
 
 
 @njit(cache=True)
-def _pd_shifted(J: np.ndarray, eps: float, work: np.ndarray) -> bool:
-    """Whether ``J - eps 1`` (4, 4, symmetric) is positive definite: a written-out Cholesky into ``work``."""
-    for j in range(4):
-        d = J[j, j] - eps
-        for k in range(j):
-            d -= work[j, k] * work[j, k]
-        if not d > 0.0:
-            return False
-        work[j, j] = math.sqrt(d)
-        for i in range(j + 1, 4):
-            s = J[i, j]
-            for k in range(j):
-                s -= work[i, k] * work[j, k]
-            work[i, j] = s / work[j, j]
-    return True
-
-
-@njit(cache=True)
 def project_physical(theta: np.ndarray, length: float, eps: float) -> int:
     """Π, in place: for each body whose scaled pseudo-inertia ``J_ℓ`` is not ``⪰ eps``, clip the eigenvalues
     of ``J_ℓ`` at ``eps`` (the Frobenius-nearest such matrix) and map back to ``π`` (``m = J₃₃``,
@@ -121,7 +104,7 @@ def project_physical(theta: np.ndarray, length: float, eps: float) -> int:
     moved = 0
     for b in range(theta.shape[0] // 10):
         _scaled_pseudo_inertia(theta, b, inv_len, J)
-        if _pd_shifted(J, eps, work):
+        if is_pd(J, eps, work):  # J_ℓ - eps 1 ≻ 0: a Cholesky factorisation into work
             continue
         w, V = np.linalg.eigh(J)
         Jp = (V * np.maximum(w, eps)) @ V.T

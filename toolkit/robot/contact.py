@@ -30,11 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.environment import Environment
 from ..errors import InputError
+from ..model.environment import Environment
 
-__all__ = ["SpringDamper", "spring_damper", "force_ramp", "loop_matrix", "loop_input", "AdmittanceStability",
-           "admittance_stability"]
+__all__ = ["SpringDamper", "spring_damper", "admittance_acceleration", "force_ramp", "loop_matrix", "loop_input",
+           "AdmittanceStability", "admittance_stability"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,17 @@ def spring_damper(env: Environment, sample_time: float) -> SpringDamper:
     with np.errstate(invalid="ignore", divide="ignore"):
         b = np.where(Ae < 1, Be * a / (Ae - 1), Be / sample_time)
     return SpringDamper(stiffness=a / b, damping=-1.0 / b)
+
+
+def admittance_acceleration(f_meas: float, f_ref: float, mass: float, limit: float) -> float:
+    """The admittance's virtual acceleration ``ẍ_r = (f_meas - f_ref) / m_v`` saturated at ``±a_max``
+    (``limit``, the torque budget of ``budget.py``; inf: none). Python floats: the inner loop's hot path."""
+    a = (f_meas - f_ref) / mass
+    if a > limit:
+        return limit
+    if a < -limit:
+        return -limit
+    return a
 
 
 def force_ramp(n_inner: int, dt: float, ramp_s: float) -> np.ndarray:

@@ -30,7 +30,9 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ..engine.linalg import is_pd
 from ..errors import DivergenceError, InputError
+from .contact import admittance_acceleration
 from .limits import WorkspaceError
 from .model import GRAVITY, Robot
 
@@ -120,21 +122,14 @@ def task_inverse_kinematics(robot: Panda, position: np.ndarray, rotation: np.nda
 def task_acceleration(J: np.ndarray, a_task: np.ndarray, a_post: np.ndarray) -> np.ndarray:
     """``q̈ = J⁺ (a_task - J a_post) + a_post`` with ``J⁺ = Jᵀ (J Jᵀ)⁻¹`` (``J`` (6, n) of full row rank):
     the task acceleration exactly, the posture acceleration projected on the null space of ``J``.
-    A written-out Cholesky of ``J Jᵀ`` (a LAPACK call costs ten times the arithmetic at this size)."""
+    The Cholesky factor ``J Jᵀ = L Lᵀ`` of :func:`toolkit.engine.linalg.is_pd`, then two triangular solves
+    (a LAPACK call costs ten times the arithmetic at this size); NaN where ``J`` is rank deficient."""
     m, n = J.shape
     A = J @ J.T
     r = a_task - J @ a_post
     L = np.zeros((m, m))
-    for j in range(m):  # A = L Lᵀ
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, m):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
+    if not is_pd(A, 0.0, L):  # A = L Lᵀ
+        return np.full(n, np.nan)
     y = np.empty(m)
     for i in range(m):  # L y = r
         acc = r[i]
@@ -277,8 +272,7 @@ class TaskSpaceArm:
         for i in range(self.n):
             fr = f_prev + (f_star - f_prev) * ramp[i]
             ref[0] = offx + xr
-            ar = (fm - fr) / mv  # the admittance along the environment's axis, |ẍ_r| <= a_max
-            ar = amax if ar > amax else -amax if ar < -amax else ar
+            ar = admittance_acceleration(fm, fr, mv, amax)  # along the environment's axis, |ẍ_r| <= a_max
             if sens.noisy:  # the controller's kinematics at the measured state, on its own data
                 qm, vm = sens.joints(q, v)
                 true_kin = self.H, self.x, self.J, self.twist, self.drift
