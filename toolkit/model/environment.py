@@ -86,7 +86,7 @@ ABRUPT_CHANGES = ((2000, 0.25), (4000, 1.0))
 
 
 def abrupt_profile(steps: int = 6000, changes=ABRUPT_CHANGES) -> Environment:
-    """Profile (53) with abrupt steps in the damping (issue 11: is a change re-learned?)::
+    """Profile (53) with abrupt steps in the damping, to see whether a method re-learns after a change::
 
         d(k) = 0.1 [sin(5e-4 k) + 1.1] c(k),   Ae(k) = 1 - 0.004 / d(k),   Be(k) = -0.01 / d(k)
 

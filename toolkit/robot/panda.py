@@ -209,7 +209,8 @@ class TaskSpaceArm:
     """The Panda's inner loop (module docstring), stepped by ``loop.simulate_robot`` one outer step at a time."""
 
     def __init__(self, robot: Panda, options, n_inner: int, dt: float, contact, stats, sensors):
-        self.robot, self.o, self.n, self.dt, self.contact, self.st, self.sens = robot, options, n_inner, dt, contact, stats, sensors
+        self.robot, self.o, self.n, self.dt = robot, options, n_inner, dt
+        self.contact, self.stats, self.sens = contact, stats, sensors
         self.ctrl = robot.scaled(options.mass_scale)
         self.off = np.asarray(options.offset, dtype=float)
         self.lower, self.upper = robot.lower_limit, robot.upper_limit
@@ -254,7 +255,7 @@ class TaskSpaceArm:
 
     def outer_step(self, k: int, f_prev: float, f_star: float, ramp: np.ndarray) -> float:
         """The ``n_inner`` inner steps of outer step k; returns the mean measured force over ``(kT, (k+1)T]``."""
-        o, st, sens, dt, nv = self.o, self.st, self.sens, self.dt, self.nv
+        o, stats, sens, dt, nv = self.o, self.stats, self.sens, self.dt, self.nv
         model, data = self.robot.model, self.robot.data
         cm, cd = self.ctrl.model, self.ctrl.data
         c, kst = float(self.contact.damping[k]), float(self.contact.stiffness[k])
@@ -265,7 +266,7 @@ class TaskSpaceArm:
         xr, vr, fm, f_true = self.xr, self.vr, self.f_meas, self.f_true
         R_ref, q_post = self.R_ref, self.q_post
         lo, hi = self.lower, self.upper
-        log = st.log
+        log = stats.log
         ref = self.off.copy()
         tlim = tlim if tlim < math.inf else 1e300
         f_sum = 0.0
@@ -287,13 +288,13 @@ class TaskSpaceArm:
                 qdd, e2 = task_step(self.J, self.H, self.twist, self.drift, ref, R_ref, ar, vr, kp, kd, q_post, q, v,
                                     kpn, kdn)
                 Jm0 = self.J[0]
-            st.sq_err += e2
-            if e2 > st.max_err:
-                st.max_err = e2
+            stats.sq_err += e2
+            if e2 > stats.max_err:
+                stats.max_err = e2
             tau = pin.rnea(cm, cd, qm, vm, qdd)  # τ = RNEA(q, q̇, q̈_des) - J_xᵀ f_meas
-            tau_plant, limited = _torques(tau, self.J[0], Jm0, fm, f_true, tlim, st.tau_peak)
+            tau_plant, limited = _torques(tau, self.J[0], Jm0, fm, f_true, tlim, stats.tau_peak)
             if limited:
-                st.limited += 1
+                stats.limited += 1
             if i == 0:
                 self.tau0 = tau.copy()
             if log:
@@ -315,7 +316,7 @@ class TaskSpaceArm:
         if not (np.all(np.isfinite(q)) and math.isfinite(f_sum)):
             raise DivergenceError(k, f"the arm's state is non-finite (q = {q.tolist()}); the inner loop is unstable")
         self.q, self.v, self.xr, self.vr, self.f_meas, self.f_true = q, v, xr, vr, fm, f_true
-        st.count += self.n
+        stats.count += self.n
         return f_sum / self.n
 
     def finish(self) -> dict:

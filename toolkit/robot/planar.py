@@ -34,7 +34,8 @@ class PlanarArm:
     def __init__(self, robot: Robot, options, n_inner: int, dt: float, contact, stats, sensors):
         if robot.nv != 2:
             raise InputError(f"robot: the planar loop needs a 2-joint arm for the 2 plane coordinates, got nv = {robot.nv}")
-        self.robot, self.o, self.n, self.dt, self.contact, self.st, self.sens = robot, options, n_inner, dt, contact, stats, sensors
+        self.robot, self.o, self.n, self.dt = robot, options, n_inner, dt
+        self.contact, self.stats, self.sens = contact, stats, sensors
         self.ctrl = robot.scaled(options.mass_scale)  # the controller's model, on its own data
         self.kin = robot.copy()                        # the reference's kinematics on their own data
         self.off = tuple(float(v) for v in options.offset)
@@ -90,7 +91,7 @@ class PlanarArm:
 
         The state is kept in Python floats and only the Pinocchio calls see arrays (a NumPy operation on a
         2-vector costs about 1 µs, the arithmetic nothing): about 20 µs an inner step in all."""
-        o, st, sens, dt = self.o, self.st, self.sens, self.dt
+        o, stats, sens, dt = self.o, self.stats, self.sens, self.dt
         model, data = self.robot.model, self.robot.data
         cm, cd = self.ctrl.model, self.ctrl.data
         c, kst = float(self.contact.damping[k]), float(self.contact.stiffness[k])
@@ -100,9 +101,9 @@ class PlanarArm:
         q1, q2, v1, v2 = float(self.q[0]), float(self.q[1]), float(self.v[0]), float(self.v[1])
         xr, vr, fm, f_true = self.xr, self.vr, self.f_meas, self.f_true
         x, y, J00, J01, J10, J11 = self.kin_now
-        adaptive, log, noisy = self.adaptive, st.log, sens.noisy
-        peak0, peak1 = st.tau_peak[0], st.tau_peak[1]
-        sq_err, max_err, limited = st.sq_err, st.max_err, st.limited
+        adaptive, log, noisy = self.adaptive, stats.log, sens.noisy
+        peak0, peak1 = stats.tau_peak[0], stats.tau_peak[1]
+        sq_err, max_err, limited = stats.sq_err, stats.max_err, stats.limited
         f_sum = 0.0
         for i in range(self.n):
             fr = f_prev + (f_star - f_prev) * ramp[i]  # contact.force_ramp: the (optionally smoothed) f*
@@ -163,9 +164,9 @@ class PlanarArm:
             raise DivergenceError(k, f"the arm's state is non-finite (q = {[q1, q2]}); the inner loop is unstable")
         self.xr, self.vr, self.f_meas, self.f_true = xr, vr, fm, f_true
         self.kin_now = (x, y, J00, J01, J10, J11)
-        st.tau_peak[0], st.tau_peak[1] = peak0, peak1
-        st.sq_err, st.max_err, st.limited = sq_err, max_err, limited
-        st.count += self.n
+        stats.tau_peak[0], stats.tau_peak[1] = peak0, peak1
+        stats.sq_err, stats.max_err, stats.limited = sq_err, max_err, limited
+        stats.count += self.n
         return f_sum / self.n
 
     def finish(self) -> dict:

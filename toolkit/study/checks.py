@@ -1,9 +1,9 @@
 """Every pass/fail check of the toolkit in one place: the tolerances of ``occ verify`` and the paper's
 expected results that ``occ reproduce`` checks. Each check returns ``{"check", "passed", "numbers"}``.
 
-The tolerances (:data:`TOLERANCES`, the targets of issue 2 (Core)), applied to every case of
-Section IV of the recommended critic ``critic`` (``drift``) and of ``lstdq``; a case may set its own
-(:data:`toolkit.study.verify.CASES`: the critic's cases at S1 = 1, R1 = 0.2 carry what issue 11 added):
+The tolerances (:data:`TOLERANCES`), applied to every case of Section IV of the recommended critic
+``critic`` (``drift``) and of ``lstdq``; a case may set its own (:data:`toolkit.study.verify.CASES`: the
+critic's cases at S1 = 1, R1 = 0.2 carry tighter gates of their own):
 
 * ``K1_median``: the median over seeds of each seed's median K1 relative error after the warm-up;
 * ``K1_p95``: the largest over seeds of each seed's 95th percentile;
@@ -107,8 +107,8 @@ def critic_converges(rows: list[dict]) -> dict:
 
 
 PAPER_K1_MEDIAN = 0.05
-"""The paper's critic at its tuned defaults converges on ``paper``: K1 median error at most 5 % (the
-fair-reproduction issue's target; with lambda = 0.99, the untuned value, it was 65.6 %)."""
+"""The paper's critic at its tuned defaults converges on ``paper``: K1 median error at most 5 % (an
+untuned forgetting factor, lambda = 0.99, gives 65.6 %: the check tells a tuned critic from an untuned one)."""
 
 
 def paper_converges(rows: list[dict]) -> dict:
@@ -136,11 +136,11 @@ def robot_tracks(tracking_rms_m: float, torque_peak_Nm: float) -> dict:
 
 
 ROBOT_TORQUE_PEAK_NM = 30.0
-"""The planar arm's plausible torque with the default options (issue 13: a 0.4 m, 2 kg arm whose gravity
-needs about 9 N m)."""
+"""The planar arm's plausible torque with the default options (a 0.4 m, 2 kg arm whose gravity needs about
+9 N m: the bound leaves room for the admittance's accelerations, not for a fault)."""
 
 PANDA_K1_RELERR_MEDIAN = 0.01
-"""The Panda in the loop: the critic's K1 error median (issue 13)."""
+"""The Panda in the loop: the bound on the critic's K1 error median."""
 
 
 def robot_torque_plausible(torque_peak_Nm: float) -> dict:

@@ -183,7 +183,7 @@ def stage_costs(trace, S1: np.ndarray, R1: np.ndarray, run: int = 0) -> np.ndarr
 
 
 def exploration_and_cost(results: dict, optimum, weights, dt: float, path: Path, window: int = 300) -> Path:
-    """What learning costs over time (issue 11): for each method of ``results`` (label: result, seed 0,
+    """What learning costs over time: for each method of ``results`` (label: result, seed 0,
     each at its own noise), the exploration it applied, ``sigma(k)`` = the RMS of the applied noise (43)
     over the last ``window`` steps, and the realised cost ratio so far, (44) summed to step k over the
     same sum for ``optimum`` (the noise-free LQR (9) from the same x0 and reference). The ratio at the

@@ -40,7 +40,7 @@ SEEDS = range(5)  # the report's statistics; the figures show seed 0
 PROPOSED = "paper"
 """Figs. 2-10 draw the paper's own method as "proposed" (the improved critic as an extra line)."""
 EPISODIC = ("critic", "paper", "time-invariant", "indirect")
-EXPLORATION_FIGURE = ("paper", "lstdq", "drift")  # episodic_exploration_cost.png (issue 11)
+EXPLORATION_FIGURE = ("paper", "lstdq", "drift")  # the methods of episodic_exploration_cost.png
 WINDOW = (8900, 9900)
 """Figs. 11-12: the steps of ``episodic`` around the dip of (53) to Ae = 0.6 at step 9425, where the
 time-invariant gains destabilise the loop (``paper``'s 500 steps move Ae by 0.7 %: no method differs there)."""
@@ -69,7 +69,7 @@ def tuning_records(folder: Path = TUNING) -> dict:
 
 def front_dominance(records: dict, new: str = "drift", old: str = "lstdq") -> dict:
     """Per scenario and plane: how many points of ``old``'s Pareto front a point of ``new``'s front
-    dominates (at least as good in both, better in one: issue 11's "a front that dominates today's")."""
+    dominates (at least as good in both objectives, better in one)."""
     out = {}
     for sc, recs in records.items():
         if new not in recs or old not in recs:

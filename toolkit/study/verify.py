@@ -35,21 +35,20 @@ class Case:
 
 
 CRITIC_PAPER = {
-    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.357 % (seeds 0-19)
-    "settle": 25,  # issue 11 target (the median seed); drift settles at 12
-    "cost_ratio": 2.0,  # issue 11 target (the transient from K = 0 included); drift measures 1.937
+    "K1_median": 0.005,  # 0.5 %; drift measures 0.357 % (seeds 0-19)
+    "settle": 25,  # the median seed's settle step; drift settles at 12
+    "cost_ratio": 2.0,  # the transient from K = 0 included; drift measures 1.937
 }
 CRITIC_EPISODIC = {
-    "K1_median": 0.005,  # issue 11 target 0.5 %; drift measures 0.106 %
-    "K1_p95": 0.02,  # issue 11 target 2 % for every seed; drift's worst seed 1.07 %
-    "settle": 300,  # issue 11 target (the median seed; no 5 % spike after the first episode); drift settles at 12
-    "cost_ratio": 1.05,  # issue 11 target; drift measures 1.035 (lstdq 2.13)
-    "K2_median": 0.01,  # issue 11 target (all scored steps); drift measures 0.082 %
+    "K1_median": 0.005,  # 0.5 %; drift measures 0.106 %
+    "K1_p95": 0.02,  # 2 % for every seed; drift's worst seed 1.07 %
+    "settle": 300,  # the median seed, no 5 % spike after the first episode; drift settles at 12
+    "cost_ratio": 1.05,  # what learning may cost over the optimum; drift measures 1.035 (lstdq 2.13)
+    "K2_median": 0.01,  # all scored steps; drift measures 0.082 %
 }
-"""What issue 11 added for the recommended critic at S1 = 1, R1 = 0.2, with what ``drift`` measured
-(seeds 0-19, ``python benchmarks/issue11.py``); the other statistics keep
-:data:`toolkit.study.checks.TOLERANCES`, and so do the other weights. The cost ratios are the issue's
-limits: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
+"""The recommended critic's own gates at S1 = 1, R1 = 0.2, with what ``drift`` measured (seeds 0-19,
+``python benchmarks/issue11.py``); the other statistics keep :data:`toolkit.study.checks.TOLERANCES`,
+and so do the other weights. The cost ratios are the targets set for the critic: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
 against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
 
 GATED = set(TOLERANCES) | {"cost_ratio", "K2_median"}
@@ -60,7 +59,7 @@ CASES = {c.name: c for c in (
     Case("paper_S1-1_R1-0.01", "paper", 1.0, 0.01),
     Case("paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2),
     Case("episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, tolerances=CRITIC_EPISODIC),
-    # lstdq, the recommended critic before drift, keeps the gates of issue 2 at every weight
+    # lstdq is held to the general gates (TOLERANCES) at every weight
     Case("lstdq_paper_S1-1_R1-0.2", "paper", 1.0, 0.2, method="lstdq"),
     Case("lstdq_paper_S1-1_R1-0.01", "paper", 1.0, 0.01, method="lstdq"),
     Case("lstdq_paper_S1-0.5_R1-0.2", "paper", 0.5, 0.2, method="lstdq"),
