@@ -8,6 +8,7 @@ The Cartesian coordinates of a planar arm are the two world axes ``plane`` spans
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib.resources import as_file, files
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +19,11 @@ from ..validation import check_positive
 from .model import GRAVITY, Robot
 from .panda import load_panda
 
-__all__ = ["ROBOTS", "ROBOTS_DIR", "load_robot"]
+__all__ = ["ROBOTS", "ROBOT_FILES", "load_robot"]
 
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
-"""The repository's ``robots/`` folder (URDF files)."""
+ROBOT_FILES = files("toolkit") / "data" / "robots"
+"""The URDF files of the named robots, package data: the repository's ``robots/`` folder, which
+``toolkit/data/robots`` links to and a build copies into the wheel (``pyproject.toml``, package-data)."""
 
 
 @dataclass(frozen=True)
@@ -105,7 +107,8 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
         plane, normal, name = preset.plane, preset.normal, robot
         ee_frame = ee_frame or preset.ee_frame
         if preset.source == "urdf":
-            model = pin.buildModelFromUrdf(str(ROBOTS_DIR / preset.name))
+            with as_file(ROBOT_FILES / preset.name) as urdf:  # a file path, which Pinocchio's parser needs
+                model = pin.buildModelFromUrdf(str(urdf))
         else:
             import example_robot_data  # lazy: its model loaders take 0.5 s to import
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +45,10 @@ EXPLORATION_FIGURE = ("paper", "lstdq", "drift")  # the methods of episodic_expl
 WINDOW = (8900, 9900)
 """Figs. 11-12: the steps of ``episodic`` around the dip of (53) to Ae = 0.6 at step 9425, where the
 time-invariant gains destabilise the loop (``paper``'s 500 steps move Ae by 0.7 %: no method differs there)."""
-TUNING = Path(__file__).resolve().parents[2] / "benchmarks" / "tuning"
-"""The committed tuning records (``occ tune``); reproduce reads them, it never reruns the tuning."""
+TUNING = files("toolkit") / "data" / "tuning"
+"""The committed tuning records (``occ tune``), package data: ``benchmarks/tuning/``, which
+``toolkit/data/tuning`` links to and a build copies into the wheel (its ``best.json``, ``trials.csv``,
+``pareto.csv``). reproduce reads them, it never reruns the tuning."""
 
 
 def comparison_noise() -> float:
@@ -53,7 +56,7 @@ def comparison_noise() -> float:
     return registry.spec(PROPOSED).default_noise
 
 
-def tuning_records(folder: Path = TUNING) -> dict:
+def tuning_records(folder=TUNING) -> dict:
     """``{scenario: {method: {"K1": points, "K1_p95": points}}}`` of the committed tuning records, the
     points ``(K1 objective, cost_ratio)`` and ``(worst seed's K1 p95, cost_ratio)`` of every trial."""
     if not folder.is_dir():

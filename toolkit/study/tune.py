@@ -31,6 +31,7 @@ The protocol, the same for every method:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import multiprocessing as mp
@@ -322,11 +323,15 @@ def _write_trials(path: Path, trials, config: TuneConfig) -> None:
 
 
 def read_records(folder) -> dict:
-    """``{method: (trials, front)}`` from committed tuning folders under ``folder`` (each with a
-    ``trials.csv`` and a ``pareto.csv``), as lists of dict rows."""
+    """``{method@scenario: (trials, front, best)}`` from the tuning folders under ``folder`` (a path or an
+    ``importlib.resources`` folder; each study with a ``best.json``, ``trials.csv`` and ``pareto.csv``),
+    the tables as lists of dict rows, in the order of the folders' names."""
+    folder = Path(folder) if isinstance(folder, str) else folder
     out = {}
-    for sub in sorted(Path(folder).glob("*/best.json")):
-        rec = json.loads(sub.read_text())
-        rows = lambda f: list(csv.DictReader(open(sub.parent / f)))  # noqa: E731
-        out[rec["config"]["method"] + "@" + rec["config"]["scenario"]] = (rows("trials.csv"), rows("pareto.csv"), rec)
+    for sub in sorted(folder.iterdir(), key=lambda entry: entry.name):
+        if not (sub / "best.json").is_file():
+            continue
+        rec = json.loads((sub / "best.json").read_text())
+        rows = [list(csv.DictReader(io.StringIO((sub / f).read_text()))) for f in ("trials.csv", "pareto.csv")]
+        out[rec["config"]["method"] + "@" + rec["config"]["scenario"]] = (*rows, rec)
     return out
