@@ -1,3 +1,7 @@
+import os
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,3 +21,16 @@ def episodic_scenario():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20240611)
+
+
+def pytest_sessionfinish(session):
+    """With ``OCC_MODULES_REPORT=FILE``: write to FILE the toolkit modules no test of this session imported
+    (the fast lane's check that it touches every module; docs/topics/package-layout.md)."""
+    report = os.environ.get("OCC_MODULES_REPORT")
+    if not report:
+        return
+    root = Path(__file__).resolve().parents[1] / "toolkit"
+    names = {".".join(("toolkit", *p.relative_to(root).with_suffix("").parts)).removesuffix(".__init__")
+             for p in root.rglob("*.py")}
+    missing = sorted(n for n in names if n not in sys.modules and n != "toolkit.__main__")
+    Path(report).write_text("".join(f"{n}\n" for n in missing))

@@ -117,6 +117,7 @@ def test_sigterm_marks_the_set_interrupted_and_removes_the_temporary_folder(tmp_
     assert not list(tmp_path.glob(".o.*")), list(tmp_path.glob(".o.*"))
 
 
+@pytest.mark.slow  # five occ simulate processes per seed
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_sigkill_of_simulate_at_random_moments(tmp_path, seed):
     """An older complete set of seed 7 is in --out; a run of seed 3 is killed at a random moment."""
@@ -144,6 +145,7 @@ def test_sigkill_of_simulate_at_random_moments(tmp_path, seed):
     assert not [p for p in tmp_path.glob(".o.*")], "the rerun removes the killed run's temporary folder"
 
 
+@pytest.mark.slow  # an occ reproduce process run for seconds, then stopped
 def test_sigterm_of_reproduce_leaves_no_temporary_folder_and_no_old_report(tmp_path):
     """One kill of occ reproduce in the suite (it takes a minute whole); more in benchmarks/kill_reproduce.py."""
     out = tmp_path / "rep"

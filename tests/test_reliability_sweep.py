@@ -122,6 +122,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow  # a sweep process with two spawned workers
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigkill_of_the_parent_ends_its_workers(tmp_path):
     """Was: SIGKILL of the sweep's process left its worker processes running."""
@@ -144,6 +145,7 @@ def test_sigkill_of_the_parent_ends_its_workers(tmp_path):
     assert not [p for p in workers if _alive(p)], "workers outlived their parent"
 
 
+@pytest.mark.slow  # sweep processes killed and rerun
 @pytest.mark.parametrize("seed", [0, 1])
 def test_sigkill_of_sweep_at_random_moments(tmp_path, seed, capsys):
     config = _setup(tmp_path)

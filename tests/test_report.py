@@ -7,6 +7,7 @@ import pytest
 from toolkit.cli import main
 
 
+@pytest.mark.slow  # every case of occ verify, 20 seeds each
 def test_verify_passes_for_the_improved_critic(capsys):
     from toolkit.study.verify import CASES
 
@@ -55,6 +56,7 @@ def test_reproduce_unwritable_out_exits_2(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # the whole of occ reproduce (about half a minute warm)
 def test_reproduce_writes_every_figure_and_the_report(tmp_path):
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--no-progress"]) == 0

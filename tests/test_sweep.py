@@ -64,6 +64,7 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_cells(tmp_path):
     assert third["chunks_run"] == 4 and third["rows_reused"] == 20 and third["rows"] == 28
 
 
+@pytest.mark.slow  # spawns two worker processes
 def test_local_processes_give_the_table_of_one_process(tmp_path):
     cfg = load_config(_write(tmp_path, EXAMPLE.format(steps=300, seeds=3)))
     run_sweep(cfg, tmp_path / "one", workers=1, show_progress=False, figures=False)
@@ -72,6 +73,7 @@ def test_local_processes_give_the_table_of_one_process(tmp_path):
     assert (tmp_path / "one" / "metrics.csv").read_text() == (tmp_path / "two" / "metrics.csv").read_text()
 
 
+@pytest.mark.slow  # starts a Dask LocalCluster of two processes
 def test_a_dask_local_cluster_gives_the_table_of_the_local_run(tmp_path):
     """2 parameters x 20 seeds through a LocalCluster on loopback (2 worker processes)."""
     distributed = pytest.importorskip("distributed")
