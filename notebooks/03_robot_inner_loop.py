@@ -109,7 +109,7 @@ for loop in ("computed-torque", "adaptive"):
 # ## The Panda (`panda.py`): task-space inverse dynamics, the admittance along x, a null-space posture
 
 # %%
-from toolkit.robot.figures import panda_configuration_and_torques
+from toolkit.study.robot_figures import panda_configuration_and_torques
 
 panda = load_robot("panda")
 pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True))
