@@ -30,7 +30,10 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ..engine.linalg import is_pd
 from ..errors import DivergenceError, InputError
+from .contact import admittance_acceleration
+from .limits import WorkspaceError
 from .model import GRAVITY, Robot
 
 __all__ = ["PANDA_READY", "PANDA_OFFSET", "Panda", "load_panda", "TaskSpaceArm", "task_inverse_kinematics"]
@@ -69,7 +72,7 @@ class Panda(Robot):
 
 def load_panda(ee_frame: str | None = None, gravity="vertical", finger_position: float = 0.0) -> Panda:
     """The Panda of example-robot-data, fingers locked at ``finger_position`` (m) by ``buildReducedModel``."""
-    import example_robot_data
+    import example_robot_data  # lazy: its model loaders take 0.5 s to import, and only the Panda needs them
 
     full = example_robot_data.load("panda").model
     lock = [full.getJointId(name) for name in FINGERS]
@@ -97,8 +100,6 @@ def load_panda(ee_frame: str | None = None, gravity="vertical", finger_position:
 def task_inverse_kinematics(robot: Panda, position: np.ndarray, rotation: np.ndarray, q_guess: np.ndarray,
                             tol: float = 1e-10, max_iter: int = 200) -> np.ndarray:
     """A configuration putting the TCP at ``position`` with ``rotation`` (damped least squares from ``q_guess``)."""
-    from .kinematics import WorkspaceError
-
     q = np.array(q_guess, dtype=float)
     m, d, fid = robot.model, robot.data, robot.fid
     err = np.inf
@@ -121,21 +122,14 @@ def task_inverse_kinematics(robot: Panda, position: np.ndarray, rotation: np.nda
 def task_acceleration(J: np.ndarray, a_task: np.ndarray, a_post: np.ndarray) -> np.ndarray:
     """``q̈ = J⁺ (a_task - J a_post) + a_post`` with ``J⁺ = Jᵀ (J Jᵀ)⁻¹`` (``J`` (6, n) of full row rank):
     the task acceleration exactly, the posture acceleration projected on the null space of ``J``.
-    A written-out Cholesky of ``J Jᵀ`` (a LAPACK call costs ten times the arithmetic at this size)."""
+    The Cholesky factor ``J Jᵀ = L Lᵀ`` of :func:`toolkit.engine.linalg.is_pd`, then two triangular solves
+    (a LAPACK call costs ten times the arithmetic at this size); NaN where ``J`` is rank deficient."""
     m, n = J.shape
     A = J @ J.T
     r = a_task - J @ a_post
     L = np.zeros((m, m))
-    for j in range(m):  # A = L Lᵀ
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, m):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
+    if not is_pd(A, 0.0, L):  # A = L Lᵀ
+        return np.full(n, np.nan)
     y = np.empty(m)
     for i in range(m):  # L y = r
         acc = r[i]
@@ -215,7 +209,8 @@ class TaskSpaceArm:
     """The Panda's inner loop (module docstring), stepped by ``loop.simulate_robot`` one outer step at a time."""
 
     def __init__(self, robot: Panda, options, n_inner: int, dt: float, contact, stats, sensors):
-        self.robot, self.o, self.n, self.dt, self.contact, self.st, self.sens = robot, options, n_inner, dt, contact, stats, sensors
+        self.robot, self.o, self.n, self.dt = robot, options, n_inner, dt
+        self.contact, self.stats, self.sens = contact, stats, sensors
         self.ctrl = robot.scaled(options.mass_scale)
         self.off = np.asarray(options.offset, dtype=float)
         self.lower, self.upper = robot.lower_limit, robot.upper_limit
@@ -260,7 +255,7 @@ class TaskSpaceArm:
 
     def outer_step(self, k: int, f_prev: float, f_star: float, ramp: np.ndarray) -> float:
         """The ``n_inner`` inner steps of outer step k; returns the mean measured force over ``(kT, (k+1)T]``."""
-        o, st, sens, dt, nv = self.o, self.st, self.sens, self.dt, self.nv
+        o, stats, sens, dt, nv = self.o, self.stats, self.sens, self.dt, self.nv
         model, data = self.robot.model, self.robot.data
         cm, cd = self.ctrl.model, self.ctrl.data
         c, kst = float(self.contact.damping[k]), float(self.contact.stiffness[k])
@@ -271,15 +266,14 @@ class TaskSpaceArm:
         xr, vr, fm, f_true = self.xr, self.vr, self.f_meas, self.f_true
         R_ref, q_post = self.R_ref, self.q_post
         lo, hi = self.lower, self.upper
-        log = st.log
+        log = stats.log
         ref = self.off.copy()
         tlim = tlim if tlim < math.inf else 1e300
         f_sum = 0.0
         for i in range(self.n):
             fr = f_prev + (f_star - f_prev) * ramp[i]
             ref[0] = offx + xr
-            ar = (fm - fr) / mv  # the admittance along the environment's axis, |ẍ_r| <= a_max
-            ar = amax if ar > amax else -amax if ar < -amax else ar
+            ar = admittance_acceleration(fm, fr, mv, amax)  # along the environment's axis, |ẍ_r| <= a_max
             if sens.noisy:  # the controller's kinematics at the measured state, on its own data
                 qm, vm = sens.joints(q, v)
                 true_kin = self.H, self.x, self.J, self.twist, self.drift
@@ -294,13 +288,13 @@ class TaskSpaceArm:
                 qdd, e2 = task_step(self.J, self.H, self.twist, self.drift, ref, R_ref, ar, vr, kp, kd, q_post, q, v,
                                     kpn, kdn)
                 Jm0 = self.J[0]
-            st.sq_err += e2
-            if e2 > st.max_err:
-                st.max_err = e2
+            stats.sq_err += e2
+            if e2 > stats.max_err:
+                stats.max_err = e2
             tau = pin.rnea(cm, cd, qm, vm, qdd)  # τ = RNEA(q, q̇, q̈_des) - J_xᵀ f_meas
-            tau_plant, limited = _torques(tau, self.J[0], Jm0, fm, f_true, tlim, st.tau_peak)
+            tau_plant, limited = _torques(tau, self.J[0], Jm0, fm, f_true, tlim, stats.tau_peak)
             if limited:
-                st.limited += 1
+                stats.limited += 1
             if i == 0:
                 self.tau0 = tau.copy()
             if log:
@@ -322,7 +316,7 @@ class TaskSpaceArm:
         if not (np.all(np.isfinite(q)) and math.isfinite(f_sum)):
             raise DivergenceError(k, f"the arm's state is non-finite (q = {q.tolist()}); the inner loop is unstable")
         self.q, self.v, self.xr, self.vr, self.f_meas, self.f_true = q, v, xr, vr, fm, f_true
-        st.count += self.n
+        stats.count += self.n
         return f_sum / self.n
 
     def finish(self) -> dict:
