@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, shutdown
 from .errors import DivergenceError, InputError
 
 __all__ = ["main", "EXIT_CODES"]
@@ -32,8 +31,24 @@ def _sub(sub, name: str, help_: str, description: str) -> argparse.ArgumentParse
                           formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
+class _MethodNames:
+    """The registry's method names, read when argparse first checks or lists a ``--method`` value (so
+    ``occ --help`` and ``occ --version`` import neither NumPy nor Numba)."""
+
+    def _names(self):
+        from .critics.registry import NAMES
+
+        return NAMES
+
+    def __contains__(self, name):
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
 def _parser() -> argparse.ArgumentParser:
-    from .critics.registry import NAMES  # cheap: no python-control
+    NAMES = _MethodNames()
 
     parser = argparse.ArgumentParser(
         prog="occ", epilog=EXIT_CODES,
@@ -49,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", default="paper", choices=SCENARIOS,
                      help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
                           "reference re-triggered every 300 steps (26000 steps)")
-    sim.add_argument("--method", default="critic", choices=NAMES,
+    sim.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD",
                      help="critic (= drift, the recommended critic), lstdq (LSTD-Q), paper (the paper's critic as stated), lqr "
                           "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
     sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
@@ -91,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--scenario", action="append", default=None, choices=SCENARIOS,
                       help="repeatable (default: both)")
     cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
-    cmp_.add_argument("--method", action="append", default=None, choices=NAMES,
+    cmp_.add_argument("--method", action="append", default=None, choices=NAMES, metavar="METHOD",
                       help="restrict to these methods (repeatable)")
 
     rep = _sub(sub, "reproduce", "the simulation study of Section IV: figures, report.md, report.json",
@@ -107,7 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--case", action="append", default=None, help="a case name, or all (default: all)")
     ver.add_argument("--case-file", default=None, help="a TOML file of [[case]] tables (the fields of "
                                                        "toolkit.study.verify.Case)")
-    ver.add_argument("--method", default=None, choices=NAMES, help="verify this method instead of each case's")
+    ver.add_argument("--method", default=None, choices=NAMES, metavar="METHOD", help="verify this method instead of each case's")
     ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
     ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a method parameter")
 
@@ -129,7 +144,7 @@ def _parser() -> argparse.ArgumentParser:
                "TPE study (objectives: K1 error, cost ratio; unstable steps and fallbacks penalised) on tuning seeds "
                "disjoint from the evaluation seeds; the study lives in DIR/study.db, so it resumes and several workers "
                "can share it (the protocol: toolkit/study/tune.py, README 'Tuning').")
-    tun.add_argument("--method", required=True, choices=NAMES, help="the method to tune")
+    tun.add_argument("--method", required=True, choices=NAMES, metavar="METHOD", help="the method to tune")
     tun.add_argument("--scenario", default="paper", choices=SCENARIOS, help="the scenario (default paper)")
     tun.add_argument("--steps", type=int, default=None, help="override the scenario's number of steps")
     tun.add_argument("--trials", type=int, default=100, help="the trial budget (default 100)")
@@ -157,7 +172,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
     bench.add_argument("--robot", default="planar2", help="robot: planar2 (default), double_pendulum or panda")
-    bench.add_argument("--method", default="critic", choices=NAMES, help="ensemble: the method (default critic)")
+    bench.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD", help="ensemble: the method (default critic)")
     return parser
 
 
@@ -390,27 +405,38 @@ COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce,
             "sweep": _sweep, "tune": _tune, "bench": _bench}
 
 
-def _terminate(signum, frame):
-    """SIGTERM and SIGHUP end the run like Ctrl-C does: the ``finally`` blocks remove temporary files and
-    the result set is marked as interrupted (SIGKILL runs no code: the next run cleans up)."""
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
 def main(argv=None) -> int:
     """Run ``occ`` with ``argv`` (default: the command line) and return its exit code: 0 done, 1 a check
-    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted, 141 its output's
-    reader closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
+    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted (Ctrl-C,
+    SIGTERM, SIGHUP: :mod:`toolkit.shutdown`, installed before anything else), 141 its output's reader
+    closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
+    previous = shutdown.install()
     try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:
-        return exc.code if isinstance(exc.code, int) else 2
-    previous = {}
-    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            try:
-                previous[sig] = signal.signal(sig, _terminate)
-            except ValueError:  # not the main thread (a test calling main from a thread)
-                pass
+        try:
+            args = _parser().parse_args(argv)
+        except SystemExit as exc:
+            return exc.code if isinstance(exc.code, int) else 2
+        return _run(args)
+    except KeyboardInterrupt as exc:
+        print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
+        return 130
+    finally:
+        shutdown.restore(previous)
+
+
+def _run(args) -> int:
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:  # shown after the run, not before a clean refusal
+        warnings.simplefilter("default")
+        code = _dispatch(args)
+    if code != 2:
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return code
+
+
+def _dispatch(args) -> int:
     try:
         return COMMANDS[args.command](args)
     except InputError as exc:
@@ -419,9 +445,6 @@ def main(argv=None) -> int:
     except DivergenceError as exc:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
-    except KeyboardInterrupt as exc:
-        print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # the reader went away (occ ... | head): stop quietly, as a SIGPIPE would
         import os
 
@@ -442,9 +465,6 @@ def main(argv=None) -> int:
         print(f"occ: internal error: {type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno}; "
               "set OCC_TRACEBACK=1 for the traceback, and please report it)", file=sys.stderr)
         return 1
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

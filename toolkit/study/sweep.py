@@ -274,8 +274,10 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from ..shutdown import worker_start
+
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_worker_start,
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=worker_start,
                              initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(run_chunk, dict(c, threads=threads)): c for c in chunks}
         try:
@@ -288,33 +290,6 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
             for fut in futures:
                 fut.cancel()
             raise
-
-
-def _worker_start(parent: int) -> None:
-    """In each local worker process: end when the sweep's process ends, even by SIGKILL (which runs no
-    code in the parent). On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
-    everywhere a daemon thread polls ``os.getppid()`` and exits once the parent is gone."""
-    import sys
-    import threading
-
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="occ-parent-watchdog", daemon=True).start()
 
 
 def _on_dask(client, chunks: list[dict]):

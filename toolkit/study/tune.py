@@ -223,7 +223,10 @@ def _runner(workers: int | None, scheduler: str | None):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    from ..shutdown import worker_start
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=worker_start,
+                               initargs=(os.getpid(),))  # the workers end with this process, even by SIGKILL
     return (lambda cfg, ps: list(pool.map(evaluate, [cfg] * len(ps), ps))), (lambda: pool.shutdown(cancel_futures=True))
 
 
