@@ -200,7 +200,7 @@ def _simulate(args) -> int:
     from .critics import registry
     from .model.scenarios import build_scenario
     from .progress import Progress
-    from .study.output import SIMULATE_FILES, ResultSet, summary, write_inner_log, write_summary, write_trace
+    from .study.output import ResultSet, summary, write_inner_log, write_summary, write_trace
     from .study.run import run
     from .validation import check_nonnegative_int
 
@@ -220,7 +220,7 @@ def _simulate(args) -> int:
     if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
     out = Path(args.out)
-    result_set = ResultSet(out, "summary.json", lambda name: name in SIMULATE_FILES)
+    result_set = ResultSet(out, "summary.json", "simulate")
     about = {"method": method, "scenario": scenario.spec.name, "seed": args.seed, "steps": scenario.steps}
     tmp = result_set.begin(about)
     try:

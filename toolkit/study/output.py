@@ -20,7 +20,7 @@ __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_o
            "write_inner_log", "ResultSet", "SIMULATE_FILES"]
 
 SIMULATE_FILES = ("trace.csv", "summary.json", "inner.csv")
-"""The files of an ``occ simulate`` result set (a folder holding anything else is not overwritten)."""
+"""The files of an ``occ simulate`` result set."""
 
 SUMMARY_KEYS = ("status", "method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
                 "K2_relerr_median_excited", "K2_relerr_p95_excited", "settle_step", "frozen_subopt_median",
@@ -29,19 +29,13 @@ SUMMARY_KEYS = ("status", "method", "scenario", "seed", "steps", "warmup", "K1_r
 """Top-level keys of ``summary.json`` that scripts can rely on."""
 
 
-def prepare_out_dir(path) -> Path:
-    """Create ``path`` (a folder that is written file by file, as a sweep's resume store) or raise an
-    :class:`InputError` naming ``--out``."""
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out: cannot create the directory {str(out)!r} ({exc.strerror})") from exc
-    if not out.is_dir():
-        raise InputError(f"--out: {str(out)!r} is not a directory")
-    if not os.access(out, os.W_OK):
-        raise InputError(f"--out: the directory {str(out)!r} is not writable")
-    return out
+def prepare_out_dir(path, kind: str = "sweep", entries=("cells", "figures", "metrics.csv", "sweep.json")) -> Path:
+    """Create ``path`` (a folder that is written file by file, as a sweep's resume store) after the
+    ownership rule of :mod:`toolkit.study.ownership` (a folder holding anything else is refused), or raise
+    an :class:`InputError` naming ``--out``."""
+    from .ownership import claim
+
+    return claim(path, kind, entries)
 
 
 def _umask() -> int:
@@ -119,7 +113,10 @@ def _swap_in(new: Path, out: Path) -> None:
         shutil.rmtree(new, ignore_errors=True)  # new now holds the old set
         return
     if out.exists():
+        from .ownership import write_marker
+
         old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-", dir=out.parent))
+        write_marker(old, "temporary", ["set"])
         os.rename(out, old / "set")
         os.rename(new, out)
         shutil.rmtree(old, ignore_errors=True)
@@ -139,10 +136,16 @@ def _pid_alive(pid: int) -> bool:
 
 def _remove_stale_temporaries(out: Path) -> None:
     """Remove the temporary folders of earlier runs into ``out`` whose process is gone (a SIGKILL runs
-    no code, so its temporary folder can only be removed by the next run)."""
+    no code, so its temporary folder can only be removed by the next run): only folders that hold the
+    toolkit's ``temporary`` marker (:mod:`toolkit.study.ownership`), never one guessed from its name."""
+    from .ownership import read_marker
+
     for entry in out.parent.glob(f".{glob_escape(out.name)}.*"):
         parts = entry.name[len(out.name) + 2:].split("-")
         if entry.is_dir() and len(parts) >= 2 and parts[0] in ("tmp", "old") and parts[1].isdigit():
+            record = read_marker(entry)
+            if record is None or record["kind"] != "temporary":
+                continue
             if int(parts[1]) != os.getpid() and not _pid_alive(int(parts[1])):
                 shutil.rmtree(entry, ignore_errors=True)
 
@@ -156,8 +159,8 @@ def glob_escape(name: str) -> str:
 class ResultSet:
     """The files of one run (``occ simulate``, ``occ reproduce``) as one unit.
 
-    :meth:`begin` checks that ``out`` is empty or holds only an earlier set (``owned(name)`` is True for
-    each entry), replaces that set by one whose status file says ``"status": "running"`` (so an
+    :meth:`begin` checks ``out`` by the ownership rule (:func:`toolkit.study.ownership.check_out`: empty,
+    or an earlier set of the same ``kind`` proven by its marker), replaces that set by one whose status file says ``"status": "running"`` (so an
     interrupted run never leaves the earlier set looking current), and returns a fresh temporary folder
     beside ``out`` (``.NAME.tmp-PID-XXXX``). :meth:`commit` swaps that folder in whole;
     :meth:`fail` swaps in a set holding only the status file with the status and the reason (a
@@ -165,49 +168,55 @@ class ResultSet:
     temporary folder; a SIGKILL leaves it, and the next run into ``out`` removes it.
     """
 
-    def __init__(self, out, status_file: str, owned):
+    def __init__(self, out, status_file: str, kind: str):
         self.out = Path(out)
         self.status_file = status_file
-        self.owned = owned
+        self.kind = kind
         self.tmp: Path | None = None
 
     def _fresh(self) -> Path:
+        from .ownership import write_marker
+
         try:
-            return Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-{os.getpid()}-", dir=self.out.parent))
+            folder = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-{os.getpid()}-", dir=self.out.parent))
+            write_marker(folder, "temporary", [])
+            return folder
         except OSError as exc:
             raise InputError(f"--out: cannot write beside {str(self.out)!r} ({exc.strerror})") from None
+
+    def _mark(self, folder: Path) -> None:
+        """The folder becomes a set of this kind: its marker lists what it holds."""
+        from .ownership import MARKER, write_marker
+
+        write_marker(folder, self.kind, [e.name for e in folder.iterdir() if e.name != MARKER])
+        _apply_umask(folder)
 
     def _swap_status(self, data: dict) -> None:
         folder = self._fresh()
         try:
             (folder / self.status_file).write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")
-            _apply_umask(folder)
+            self._mark(folder)
             _swap_in(folder, self.out)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
 
     def begin(self, info: dict | None = None) -> Path:
-        out = self.out
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out: {str(out)!r} exists and is not a directory")
+        from .ownership import check_out
+
+        out = check_out(self.out, self.kind, whole=True)
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"--out: cannot create the directory {str(out.parent)!r} ({exc.strerror})") from None
         if not os.access(out.parent, os.W_OK):
             raise InputError(f"--out: the directory {str(out.parent)!r} is not writable")
-        if out.is_dir():
-            foreign = sorted(e.name for e in out.iterdir() if not self.owned(e.name))
-            if foreign:
-                raise InputError(f"--out: expected an empty directory or an earlier result set, got {str(out)!r} "
-                                 f"holding {foreign[:5]}{' ...' if len(foreign) > 5 else ''} (nothing was changed)")
         _remove_stale_temporaries(out)
         self._swap_status({"status": "running", "pid": os.getpid(), **(info or {})})
         self.tmp = self._fresh()
         return self.tmp
 
     def commit(self) -> None:
-        _apply_umask(self.tmp)
+        self._mark(self.tmp)
         _swap_in(self.tmp, self.out)
         self.tmp = None
 

@@ -101,7 +101,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     from ..truth.stability import spectral_radius
     from .run import run
 
-    result_set = ResultSet(out, "report.json", _owned)
+    result_set = ResultSet(out, "report.json", "reproduce")
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
     tasks = len(WEIGHT_CASES) * 2 + 2 + len(EPISODIC) + 2 + 2
@@ -238,11 +238,6 @@ def reproduce(out, show_progress: bool = True) -> dict:
         bar.close()
         result_set.discard()
     return report
-
-
-def _owned(name: str) -> bool:
-    """The files a reproduce result set holds (a folder holding anything else is not overwritten)."""
-    return name in ("report.md", "report.json") or name.endswith(".png")
 
 
 def truth_spread(scenario) -> dict:

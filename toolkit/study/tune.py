@@ -58,6 +58,10 @@ FALLBACK_PENALTY = 1.0
 
 OBJECTIVES = ("K1", "cost_ratio")
 
+STUDY_FILES = ("study.db", "study.db-journal", "study.db-wal", "study.db-shm", "trials.csv", "pareto.csv",
+               "best.json", "pareto.png")
+"""What ``occ tune`` writes into its folder (its ownership marker lists them)."""
+
 
 @dataclass(frozen=True)
 class TuneConfig:
@@ -237,16 +241,11 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     import optuna
     from optuna.trial import TrialState
 
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"--out: cannot write to {out}: {exc.strerror or exc}") from None
+    from .output import atomic_write_text, prepare_out_dir
+
     if not (max_cost_ratio > 0):
         raise InputError(f"--max-cost-ratio: expected a number > 0, got {max_cost_ratio}")
+    out = prepare_out_dir(out, "tune", STUDY_FILES)
     start = time.perf_counter()
     cfg = json.loads(json.dumps(asdict(config)))
     dists = _distributions(config.space)
@@ -294,7 +293,7 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
                                                  "values": list(best.values), **best.user_attrs},
               "trials_complete": len(trials), "pareto_size": len(front), "evaluated_now": evaluated,
               "wall_s": round(wall, 2), "optuna": optuna.__version__}
-    (out / "best.json").write_text(json.dumps(record, indent=2) + "\n")
+    atomic_write_text(out / "best.json", json.dumps(record, indent=2) + "\n")
     try:
         from .figures import tuning_pareto
 
