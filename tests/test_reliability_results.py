@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from toolkit.cli import main
+from toolkit.study.ownership import MARKER  # the toolkit's ownership marker, in every folder it writes
 
 PY = [sys.executable, "-m", "toolkit"]
 WALL_TIME_FIELDS = ("wall_s",)  # differ between any two runs; everything else must be identical
@@ -40,7 +41,7 @@ def _set_state(out: Path, seed: int, earlier: dict) -> str:
     start, imports, validation) and so before it touched the folder."""
     if not out.exists():
         return "nothing"
-    names = sorted(p.name for p in out.iterdir())
+    names = sorted(p.name for p in out.iterdir() if p.name != MARKER)
     if {p.name: p.read_bytes() for p in out.iterdir()} == earlier:
         return "not started"
     data = _summary(out)
@@ -60,7 +61,7 @@ def test_a_diverged_rerun_does_not_leave_the_earlier_set(tmp_path, capsys):
     env = tmp_path / "e.csv"
     env.write_text("Ae,Be\n" + "1e10,-0.1\n" * 60)
     assert main(["simulate", "--env-file", str(env), "--out", str(out), "--no-progress"]) == 3
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["summary.json"]
     data = _summary(out)
     assert data["status"] == "diverged" and data["diverged_step"] == 16 and data["method"] == "drift"
 
@@ -72,7 +73,7 @@ def test_a_plain_run_after_inner_log_drops_the_old_inner_csv(tmp_path):
                  "--no-progress"]) == 0
     assert (out / "inner.csv").exists()
     assert main(["simulate", "--steps", "10", "--out", str(out), "--no-progress"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trace.csv"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["summary.json", "trace.csv"]
 
 
 def test_a_folder_with_other_files_is_not_overwritten(tmp_path, capsys):
@@ -81,7 +82,7 @@ def test_a_folder_with_other_files_is_not_overwritten(tmp_path, capsys):
     (out / "notes.txt").write_text("mine")
     assert main(["simulate", "--steps", "5", "--out", str(out), "--no-progress"]) == 2
     assert "--out" in capsys.readouterr().err and (out / "notes.txt").read_text() == "mine"
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["notes.txt"]
 
 
 def test_files_get_the_umask(tmp_path):
@@ -155,12 +156,12 @@ def test_sigterm_of_reproduce_leaves_no_temporary_folder_and_no_old_report(tmp_p
     time.sleep(random.Random(12).uniform(3.0, 8.0))
     assert proc.poll() is None, "reproduce ended before the kill"
     state = json.loads((out / "report.json").read_text())["status"]
-    assert state == "running" and sorted(p.name for p in out.iterdir()) == ["report.json"]
+    assert state == "running" and sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["report.json"]
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert json.loads((out / "report.json").read_text())["status"] == "interrupted"
-    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["report.json"]
     assert not list(tmp_path.glob(".rep.*")), list(tmp_path.glob(".rep.*"))
 
 

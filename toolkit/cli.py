@@ -26,6 +26,16 @@ def _matrix_arg(text: str):
         raise argparse.ArgumentTypeError(f"expected a number or a JSON matrix, got {text!r}") from None
 
 
+def _number(text: str) -> float:
+    """A number on the command line, read by the package's one reader (no ``1_0``, no words)."""
+    from .validation import parse_number
+
+    try:
+        return parse_number("value", text)
+    except InputError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
 def _sub(sub, name: str, help_: str, description: str) -> argparse.ArgumentParser:
     return sub.add_parser(name, help=help_, description=description, epilog=EXIT_CODES,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -74,22 +84,22 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's)")
     sim.add_argument("--env-file", default=None, help="the environment (1) from a CSV file: columns Ae,Be (or "
                                                       "Ae_i_j, Be_i_j), one row per step; it sets the steps")
-    sim.add_argument("--noise", type=float, default=None,
+    sim.add_argument("--noise", type=_number, default=None,
                      help="standard deviation of the exploration noise (43) (default: the method's; 0 for lqr "
                           "and time-invariant)")
-    sim.add_argument("--forgetting", type=float, default=None,
+    sim.add_argument("--forgetting", type=_number, default=None,
                      help="forgetting factor lambda in (0, 1]: of (39) for paper, of the weighted sums for "
                           "lstdq and of the drift estimator of drift, of the RLS for indirect")
-    sim.add_argument("--rho0", type=float, default=None, help="paper: the covariance reset value of (42); "
+    sim.add_argument("--rho0", type=_number, default=None, help="paper: the covariance reset value of (42); "
                                                               "indirect: the initial covariance")
-    sim.add_argument("--rho1", type=float, default=None, help="paper: the covariance reset threshold of (42)")
+    sim.add_argument("--rho1", type=_number, default=None, help="paper: the covariance reset threshold of (42)")
     sim.add_argument("--warmup", type=int, default=None, help="steps left out of the statistics (default: the "
                                                               "scenario's, at most half the run)")
     sim.add_argument("--x0", type=_matrix_arg, default=None, help="initial position x(0) (default 0.4)")
     sim.add_argument("--p0", type=_matrix_arg, default=None, help="initial reference state p(0) (default 0.4)")
     sim.add_argument("--U", type=_matrix_arg, default=None, help="reference generator U of (46) (default 0.99)")
     sim.add_argument("--G", type=_matrix_arg, default=None, help="reference output G of (46) (default 1)")
-    sim.add_argument("--sample-time", type=float, default=None, help="seconds per step (default 0.1)")
+    sim.add_argument("--sample-time", type=_number, default=None, help="seconds per step (default 0.1)")
     sim.add_argument("--retrigger", type=int, default=None, help="set p back to p(0) every N steps")
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="any other parameter of the method (e.g. reg=1e-6, max_gain_step=0.5; not the noise: "
@@ -134,7 +144,7 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", required=True, metavar="DIR", help="output directory (an interrupted sweep resumes "
                                                                  "from it)")
     swp.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
-    swp.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (10)")
+    swp.add_argument("--scheduler-timeout", type=_number, default=10.0, help="seconds to wait for the scheduler (10)")
     swp.add_argument("--workers", type=int, default=None, help="local processes (default: one per core)")
     swp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     swp.add_argument("--no-figures", action="store_true", help="write the table only")
@@ -154,7 +164,7 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--batch", type=int, default=8, help="trials asked and evaluated together (default 8)")
     tun.add_argument("--range", action="append", default=[], metavar="NAME=LOW:HIGH[:log]",
                      help="override a parameter's search range (repeatable)")
-    tun.add_argument("--max-cost-ratio", type=float, default=float("inf"),
+    tun.add_argument("--max-cost-ratio", type=_number, default=float("inf"),
                      help="choose the most accurate Pareto trial with at most this cost ratio (default: no limit)")
     where = tun.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="local processes (default 1)")
@@ -190,9 +200,12 @@ def _method_params(args) -> dict:
         if name.strip() == "noise":
             raise InputError("--param noise: the exploration noise (43) is a setting of the run: use --noise")
         try:
-            params[name.strip()] = json.loads(text)
+            value = json.loads(text)
         except json.JSONDecodeError:
             raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}") from None
+        if isinstance(value, (str, dict)) or value is None:
+            raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}")
+        params[name.strip()] = value
     return params
 
 

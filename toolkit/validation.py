@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from .errors import InputError
@@ -17,12 +19,58 @@ __all__ = [
     "check_nonnegative",
     "check_nonnegative_int",
     "check_observable",
+    "parse_number",
+    "check_number",
+    "check_method_params",
 ]
 
 
 def _tol(M: np.ndarray) -> float:
-    """A tolerance that scales with the matrix (STYLE lesson 4)."""
-    return float(np.spacing(max(np.linalg.norm(M), 1.0)) * 100)
+    """A tolerance that scales with the matrix (STYLE lesson 4): relative to its own norm, so that a weight
+    of 2e-16 is as positive definite as one of 1 (only the ratio of the weights matters)."""
+    return float(np.spacing(np.linalg.norm(M)) * 100)
+
+
+# ---------------------------------------------------------------------------------------------------
+# the one reader of numbers: text (a CSV cell, a command-line value) and values (JSON, TOML, Python)
+
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
+"""A decimal literal: no digit separators (``0_96``, which Python's ``float`` reads as 96), no hex, no words."""
+
+
+def parse_number(name: str, text) -> float:
+    """The number written in ``text`` (surrounding blanks allowed), or an :class:`InputError` naming
+    ``name``: a decimal literal only (``0.96``, ``-1e-3``, ``inf``), never ``0_96`` or ``true``."""
+    if not isinstance(text, str) or not _NUMBER.fullmatch(text.strip()):
+        raise InputError(f"{name}: expected a number, got {text!r}")
+    return float(text)
+
+
+def check_number(name: str, value) -> float:
+    """``value`` as a float when it is a real number (int, float, NumPy number), never a boolean or a string
+    (``true`` is not 1, ``"1e-6"`` is not a float)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name}: expected a number, got {_short(value)}")
+    return float(value)
+
+
+def check_method_params(method: str, params: dict) -> dict:
+    """Each method parameter of the kind of its default: a flag (``true``/``false``) where the default is one,
+    a number (never a boolean or a string) where it is a number. Names and ranges are the method's to check
+    (:func:`toolkit.critics.registry.check_params`)."""
+    from .critics import registry
+
+    defaults = registry.defaults(method)
+    for name, value in params.items():
+        default = defaults.get(name)
+        if isinstance(default, bool):
+            if not isinstance(value, (bool, np.bool_)):
+                raise InputError(f"{name}: expected true or false (a flag of {method!r}), got {_short(value)}")
+        elif isinstance(default, (int, float)):
+            check_number(name, value)
+        elif value is not None and _has_bool_or_text(value):
+            raise InputError(f"{name}: expected numbers, got {_short(value)}")
+    return params
 
 
 def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:

@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..validation import _real_array, check_finite, check_nonnegative_int, check_positive
+from ..validation import _real_array, check_finite, check_nonnegative_int, check_positive, parse_number
 
 __all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environment", "from_callables", "from_csv"]
 
@@ -169,10 +169,7 @@ def from_csv(path: str | Path) -> Environment:
         row = {(k or "").strip(): v for k, v in row.items()}
         for c, col in enumerate(a_cols + b_cols):
             text = row.get(col)
-            try:
-                values[r, c] = float(text)
-            except (TypeError, ValueError):
-                raise InputError(f"{name}: row {r + 2}, column {col}: expected a number, got {text!r}") from None
+            values[r, c] = parse_number(f"{name}: row {r + 2}, column {col}", text)
             if not np.isfinite(values[r, c]):
                 raise InputError(f"{name}: row {r + 2}, column {col}: expected a finite number, got {text!r}")
     A = values[:, : n * n].reshape(-1, n, n)

@@ -98,18 +98,44 @@ def build_scenario(name: str, *, steps: int | None = None, env_file: str | None 
     return Scenario(spec=spec, env=env, ref=ref, weights=weights, problem=augment(env, ref, weights), x0=x0)
 
 
+PRECISION = float(np.finfo(float).eps)
+"""The rounding of double precision: a quantity below it relative to its scale is 0 in every sum it enters."""
+
+
 def _check_metrics_defined(env: Environment, weights: Weights) -> None:
-    """Refuse the weights and environments for which the study's metrics are 0/0.
+    """Refuse the weights and environments for which the study's metrics are 0/0, judged relative to the
+    problem's own scale (the weights matter only through their ratio; ``Ae`` is a factor of the state).
 
     With ``S1 = 0`` the cost (44) is minimised by ``f = 0``: every optimal gain is 0, so the relative
     gain errors ``|K - K*| / |K*|`` and the frozen suboptimality ``J(K) / J(K_dare) - 1`` (``J(K_dare) = 0``)
-    are undefined. With ``Be(k) = 0`` the force has no effect at step k and ``K*(k) = 0`` likewise.
+    are undefined; an ``S1`` below :data:`PRECISION` x ``R1`` (in norm) is 0 at double precision in the
+    Riccati sum ``R1 + B' P B`` (and an ``R1`` below ``PRECISION`` x ``S1`` is the singular ``R1 = 0``).
+    With ``Be(k) = 0`` the force has no effect at step k and ``K*(k) = 0`` likewise: the force's effect on
+    the cost, ``|Be(k)|^2 |S1| / |R1|``, must reach :data:`PRECISION`. With ``Ae(k) = 0`` the position
+    does not carry to the next step and the optimal ``K1*(k) = 0``: ``|Ae(k)|`` must reach ``PRECISION``.
     """
-    if not np.any(weights.S1):
-        raise InputError("S1: expected a non-zero matrix (with S1 = 0 the optimal gain is 0 and the gain errors "
-                         "and the frozen suboptimality are 0/0), got all zeros")
-    zero = np.flatnonzero(~np.any(env.Be.reshape(env.steps, -1), axis=1))
-    if zero.size:
-        raise InputError(f"Be: expected a non-zero matrix at every step (with Be(k) = 0 the force has no effect, "
-                         f"the optimal gain is 0 and its relative error 0/0), got zeros at {zero.size} steps, "
-                         f"the first {int(zero[0])}")
+    s1 = float(np.linalg.norm(weights.S1, 2))
+    r1 = float(np.linalg.norm(weights.R1, 2))
+    if not s1 > PRECISION * r1:
+        raise InputError(f"S1: expected a tracking weight that is not 0 beside R1 at double precision (|S1| > "
+                         f"{PRECISION:.3g} |R1|; with S1 = 0 the optimal gain is 0 and the gain errors and the frozen "
+                         f"suboptimality are 0/0), got |S1| = {s1:.3g} beside |R1| = {r1:.3g}")
+    if not r1 > PRECISION * s1:
+        raise InputError(f"R1: expected a force weight that is not 0 beside S1 at double precision (|R1| > "
+                         f"{PRECISION:.3g} |S1|), got |R1| = {r1:.3g} beside |S1| = {s1:.3g}")
+    steps = env.steps
+    with np.errstate(under="ignore", over="ignore"):
+        effect = np.linalg.norm(env.Be.reshape(steps, -1), axis=1) ** 2 * (s1 / r1)
+        carry = np.linalg.norm(env.Ae.reshape(steps, -1), axis=1)
+    weak = np.flatnonzero(~(effect >= PRECISION))
+    if weak.size:
+        k = int(weak[0])
+        raise InputError(f"Be: expected a force that acts at every step (|Be(k)|^2 |S1| / |R1| >= {PRECISION:.3g}; "
+                         f"with Be(k) = 0 the force has no effect, the optimal gain is 0 and its relative error 0/0), "
+                         f"got {effect[k]:.3g} at {weak.size} steps, the first {k} (Be = {env.Be[k].tolist()})")
+    still = np.flatnonzero(~(carry >= PRECISION))
+    if still.size:
+        k = int(still[0])
+        raise InputError(f"Ae: expected |Ae(k)| >= {PRECISION:.3g} at every step (with Ae(k) = 0 the position does "
+                         f"not carry to the next step, the optimal K1 is 0 and its relative error 0/0), got "
+                         f"{carry[k]:.3g} at {still.size} steps, the first {k}")

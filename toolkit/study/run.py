@@ -31,7 +31,7 @@ from ..errors import InputError
 from ..model.scenarios import Scenario
 from ..progress import Progress
 from ..truth.ground_truth import GroundTruth, cached_ground_truth
-from ..validation import check_nonnegative, check_nonnegative_int
+from ..validation import check_method_params, check_nonnegative, check_nonnegative_int
 from .metrics import (METRIC_KEYS, SETTLE_THRESHOLD, across_seeds, quantile_ranks, score_truth,
                       scored_steps, step_scores, summarise_scores, summary_rows, tracking_cost)
 
@@ -69,6 +69,22 @@ class RunResult:
         return out
 
 
+NOISE_PEAK = 10.0
+"""A bound on the largest of a run's standard normal draws in units of their deviation (over 1e6 draws the
+largest is about 5)."""
+
+
+def _check_noise_scale(sigma: float, scenario: Scenario, divergence_bound: float) -> None:
+    """The exploration noise (43) must leave the run's numbers meaningful: its largest force, about
+    ``NOISE_PEAK sigma``, and that force's effect on the state, ``|Be| NOISE_PEAK sigma``, stay below the
+    bound at which a run is declared diverged (else the noise alone, not the closed loop, is what diverges)."""
+    limit = divergence_bound / (NOISE_PEAK * max(1.0, float(np.max(np.abs(scenario.env.Be)))))
+    if not sigma < limit:
+        raise InputError(f"noise: expected a standard deviation whose forces and their effect on the state stay "
+                         f"below the divergence bound {divergence_bound:g} ({NOISE_PEAK:g} sigma max(1, |Be|) < "
+                         f"{divergence_bound:g}, i.e. sigma < {limit:.3g}), got {sigma:g}")
+
+
 def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None, noise: float | None = None, *,
         traces: bool = True, block: int = DEFAULT_BLOCK, threads: int | None = None,
         progress: Progress | None = None, divergence_bound: float = 1e100, robot=None,
@@ -84,9 +100,11 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     name = registry.resolve(method)
     params = dict(params or {})
     sigma = registry.spec(name).default_noise if noise is None else check_nonnegative("noise", noise)
+    _check_noise_scale(sigma, scenario, divergence_bound)
     seeds = tuple(check_nonnegative_int("seed", s) for s in seeds)
     if not seeds:
         raise InputError("seeds: expected at least one seed, got none")
+    check_method_params(name, params)
     registry.check_params(name, scenario, params)  # bad parameters fail before any work
     truth = cached_ground_truth(scenario.problem)
     common = dict(method=name, seeds=seeds, noise_sigma=sigma, params={**registry.defaults(name), **params},

@@ -79,7 +79,7 @@ def load_config(path) -> SweepConfig:
     fails here, before any work, with an :class:`InputError` naming it."""
     from ..critics import registry
     from ..model.scenarios import SCENARIOS, build_scenario
-    from ..validation import check_nonnegative, check_nonnegative_int
+    from ..validation import check_method_params, check_nonnegative, check_nonnegative_int
     from .run import DEFAULT_BLOCK
 
     from .. import __version__
@@ -163,6 +163,7 @@ def load_config(path) -> SweepConfig:
         try:
             if skey not in built:
                 built[skey] = build_scenario(scenario, **overrides)
+            check_method_params(method, cell_params)
             registry.check_params(method, built[skey], cell_params)
         except InputError as exc:
             raise InputError(f"{path}: cell {values}: {exc}") from None

@@ -115,10 +115,9 @@ def parse_range(text: str) -> tuple[str, tuple]:
     parts = rest.split(":")
     if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
         raise InputError(f"--range: expected NAME=LOW:HIGH[:log|lin], got {text!r}")
-    try:
-        low, high = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(f"--range {name}: expected numbers LOW:HIGH, got {rest!r}") from None
+    from ..validation import parse_number
+
+    low, high = (parse_number(f"--range {name}: LOW:HIGH", v) for v in parts[:2])
     return name.strip(), (low, high, len(parts) == 3 and parts[2] == "log")
 
 
