@@ -123,3 +123,19 @@ def test_no_numpy_warning_before_a_clean_refusal(tmp_path):
                            "--out", str(tmp_path / "o"), "--no-progress"], capture_output=True, text=True)
     assert proc.returncode == 2, proc.stderr
     assert "Warning" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+# class 3: one resource check before any allocation sized by input
+
+
+@pytest.mark.parametrize("args,name", [
+    (["simulate", "--steps", "100000000000000"], "steps"),
+    (["simulate", "--env-file", "/dev/zero"], "--env-file"),
+    (["tune", "--method", "paper", "--seeds", "1000-100000000"], "--seeds"),
+])
+def test_what_cannot_fit_is_refused_before_allocating(tmp_path, capsys, args, name):
+    """Was: 'internal error: MemoryError ... please report it' (and /dev/zero read without bound)."""
+    code = main([*args, "--out", str(tmp_path / "o"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith(f"occ: error: {name}:") and "GiB" in err and "internal error" not in err

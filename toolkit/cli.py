@@ -353,15 +353,22 @@ def _sweep(args) -> int:
 
 
 def _seed_list(text: str) -> list[int]:
+    from .study.tune import BYTES_PER_SEED
+    from .validation import check_memory
+
     try:
         if "-" in text:
             a, b = (int(v) for v in text.split("-", 1))
             if b < a:
                 raise ValueError
-            return list(range(a, b + 1))
-        return [int(v) for v in text.split(",")]
+        else:
+            seeds = [int(v) for v in text.split(",")]
     except ValueError:
         raise InputError(f"--seeds: expected A-B (A <= B) or a,b,c of integers, got {text!r}") from None
+    if "-" not in text:
+        return seeds
+    check_memory("--seeds", f"{text} ({b - a + 1} seeds)", (b - a + 1) * BYTES_PER_SEED)
+    return list(range(a, b + 1))
 
 
 def _tune(args) -> int:

@@ -22,6 +22,8 @@ __all__ = [
     "parse_number",
     "check_number",
     "check_method_params",
+    "available_memory",
+    "check_memory",
 ]
 
 
@@ -218,3 +220,33 @@ def check_observable(U: np.ndarray, G: np.ndarray) -> None:
         raise InputError(
             f"(U, G): expected an observable pair (observability matrix of rank {q}), got rank {rank}"
         )
+
+
+# ---------------------------------------------------------------------------------------------------
+# the one resource check: before any allocation sized by input
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``; else the free physical pages)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+def check_memory(name: str, value, nbytes: float) -> None:
+    """Refuse ``value`` of the argument ``name`` when what it sizes, about ``nbytes``, exceeds the memory
+    available, before anything is allocated (never a MemoryError half-way through)."""
+    free = available_memory()
+    if not nbytes <= free:
+        raise InputError(f"{name}: {value} needs about {nbytes / 2**30:.3g} GiB of memory, more than the "
+                         f"{free / 2**30:.3g} GiB available; expected a smaller value")

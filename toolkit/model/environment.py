@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import io
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -10,7 +12,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..validation import _real_array, check_finite, check_nonnegative_int, check_positive, parse_number
+from ..validation import _real_array, available_memory, check_finite, check_memory, check_nonnegative_int, check_positive, parse_number
 
 __all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environment", "from_callables", "from_csv"]
 
@@ -133,10 +135,10 @@ def from_csv(path: str | Path) -> Environment:
     path = Path(path)
     name = f"env-file {path}"
     try:
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            header = reader.fieldnames or []
-            rows = list(reader)
+        text = _bounded_text(path, name)
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        header = reader.fieldnames or []
+        rows = list(reader)
     except OSError as exc:
         raise InputError(f"{name}: cannot read the file ({exc.strerror})") from exc
     except (csv.Error, UnicodeDecodeError) as exc:
@@ -175,6 +177,32 @@ def from_csv(path: str | Path) -> Environment:
     A = values[:, : n * n].reshape(-1, n, n)
     B = values[:, n * n :].reshape(-1, n, m)
     return Environment(A, B, name=str(path))
+
+
+CSV_BYTES_PER_STEP = 4
+"""The shortest row of an environment file, ``1,1`` and its newline: the most steps a byte can make."""
+
+
+def _bounded_text(path: Path, name: str) -> str:
+    """The file's text, read only when the run it sizes fits in memory (one step per row, at least
+    :data:`CSV_BYTES_PER_STEP` bytes a row): a regular file is judged by its size before it is read; a
+    stream (a pipe, ``/dev/zero``) is read up to that bound and refused beyond it."""
+    from .scenarios import bytes_per_step
+
+    per_byte = bytes_per_step(1, 1, 1) / CSV_BYTES_PER_STEP
+    with path.open("rb") as fh:
+        size = os.fstat(fh.fileno()).st_size if path.is_file() else None
+        if size is not None:
+            check_memory("--env-file", f"{str(path)!r} ({size} bytes)", size * per_byte)
+            data = fh.read()
+        else:
+            limit = int(available_memory() / per_byte)
+            data = fh.read(limit + 1)
+            if len(data) > limit:
+                check_memory("--env-file", f"{str(path)!r} (a stream of more than {limit} bytes)",
+                             (limit + 1) * per_byte * 2)
+                raise InputError(f"{name}: more than {limit} bytes, more than fits in memory")
+    return data.decode()
 
 
 def _index(column: str):

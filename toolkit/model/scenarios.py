@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputError
-from ..validation import as_matrix, as_vector, check_nonnegative_int, check_positive
+from ..validation import as_matrix, as_vector, check_memory, check_nonnegative_int, check_positive
 from .augmented import AugmentedProblem, Weights, augment
 from .environment import Environment, from_csv, paper_profile
 from .reference import Reference
@@ -59,6 +59,14 @@ class Scenario:
         return self.env.steps
 
 
+def bytes_per_step(n: int, q: int, m: int) -> int:
+    """An upper estimate of the memory one step of a traced run holds (l = n + q): the environment and the
+    augmented problem (48), the ground truth's Riccati solutions and gains (9) and the trace (state, force,
+    noise, applied gains) with their scores: about 16 matrices of l x l, l x m or l, in doubles."""
+    l = n + q
+    return 8 * (6 * l * l + 8 * l * m + 8 * l + 16)
+
+
 def build_scenario(name: str, *, steps: int | None = None, env_file: str | None = None, S1=None, R1=None,
                    x0=None, p0=None, U=None, G=None, sample_time: float | None = None, retrigger: int | None = None,
                    warmup: int | None = None) -> Scenario:
@@ -83,6 +91,7 @@ def build_scenario(name: str, *, steps: int | None = None, env_file: str | None 
         spec = replace(spec, steps=env.steps)
     else:
         steps = check_nonnegative_int("steps", spec.steps, minimum=1)
+        check_memory("steps", steps, steps * bytes_per_step(1, as_matrix("U", spec.U).shape[0], 1))
         env = paper_profile(steps)
     warmup = check_nonnegative_int("warmup", spec.warmup)
     if warmup > env.steps // 2:  # a short run keeps at least half its steps in the statistics

@@ -58,6 +58,10 @@ FALLBACK_PENALTY = 1.0
 
 OBJECTIVES = ("K1", "cost_ratio")
 
+BYTES_PER_SEED = 4096
+"""An upper estimate of what one tuning seed holds in a trial: its metrics and diagnostics records and its
+entry in the study's stored settings."""
+
 STUDY_FILES = ("study.db", "study.db-journal", "study.db-wal", "study.db-shm", "trials.csv", "pareto.csv",
                "best.json", "pareto.png")
 """What ``occ tune`` writes into its folder (its ownership marker lists them)."""
