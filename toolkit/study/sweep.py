@@ -230,15 +230,18 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
             _save_chunk(out, result)
             bar.advance(result["seed_steps"])
     except BaseException as exc:
-        _write_status(config, out, {"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
-                                    "reason": f"{type(exc).__name__}: {exc}"})
+        _stopped(config, out, exc)
         raise
     finally:
         bar.close()
         if own_client is not None:
             own_client.close()
-    rows = write_metrics(config, out)
-    written = write_figures(config, rows, out / "figures") if figures else []
+    try:
+        rows = write_metrics(config, out)
+        written = write_figures(config, rows, out / "figures") if figures else []
+    except BaseException as exc:
+        _stopped(config, out, exc)
+        raise
     diverged = [r for r in rows if r.get("diverged_step") is not None]
     info = {"cells": len(config.cells), "seeds": len(config.seeds), "rows": len(rows), "chunks_run": len(chunks),
             "diverged": [{"cell": r["cell"], "seed": r["seed"], "step": r["diverged_step"]} for r in diverged],
@@ -247,6 +250,20 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
             if workers > 1 and len(chunks) > 1 else "this process"}
     _write_status(config, out, {"status": "complete", "run": {k: v for k, v in info.items() if k != "figures"}})
     return info
+
+
+def _stopped(config: SweepConfig, out: Path, exc: BaseException) -> None:
+    """The sweep stopped (an interrupt, an error, a full disk): ``sweep.json`` says so; when even that
+    cannot be written, it is removed with ``metrics.csv``, so that nothing claims to be running or current."""
+    try:
+        _write_status(config, out, {"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                                    "reason": f"{type(exc).__name__}: {exc}"})
+    except BaseException:
+        for name in ("sweep.json", "metrics.csv"):
+            try:
+                (out / name).unlink(missing_ok=True)
+            except OSError:
+                pass
 
 
 def _write_status(config: SweepConfig, out: Path, status: dict) -> None:

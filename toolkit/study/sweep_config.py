@@ -27,7 +27,7 @@ import hashlib
 import itertools
 import json
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
@@ -55,8 +55,9 @@ class Cell:
     params: dict
     key: str
     inputs: dict = field(default_factory=dict)
-    """What the cell's rows depend on, by content: the resolved settings, the SHA-256 of each input
-    file's bytes (not its path) and the package version. ``key`` is its hash; a saved chunk is reused
+    """What the cell's rows depend on, by content: the resolved settings (the scenario's and the method's,
+    defaults included), the SHA-256 of each input file's bytes (not its path), the package version and the
+    SHA-256 of the package's sources (:func:`toolkit.study.identity.code_identity`). ``key`` is its hash; a saved chunk is reused
     only when its own copy of ``inputs`` equals this one."""
 
 
@@ -80,6 +81,7 @@ def load_config(path) -> SweepConfig:
     from ..critics import registry
     from ..model.scenarios import SCENARIOS, build_scenario
     from ..validation import check_method_params, check_nonnegative, check_nonnegative_int
+    from .identity import code_identity
     from .run import DEFAULT_BLOCK
 
     from .. import __version__
@@ -167,10 +169,13 @@ def load_config(path) -> SweepConfig:
             registry.check_params(method, built[skey], cell_params)
         except InputError as exc:
             raise InputError(f"{path}: cell {values}: {exc}") from None
-        inputs = json.loads(json.dumps({
-            "scenario": scenario, "method": method, "noise": noise,
-            "overrides": {k: v for k, v in overrides.items() if k != "env_file"}, "params": cell_params,
-            "files_sha256": files, "version": __version__}, sort_keys=True, default=str))
+        resolved = {k: v for k, v in asdict(built[skey].spec).items() if k not in ("env_file", "name")}
+        inputs = json.loads(json.dumps({  # the settings as resolved (defaults included) and the code's identity
+            "scenario": scenario, "method": method,
+            "noise": registry.spec(method).default_noise if noise is None else noise,
+            "settings": resolved, "params": {**registry.defaults(method), **cell_params},
+            "files_sha256": files, "version": __version__, "code_sha256": code_identity()},
+            sort_keys=True, default=str))
         key = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:16]
         cells.append(Cell(index=index, values=values, method=method, noise=noise, scenario_overrides=overrides,
                           params=cell_params, key=key, inputs=inputs))
