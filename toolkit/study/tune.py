@@ -18,11 +18,12 @@ The protocol, the same for every method:
 * the same budget of trials for each method (``--trials``, default 100); the sampler is TPE
   (``optuna.samplers.TPESampler``, multivariate, its first trials random), seeded;
 * trials are asked in batches of ``--batch`` (default 8) and evaluated in parallel (``--workers``
-  local processes or a Dask scheduler), then told in trial order. The sampler of each trial is seeded
-  by ``(seed, trial number)``, so the study is a function of its settings and history only: the
-  same command gives the same trials with any number of workers, and an interrupted study (the
-  SQLite file ``DIR/study.db``) resumes where it stopped (trials left running are evaluated again
-  with their stored parameters) to the same result as an uninterrupted one.
+  local processes or a Dask scheduler), then told in trial order. Trial ``i`` belongs to batch
+  ``i // batch``; its parameters are asked by a sampler seeded by ``(seed, i)`` from the trials told
+  before its batch only, in a study held in memory, and a trial is written to ``DIR/study.db`` (SQLite)
+  in one write, parameters, objectives and attributes together. So the study is a function of its
+  settings only: the same command gives the same trials with any number of workers, and a study
+  interrupted at any point (a trial is whole or absent) resumes to the uninterrupted result.
 * the chosen trial (``best.json``): among the Pareto-optimal trials, the one with the smallest
   ``K1`` objective whose ``cost_ratio`` is at most ``--max-cost-ratio`` (default: no limit). The
   method's defaults in the registry come from these records (``benchmarks/tuning/``).
@@ -218,6 +219,34 @@ def _sampler(config: TuneConfig, number: int):
                                       n_startup_trials=min(10, config.trials))
 
 
+def _complete(study) -> list:
+    """The study's complete trials in the order they were told (trials left running by an older version
+    of this loop are not part of the history)."""
+    from optuna.trial import TrialState
+
+    trials = sorted((t for t in study.get_trials(deepcopy=True) if t.state == TrialState.COMPLETE),
+                    key=lambda t: t.number)
+    for i, t in enumerate(trials):  # numbered in the order told, whatever a left-over trial took
+        t.number = i
+    return trials
+
+
+def _ask_batch(config: TuneConfig, dists: dict, history: list, first: int, size: int) -> list[dict]:
+    """The parameters of trials ``first .. first+size-1`` (one batch): each asked by the sampler seeded by
+    its number, from the trials told before the batch (``history``), in a study held in memory. They are a
+    function of the settings and of the history only, so a batch interrupted at any point is asked again
+    to the same parameters."""
+    import optuna
+
+    memory = optuna.create_study(directions=["minimize", "minimize"])
+    memory.add_trials(history)
+    params = []
+    for number in range(first, first + size):
+        memory.sampler = _sampler(config, number)
+        params.append(memory.ask(dists).params)
+    return params
+
+
 def _runner(workers: int | None, scheduler: str | None):
     """A function mapping a list of parameter dicts to their results, in order, and a closer."""
     if scheduler is not None:
@@ -242,7 +271,6 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     """Run (or resume) the study of ``config`` into ``out``; write ``trials.csv``, ``pareto.csv``,
     ``best.json`` and ``pareto.png``; return the chosen trial and the timing."""
     import optuna
-    from optuna.trial import TrialState
 
     from .output import atomic_write_text, prepare_out_dir
 
@@ -256,34 +284,24 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     evaluated = 0
     try:
         study = _open_study(config, out)
-        left = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.RUNNING]
-        if left:  # an interrupted batch: its trials again, with the parameters they were given
-            for t, (values, attrs) in zip(left, evaluate_all(cfg, [t.params for t in left])):
-                trial = optuna.trial.Trial(study, t._trial_id)
-                for k, v in attrs.items():
-                    trial.set_user_attr(k, v)
-                study.tell(trial, list(values))
-            evaluated += len(left)
         while True:
-            told = len([t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE])
-            if told >= config.trials:
+            done = _complete(study)
+            if len(done) >= config.trials:
                 break
-            batch = []
-            for _ in range(min(config.batch, config.trials - told)):  # each trial's sampler seeded by its number
-                study = _open_study(config, out, sampler=_sampler(config, len(study.get_trials(deepcopy=False))))
-                batch.append(study.ask(dists))
-            results = evaluate_all(cfg, [t.params for t in batch])
-            for trial, (values, attrs) in zip(batch, results):
-                for k, v in attrs.items():
-                    trial.set_user_attr(k, v)
-                study.tell(trial, list(values))
-            evaluated += len(batch)
+            first = len(done) // config.batch * config.batch  # the batch of the next trial
+            params = _ask_batch(config, dists, done[:first], first, min(config.batch, config.trials - first))
+            todo = params[len(done) - first:]  # those of the batch not yet told (all, unless interrupted)
+            for p, (values, attrs) in zip(todo, evaluate_all(cfg, todo)):
+                # one write per trial (its parameters, objectives and attributes together): an interruption
+                # leaves a trial whole or absent, never with part of its parameters
+                study.add_trial(optuna.trial.create_trial(params=p, distributions=dists, values=list(values),
+                                                          user_attrs=attrs))
+            evaluated += len(todo)
             if progress is not None:
-                progress.advance(len(batch))
+                progress.advance(len(todo))
     finally:
         close()
-    trials = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
-    trials.sort(key=lambda t: t.number)
+    trials = _complete(study)
     front = pareto_front(trials)
     best = choose(front, max_cost_ratio)
     wall = time.perf_counter() - start
