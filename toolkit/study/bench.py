@@ -77,8 +77,9 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
     from .metrics import relative_error
 
     sc = build_scenario("episodic", steps=chunk)
-    method = registry.make("critic", sc, None, 1, {})
-    sigma = registry.spec("critic").default_noise
+    name = registry.resolve("critic")
+    method = registry.make(name, sc, None, 1, {})
+    sigma = registry.spec(name).default_noise
     n = sc.problem.n
     rss0 = _rss_mb()
     t0 = time.perf_counter()
@@ -94,13 +95,14 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
             worst_err = max(worst_err, float(err.max()))
             over5 += int(np.sum(err > 0.05))
             count += err.size
-        finite &= bool(np.all(np.isfinite(tr.x)) and np.all(np.isfinite(method.theta)) and np.all(np.isfinite(method.stats)))
+        stats = _statistics(method)
+        finite &= bool(np.all(np.isfinite(tr.x)) and np.all(np.isfinite(method.theta)) and np.all(np.isfinite(stats)))
         max_theta = max(max_theta, float(np.abs(method.theta).max()))
-        max_stats = max(max_stats, float(np.abs(method.stats).max()))
+        max_stats = max(max_stats, float(np.abs(stats).max()))
         rss_samples.append(_rss_mb())
         metric_s += time.perf_counter() - t1
     wall = time.perf_counter() - t0
-    _emit({"bench": "longrun", "method": "lstdq", "steps": steps, "chunk": chunk, "wall_s": round(wall, 2),
+    _emit({"bench": "longrun", "method": name, "steps": steps, "chunk": chunk, "wall_s": round(wall, 2),
            "us_per_step_simulation": round((wall - metric_s) / steps * 1e6, 2),
            "metrics_s": round(metric_s, 2), "finite": finite,
            "K1_relerr_vs_frozen_dare_max": worst_err, "K1_steps_over_5pct": over5, "K1_steps_scored": count,
@@ -108,6 +110,17 @@ def bench_longrun(steps: int = 1_000_000, chunk: int = 20000, seed: int = 0) -> 
            "rss_mb_before": round(rss0, 1), "rss_mb_first_chunk": round(rss_samples[0], 1),
            "rss_mb_last_chunk": round(rss_samples[-1], 1), "rss_mb_max": round(max(rss_samples), 1),
            "diagnostics": method.diagnostics()[0]})
+
+
+def _statistics(method) -> np.ndarray:
+    """Every statistic a compiled critic carries from step to step (its state's float arrays besides the
+    gain and theta), flattened: whatever the critic, the long run checks them all for NaN and growth."""
+    state = getattr(method, "state", None)
+    if state is None or not hasattr(state, "_fields"):
+        return np.asarray(getattr(method, "stats", np.zeros(1)), dtype=float).ravel()
+    parts = [np.asarray(getattr(state, f)).ravel() for f in state._fields if f not in ("K", "theta", "K0")]
+    parts = [p.astype(float) for p in parts if p.dtype.kind == "f"]
+    return np.concatenate(parts) if parts else np.zeros(1)
 
 
 def bench_robot(repeats: int = 2, robot: str = "planar2") -> None:
