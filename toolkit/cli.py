@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, shutdown
 from .errors import DivergenceError, InputError
 
 __all__ = ["main", "EXIT_CODES"]
@@ -27,13 +26,39 @@ def _matrix_arg(text: str):
         raise argparse.ArgumentTypeError(f"expected a number or a JSON matrix, got {text!r}") from None
 
 
+def _number(text: str) -> float:
+    """A number on the command line, read by the package's one reader (no ``1_0``, no words)."""
+    from .validation import parse_number
+
+    try:
+        return parse_number("value", text)
+    except InputError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
 def _sub(sub, name: str, help_: str, description: str) -> argparse.ArgumentParser:
     return sub.add_parser(name, help=help_, description=description, epilog=EXIT_CODES,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
+class _MethodNames:
+    """The registry's method names, read when argparse first checks or lists a ``--method`` value (so
+    ``occ --help`` and ``occ --version`` import neither NumPy nor Numba)."""
+
+    def _names(self):
+        from .critics.registry import NAMES
+
+        return NAMES
+
+    def __contains__(self, name):
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
 def _parser() -> argparse.ArgumentParser:
-    from .critics.registry import NAMES  # cheap: no python-control
+    NAMES = _MethodNames()
 
     parser = argparse.ArgumentParser(
         prog="occ", epilog=EXIT_CODES,
@@ -49,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", default="paper", choices=SCENARIOS,
                      help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
                           "reference re-triggered every 300 steps (26000 steps)")
-    sim.add_argument("--method", default="critic", choices=NAMES,
+    sim.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD",
                      help="critic (= drift, the recommended critic), lstdq (LSTD-Q), paper (the paper's critic as stated), lqr "
                           "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
     sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
@@ -59,22 +84,22 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--steps", type=int, default=None, help="number of steps (default: the scenario's)")
     sim.add_argument("--env-file", default=None, help="the environment (1) from a CSV file: columns Ae,Be (or "
                                                       "Ae_i_j, Be_i_j), one row per step; it sets the steps")
-    sim.add_argument("--noise", type=float, default=None,
+    sim.add_argument("--noise", type=_number, default=None,
                      help="standard deviation of the exploration noise (43) (default: the method's; 0 for lqr "
                           "and time-invariant)")
-    sim.add_argument("--forgetting", type=float, default=None,
+    sim.add_argument("--forgetting", type=_number, default=None,
                      help="forgetting factor lambda in (0, 1]: of (39) for paper, of the weighted sums for "
                           "lstdq and of the drift estimator of drift, of the RLS for indirect")
-    sim.add_argument("--rho0", type=float, default=None, help="paper: the covariance reset value of (42); "
+    sim.add_argument("--rho0", type=_number, default=None, help="paper: the covariance reset value of (42); "
                                                               "indirect: the initial covariance")
-    sim.add_argument("--rho1", type=float, default=None, help="paper: the covariance reset threshold of (42)")
+    sim.add_argument("--rho1", type=_number, default=None, help="paper: the covariance reset threshold of (42)")
     sim.add_argument("--warmup", type=int, default=None, help="steps left out of the statistics (default: the "
                                                               "scenario's, at most half the run)")
     sim.add_argument("--x0", type=_matrix_arg, default=None, help="initial position x(0) (default 0.4)")
     sim.add_argument("--p0", type=_matrix_arg, default=None, help="initial reference state p(0) (default 0.4)")
     sim.add_argument("--U", type=_matrix_arg, default=None, help="reference generator U of (46) (default 0.99)")
     sim.add_argument("--G", type=_matrix_arg, default=None, help="reference output G of (46) (default 1)")
-    sim.add_argument("--sample-time", type=float, default=None, help="seconds per step (default 0.1)")
+    sim.add_argument("--sample-time", type=_number, default=None, help="seconds per step (default 0.1)")
     sim.add_argument("--retrigger", type=int, default=None, help="set p back to p(0) every N steps")
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="any other parameter of the method (e.g. reg=1e-6, max_gain_step=0.5; not the noise: "
@@ -91,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--scenario", action="append", default=None, choices=SCENARIOS,
                       help="repeatable (default: both)")
     cmp_.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 (default 20)")
-    cmp_.add_argument("--method", action="append", default=None, choices=NAMES,
+    cmp_.add_argument("--method", action="append", default=None, choices=NAMES, metavar="METHOD",
                       help="restrict to these methods (repeatable)")
 
     rep = _sub(sub, "reproduce", "the simulation study of Section IV: figures, report.md, report.json",
@@ -107,7 +132,7 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--case", action="append", default=None, help="a case name, or all (default: all)")
     ver.add_argument("--case-file", default=None, help="a TOML file of [[case]] tables (the fields of "
                                                        "toolkit.study.verify.Case)")
-    ver.add_argument("--method", default=None, choices=NAMES, help="verify this method instead of each case's")
+    ver.add_argument("--method", default=None, choices=NAMES, metavar="METHOD", help="verify this method instead of each case's")
     ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
     ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a method parameter")
 
@@ -119,7 +144,7 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", required=True, metavar="DIR", help="output directory (an interrupted sweep resumes "
                                                                  "from it)")
     swp.add_argument("--scheduler", default=None, help="address of a Dask scheduler, e.g. tcp://host:8786")
-    swp.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (10)")
+    swp.add_argument("--scheduler-timeout", type=_number, default=10.0, help="seconds to wait for the scheduler (10)")
     swp.add_argument("--workers", type=int, default=None, help="local processes (default: one per core)")
     swp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     swp.add_argument("--no-figures", action="store_true", help="write the table only")
@@ -129,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
                "TPE study (objectives: K1 error, cost ratio; unstable steps and fallbacks penalised) on tuning seeds "
                "disjoint from the evaluation seeds; the study lives in DIR/study.db, so it resumes and several workers "
                "can share it (the protocol: toolkit/study/tune.py, README 'Tuning').")
-    tun.add_argument("--method", required=True, choices=NAMES, help="the method to tune")
+    tun.add_argument("--method", required=True, choices=NAMES, metavar="METHOD", help="the method to tune")
     tun.add_argument("--scenario", default="paper", choices=SCENARIOS, help="the scenario (default paper)")
     tun.add_argument("--steps", type=int, default=None, help="override the scenario's number of steps")
     tun.add_argument("--trials", type=int, default=100, help="the trial budget (default 100)")
@@ -139,7 +164,7 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--batch", type=int, default=8, help="trials asked and evaluated together (default 8)")
     tun.add_argument("--range", action="append", default=[], metavar="NAME=LOW:HIGH[:log]",
                      help="override a parameter's search range (repeatable)")
-    tun.add_argument("--max-cost-ratio", type=float, default=float("inf"),
+    tun.add_argument("--max-cost-ratio", type=_number, default=float("inf"),
                      help="choose the most accurate Pareto trial with at most this cost ratio (default: no limit)")
     where = tun.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="local processes (default 1)")
@@ -157,7 +182,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
     bench.add_argument("--robot", default="planar2", help="robot: planar2 (default), double_pendulum or panda")
-    bench.add_argument("--method", default="critic", choices=NAMES, help="ensemble: the method (default critic)")
+    bench.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD", help="ensemble: the method (default critic)")
     return parser
 
 
@@ -175,9 +200,12 @@ def _method_params(args) -> dict:
         if name.strip() == "noise":
             raise InputError("--param noise: the exploration noise (43) is a setting of the run: use --noise")
         try:
-            params[name.strip()] = json.loads(text)
+            value = json.loads(text)
         except json.JSONDecodeError:
             raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}") from None
+        if isinstance(value, (str, dict)) or value is None:
+            raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}")
+        params[name.strip()] = value
     return params
 
 
@@ -185,7 +213,7 @@ def _simulate(args) -> int:
     from .critics import registry
     from .model.scenarios import build_scenario
     from .progress import Progress
-    from .study.output import SIMULATE_FILES, ResultSet, summary, write_inner_log, write_summary, write_trace
+    from .study.output import ResultSet, summary, write_inner_log, write_summary, write_trace
     from .study.run import run
     from .validation import check_nonnegative_int
 
@@ -205,7 +233,7 @@ def _simulate(args) -> int:
     if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
     out = Path(args.out)
-    result_set = ResultSet(out, "summary.json", lambda name: name in SIMULATE_FILES)
+    result_set = ResultSet(out, "summary.json", "simulate")
     about = {"method": method, "scenario": scenario.spec.name, "seed": args.seed, "steps": scenario.steps}
     tmp = result_set.begin(about)
     try:
@@ -325,15 +353,22 @@ def _sweep(args) -> int:
 
 
 def _seed_list(text: str) -> list[int]:
+    from .study.tune import BYTES_PER_SEED
+    from .validation import check_memory
+
     try:
         if "-" in text:
             a, b = (int(v) for v in text.split("-", 1))
             if b < a:
                 raise ValueError
-            return list(range(a, b + 1))
-        return [int(v) for v in text.split(",")]
+        else:
+            seeds = [int(v) for v in text.split(",")]
     except ValueError:
         raise InputError(f"--seeds: expected A-B (A <= B) or a,b,c of integers, got {text!r}") from None
+    if "-" not in text:
+        return seeds
+    check_memory("--seeds", f"{text} ({b - a + 1} seeds)", (b - a + 1) * BYTES_PER_SEED)
+    return list(range(a, b + 1))
 
 
 def _tune(args) -> int:
@@ -390,27 +425,38 @@ COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce,
             "sweep": _sweep, "tune": _tune, "bench": _bench}
 
 
-def _terminate(signum, frame):
-    """SIGTERM and SIGHUP end the run like Ctrl-C does: the ``finally`` blocks remove temporary files and
-    the result set is marked as interrupted (SIGKILL runs no code: the next run cleans up)."""
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
 def main(argv=None) -> int:
     """Run ``occ`` with ``argv`` (default: the command line) and return its exit code: 0 done, 1 a check
-    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted, 141 its output's
-    reader closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
+    failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted (Ctrl-C,
+    SIGTERM, SIGHUP: :mod:`toolkit.shutdown`, installed before anything else), 141 its output's reader
+    closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
+    previous = shutdown.install()
     try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:
-        return exc.code if isinstance(exc.code, int) else 2
-    previous = {}
-    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            try:
-                previous[sig] = signal.signal(sig, _terminate)
-            except ValueError:  # not the main thread (a test calling main from a thread)
-                pass
+        try:
+            args = _parser().parse_args(argv)
+        except SystemExit as exc:
+            return exc.code if isinstance(exc.code, int) else 2
+        return _run(args)
+    except KeyboardInterrupt as exc:
+        print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
+        return 130
+    finally:
+        shutdown.restore(previous)
+
+
+def _run(args) -> int:
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:  # shown after the run, not before a clean refusal
+        warnings.simplefilter("default")
+        code = _dispatch(args)
+    if code != 2:
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return code
+
+
+def _dispatch(args) -> int:
     try:
         return COMMANDS[args.command](args)
     except InputError as exc:
@@ -419,9 +465,6 @@ def main(argv=None) -> int:
     except DivergenceError as exc:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
-    except KeyboardInterrupt as exc:
-        print(f"occ: interrupted{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # the reader went away (occ ... | head): stop quietly, as a SIGPIPE would
         import os
 
@@ -442,9 +485,6 @@ def main(argv=None) -> int:
         print(f"occ: internal error: {type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno}; "
               "set OCC_TRACEBACK=1 for the traceback, and please report it)", file=sys.stderr)
         return 1
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import time
 from importlib.resources import files
-from pathlib import Path
 
 import numpy as np
 
@@ -103,7 +102,7 @@ def _fmt(key, v) -> str:
 
 
 def reproduce(out, show_progress: bool = True) -> dict:
-    result_set = ResultSet(out, "report.json", _owned)
+    result_set = ResultSet(out, "report.json", "reproduce")
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
     tasks = len(WEIGHT_CASES) * 2 + 2 + len(EPISODIC) + 2 + 2
@@ -238,11 +237,6 @@ def reproduce(out, show_progress: bool = True) -> dict:
         bar.close()
         result_set.discard()
     return report
-
-
-def _owned(name: str) -> bool:
-    """The files a reproduce result set holds (a folder holding anything else is not overwritten)."""
-    return name in ("report.md", "report.json") or name.endswith(".png")
 
 
 def truth_spread(scenario) -> dict:

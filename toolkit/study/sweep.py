@@ -11,7 +11,6 @@ of ``summary.json`` under the same names) and the figures are written at the end
 from __future__ import annotations
 
 import csv
-import ctypes
 import hashlib
 import io
 import itertools
@@ -19,9 +18,6 @@ import json
 import math
 import multiprocessing
 import os
-import signal
-import sys
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import lru_cache
@@ -30,6 +26,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..progress import Progress
+from ..shutdown import worker_start
 from ..validation import check_nonnegative_int
 from .figures import sweep_heatmap, sweep_lines
 from .metrics import METRIC_KEYS
@@ -233,15 +230,18 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
             _save_chunk(out, result)
             bar.advance(result["seed_steps"])
     except BaseException as exc:
-        _write_status(config, out, {"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
-                                    "reason": f"{type(exc).__name__}: {exc}"})
+        _stopped(config, out, exc)
         raise
     finally:
         bar.close()
         if own_client is not None:
             own_client.close()
-    rows = write_metrics(config, out)
-    written = write_figures(config, rows, out / "figures") if figures else []
+    try:
+        rows = write_metrics(config, out)
+        written = write_figures(config, rows, out / "figures") if figures else []
+    except BaseException as exc:
+        _stopped(config, out, exc)
+        raise
     diverged = [r for r in rows if r.get("diverged_step") is not None]
     info = {"cells": len(config.cells), "seeds": len(config.seeds), "rows": len(rows), "chunks_run": len(chunks),
             "diverged": [{"cell": r["cell"], "seed": r["seed"], "step": r["diverged_step"]} for r in diverged],
@@ -250,6 +250,20 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
             if workers > 1 and len(chunks) > 1 else "this process"}
     _write_status(config, out, {"status": "complete", "run": {k: v for k, v in info.items() if k != "figures"}})
     return info
+
+
+def _stopped(config: SweepConfig, out: Path, exc: BaseException) -> None:
+    """The sweep stopped (an interrupt, an error, a full disk): ``sweep.json`` says so; when even that
+    cannot be written, it is removed with ``metrics.csv``, so that nothing claims to be running or current."""
+    try:
+        _write_status(config, out, {"status": "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                                    "reason": f"{type(exc).__name__}: {exc}"})
+    except BaseException:
+        for name in ("sweep.json", "metrics.csv"):
+            try:
+                (out / name).unlink(missing_ok=True)
+            except OSError:
+                pass
 
 
 def _write_status(config: SweepConfig, out: Path, status: dict) -> None:
@@ -273,7 +287,7 @@ def _cores() -> int:
 
 def _on_processes(chunks: list[dict], workers: int, threads: int):
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no inherited threads or BLAS state
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=_worker_start,
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx, initializer=worker_start,
                              initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(run_chunk, dict(c, threads=threads)): c for c in chunks}
         try:
@@ -286,27 +300,6 @@ def _on_processes(chunks: list[dict], workers: int, threads: int):
             for fut in futures:
                 fut.cancel()
             raise
-
-
-def _worker_start(parent: int) -> None:
-    """In each local worker process: end when the sweep's process ends, even by SIGKILL (which runs no
-    code in the parent). On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
-    everywhere a daemon thread polls ``os.getppid()`` and exits once the parent is gone."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="occ-parent-watchdog", daemon=True).start()
 
 
 def _on_dask(client, chunks: list[dict]):

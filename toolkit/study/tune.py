@@ -18,11 +18,12 @@ The protocol, the same for every method:
 * the same budget of trials for each method (``--trials``, default 100); the sampler is TPE
   (``optuna.samplers.TPESampler``, multivariate, its first trials random), seeded;
 * trials are asked in batches of ``--batch`` (default 8) and evaluated in parallel (``--workers``
-  local processes or a Dask scheduler), then told in trial order. The sampler of each trial is seeded
-  by ``(seed, trial number)``, so the study is a function of its settings and history only: the
-  same command gives the same trials with any number of workers, and an interrupted study (the
-  SQLite file ``DIR/study.db``) resumes where it stopped (trials left running are evaluated again
-  with their stored parameters) to the same result as an uninterrupted one.
+  local processes or a Dask scheduler), then told in trial order. Trial ``i`` belongs to batch
+  ``i // batch``; its parameters are asked by a sampler seeded by ``(seed, i)`` from the trials told
+  before its batch only, in a study held in memory, and a trial is written to ``DIR/study.db`` (SQLite)
+  in one write, parameters, objectives and attributes together. So the study is a function of its
+  settings only: the same command gives the same trials with any number of workers, and a study
+  interrupted at any point (a trial is whole or absent) resumes to the uninterrupted result.
 * the chosen trial (``best.json``): among the Pareto-optimal trials, the one with the smallest
   ``K1`` objective whose ``cost_ratio`` is at most ``--max-cost-ratio`` (default: no limit). The
   method's defaults in the registry come from these records (``benchmarks/tuning/``).
@@ -46,7 +47,9 @@ import numpy as np
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import SCENARIOS, build_scenario
+from ..shutdown import worker_start
 from .figures import tuning_pareto
+from .output import atomic_write_text, prepare_out_dir
 from .pareto import DIVERGED, dominated, nondominated, nondominated_mask, valid
 from .run import run
 
@@ -60,6 +63,14 @@ FALLBACK_PENALTY = 1.0
 """Added to the K1 objective per unit fraction of seeds whose watchdog fell back to the initial gain."""
 
 OBJECTIVES = ("K1", "cost_ratio")
+
+BYTES_PER_SEED = 4096
+"""An upper estimate of what one tuning seed holds in a trial: its metrics and diagnostics records and its
+entry in the study's stored settings."""
+
+STUDY_FILES = ("study.db", "study.db-journal", "study.db-wal", "study.db-shm", "trials.csv", "pareto.csv",
+               "best.json", "pareto.png")
+"""What ``occ tune`` writes into its folder (its ownership marker lists them)."""
 
 
 @dataclass(frozen=True)
@@ -114,10 +125,9 @@ def parse_range(text: str) -> tuple[str, tuple]:
     parts = rest.split(":")
     if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
         raise InputError(f"--range: expected NAME=LOW:HIGH[:log|lin], got {text!r}")
-    try:
-        low, high = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(f"--range {name}: expected numbers LOW:HIGH, got {rest!r}") from None
+    from ..validation import parse_number
+
+    low, high = (parse_number(f"--range {name}: LOW:HIGH", v) for v in parts[:2])
     return name.strip(), (low, high, len(parts) == 3 and parts[2] == "log")
 
 
@@ -214,6 +224,33 @@ def _sampler(config: TuneConfig, number: int):
                                       n_startup_trials=min(10, config.trials))
 
 
+def _complete(study) -> list:
+    """The study's complete trials in the order they were told (trials left running by an older version
+    of this loop are not part of the history)."""
+    complete = _optuna().trial.TrialState.COMPLETE
+    trials = sorted((t for t in study.get_trials(deepcopy=True) if t.state == complete),
+                    key=lambda t: t.number)
+    for i, t in enumerate(trials):  # numbered in the order told, whatever a left-over trial took
+        t.number = i
+    return trials
+
+
+def _ask_batch(config: TuneConfig, dists: dict, history: list, first: int, size: int) -> list[dict]:
+    """The parameters of trials ``first .. first+size-1`` (one batch): each asked by the sampler seeded by
+    its number, from the trials told before the batch (``history``), in a study held in memory. They are a
+    function of the settings and of the history only, so a batch interrupted at any point is asked again
+    to the same parameters."""
+    import optuna
+
+    memory = optuna.create_study(directions=["minimize", "minimize"])
+    memory.add_trials(history)
+    params = []
+    for number in range(first, first + size):
+        memory.sampler = _sampler(config, number)
+        params.append(memory.ask(dists).params)
+    return params
+
+
 def _runner(workers: int | None, scheduler: str | None):
     """A function mapping a list of parameter dicts to their results, in order, and a closer."""
     if scheduler is not None:
@@ -223,7 +260,8 @@ def _runner(workers: int | None, scheduler: str | None):
         return (lambda cfg, ps: client.gather([client.submit(evaluate, cfg, p, pure=False) for p in ps])), client.close
     if workers is None or workers <= 1:
         return (lambda cfg, ps: [evaluate(cfg, p) for p in ps]), (lambda: None)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=worker_start,
+                               initargs=(os.getpid(),))  # the workers end with this process, even by SIGKILL
     return (lambda cfg, ps: list(pool.map(evaluate, [cfg] * len(ps), ps))), (lambda: pool.shutdown(cancel_futures=True))
 
 
@@ -232,17 +270,9 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     """Run (or resume) the study of ``config`` into ``out``; write ``trials.csv``, ``pareto.csv``,
     ``best.json`` and ``pareto.png``; return the chosen trial and the timing."""
     optuna = _optuna()
-    TrialState = optuna.trial.TrialState
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"--out: cannot write to {out}: {exc.strerror or exc}") from None
     if not (max_cost_ratio > 0):
         raise InputError(f"--max-cost-ratio: expected a number > 0, got {max_cost_ratio}")
+    out = prepare_out_dir(out, "tune", STUDY_FILES)
     start = time.perf_counter()
     cfg = json.loads(json.dumps(asdict(config)))
     dists = _distributions(config.space)
@@ -250,34 +280,24 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
     evaluated = 0
     try:
         study = _open_study(config, out)
-        left = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.RUNNING]
-        if left:  # an interrupted batch: its trials again, with the parameters they were given
-            for t, (values, attrs) in zip(left, evaluate_all(cfg, [t.params for t in left])):
-                trial = optuna.trial.Trial(study, t._trial_id)
-                for k, v in attrs.items():
-                    trial.set_user_attr(k, v)
-                study.tell(trial, list(values))
-            evaluated += len(left)
         while True:
-            told = len([t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE])
-            if told >= config.trials:
+            done = _complete(study)
+            if len(done) >= config.trials:
                 break
-            batch = []
-            for _ in range(min(config.batch, config.trials - told)):  # each trial's sampler seeded by its number
-                study = _open_study(config, out, sampler=_sampler(config, len(study.get_trials(deepcopy=False))))
-                batch.append(study.ask(dists))
-            results = evaluate_all(cfg, [t.params for t in batch])
-            for trial, (values, attrs) in zip(batch, results):
-                for k, v in attrs.items():
-                    trial.set_user_attr(k, v)
-                study.tell(trial, list(values))
-            evaluated += len(batch)
+            first = len(done) // config.batch * config.batch  # the batch of the next trial
+            params = _ask_batch(config, dists, done[:first], first, min(config.batch, config.trials - first))
+            todo = params[len(done) - first:]  # those of the batch not yet told (all, unless interrupted)
+            for p, (values, attrs) in zip(todo, evaluate_all(cfg, todo)):
+                # one write per trial (its parameters, objectives and attributes together): an interruption
+                # leaves a trial whole or absent, never with part of its parameters
+                study.add_trial(optuna.trial.create_trial(params=p, distributions=dists, values=list(values),
+                                                          user_attrs=attrs))
+            evaluated += len(todo)
             if progress is not None:
-                progress.advance(len(batch))
+                progress.advance(len(todo))
     finally:
         close()
-    trials = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
-    trials.sort(key=lambda t: t.number)
+    trials = _complete(study)
     front = pareto_front(trials)
     best = choose(front, max_cost_ratio)
     wall = time.perf_counter() - start
@@ -290,7 +310,7 @@ def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | N
                                                  "values": list(best.values), **best.user_attrs},
               "trials_complete": len(trials), "pareto_size": len(front), "evaluated_now": evaluated,
               "wall_s": round(wall, 2), "optuna": optuna.__version__}
-    (out / "best.json").write_text(json.dumps(record, indent=2) + "\n")
+    atomic_write_text(out / "best.json", json.dumps(record, indent=2) + "\n")
     try:
         tuning_pareto({config.method: ([t.values for t in trials], [t.values for t in front])}, out / "pareto.png",
                       title=f"{config.name}: {len(trials)} trials")
