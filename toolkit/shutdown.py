@@ -13,6 +13,7 @@ Cheap to import: no NumPy.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
@@ -60,8 +61,6 @@ def worker_start(parent: int) -> None:
     except ValueError:  # pragma: no cover - the initializer runs in the worker's main thread
         pass
     if sys.platform.startswith("linux"):
-        import ctypes
-
         try:
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
         except (OSError, AttributeError):

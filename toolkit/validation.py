@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
@@ -56,13 +57,11 @@ def check_number(name: str, value) -> float:
     return float(value)
 
 
-def check_method_params(method: str, params: dict) -> dict:
+def check_method_params(method: str, params: dict, defaults: dict) -> dict:
     """Each method parameter of the kind of its default: a flag (``true``/``false``) where the default is one,
     a number (never a boolean or a string) where it is a number. Names and ranges are the method's to check
-    (:func:`toolkit.critics.registry.check_params`)."""
-    from .critics import registry
-
-    defaults = registry.defaults(method)
+    (:func:`toolkit.critics.registry.check_params`); ``defaults`` are the method's
+    (:func:`toolkit.critics.registry.defaults`)."""
     for name, value in params.items():
         default = defaults.get(name)
         if isinstance(default, bool):
@@ -236,8 +235,6 @@ def available_memory() -> int:
     except (OSError, ValueError, IndexError):
         pass
     try:
-        import os
-
         return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
     except (ValueError, OSError, AttributeError):
         return 1 << 62

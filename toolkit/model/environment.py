@@ -14,7 +14,8 @@ import numpy as np
 from ..errors import InputError
 from ..validation import _real_array, available_memory, check_finite, check_memory, check_nonnegative_int, check_positive, parse_number
 
-__all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environment", "from_callables", "from_csv"]
+__all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environment", "from_callables", "from_csv",
+           "bytes_per_step"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +180,14 @@ def from_csv(path: str | Path) -> Environment:
     return Environment(A, B, name=str(path))
 
 
+def bytes_per_step(n: int, q: int, m: int) -> int:
+    """An upper estimate of the memory one step of a traced run holds (l = n + q): the environment and the
+    augmented problem (48), the ground truth's Riccati solutions and gains (9) and the trace (state, force,
+    noise, applied gains) with their scores: about 16 matrices of l x l, l x m or l, in doubles."""
+    l = n + q
+    return 8 * (6 * l * l + 8 * l * m + 8 * l + 16)
+
+
 CSV_BYTES_PER_STEP = 4
 """The shortest row of an environment file, ``1,1`` and its newline: the most steps a byte can make."""
 
@@ -187,8 +196,6 @@ def _bounded_text(path: Path, name: str) -> str:
     """The file's text, read only when the run it sizes fits in memory (one step per row, at least
     :data:`CSV_BYTES_PER_STEP` bytes a row): a regular file is judged by its size before it is read; a
     stream (a pipe, ``/dev/zero``) is read up to that bound and refused beyond it."""
-    from .scenarios import bytes_per_step
-
     per_byte = bytes_per_step(1, 1, 1) / CSV_BYTES_PER_STEP
     with path.open("rb") as fh:
         size = os.fstat(fh.fileno()).st_size if path.is_file() else None

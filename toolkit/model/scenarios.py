@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import InputError
 from ..validation import as_matrix, as_vector, check_memory, check_nonnegative_int, check_positive
 from .augmented import AugmentedProblem, Weights, augment
-from .environment import Environment, from_csv, paper_profile
+from .environment import Environment, bytes_per_step, from_csv, paper_profile
 from .reference import Reference
 
 __all__ = ["ScenarioSpec", "Scenario", "SCENARIOS", "build_scenario"]
@@ -57,14 +57,6 @@ class Scenario:
     @property
     def steps(self) -> int:
         return self.env.steps
-
-
-def bytes_per_step(n: int, q: int, m: int) -> int:
-    """An upper estimate of the memory one step of a traced run holds (l = n + q): the environment and the
-    augmented problem (48), the ground truth's Riccati solutions and gains (9) and the trace (state, force,
-    noise, applied gains) with their scores: about 16 matrices of l x l, l x m or l, in doubles."""
-    l = n + q
-    return 8 * (6 * l * l + 8 * l * m + 8 * l + 16)
 
 
 def build_scenario(name: str, *, steps: int | None = None, env_file: str | None = None, S1=None, R1=None,

@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.scenarios import Scenario
 from ..truth.stability import spectral_radius
+from .ownership import MARKER, check_out, claim, read_marker, write_marker
 from .run import RunResult
 
 __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",
@@ -36,8 +37,6 @@ def prepare_out_dir(path, kind: str = "sweep", entries=("cells", "figures", "met
     """Create ``path`` (a folder that is written file by file, as a sweep's resume store) after the
     ownership rule of :mod:`toolkit.study.ownership` (a folder holding anything else is refused), or raise
     an :class:`InputError` naming ``--out``."""
-    from .ownership import claim
-
     return claim(path, kind, entries)
 
 
@@ -113,8 +112,6 @@ def _swap_in(new: Path, out: Path) -> None:
         shutil.rmtree(new, ignore_errors=True)  # new now holds the old set
         return
     if out.exists():
-        from .ownership import write_marker
-
         old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-", dir=out.parent))
         write_marker(old, "temporary", ["set"])
         os.rename(out, old / "set")
@@ -138,8 +135,6 @@ def _remove_stale_temporaries(out: Path) -> None:
     """Remove the temporary folders of earlier runs into ``out`` whose process is gone (a SIGKILL runs
     no code, so its temporary folder can only be removed by the next run): only folders that hold the
     toolkit's ``temporary`` marker (:mod:`toolkit.study.ownership`), never one guessed from its name."""
-    from .ownership import read_marker
-
     for entry in out.parent.glob(f".{glob_escape(out.name)}.*"):
         parts = entry.name[len(out.name) + 2:].split("-")
         if entry.is_dir() and len(parts) >= 2 and parts[0] in ("tmp", "old") and parts[1].isdigit():
@@ -173,8 +168,6 @@ class ResultSet:
         self.tmp: Path | None = None
 
     def _fresh(self) -> Path:
-        from .ownership import write_marker
-
         try:
             folder = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-{os.getpid()}-", dir=self.out.parent))
             write_marker(folder, "temporary", [])
@@ -184,8 +177,6 @@ class ResultSet:
 
     def _mark(self, folder: Path) -> None:
         """The folder becomes a set of this kind: its marker lists what it holds."""
-        from .ownership import MARKER, write_marker
-
         write_marker(folder, self.kind, [e.name for e in folder.iterdir() if e.name != MARKER])
         _apply_umask(folder)
 
@@ -199,8 +190,6 @@ class ResultSet:
             shutil.rmtree(folder, ignore_errors=True)
 
     def begin(self, info: dict | None = None) -> Path:
-        from .ownership import check_out
-
         out = check_out(self.out, self.kind, whole=True)
         try:
             out.parent.mkdir(parents=True, exist_ok=True)

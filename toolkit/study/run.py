@@ -105,7 +105,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     seeds = tuple(check_nonnegative_int("seed", s) for s in seeds)
     if not seeds:
         raise InputError("seeds: expected at least one seed, got none")
-    check_method_params(name, params)
+    check_method_params(name, params, registry.defaults(name))
     registry.check_params(name, scenario, params)  # bad parameters fail before any work
     truth = cached_ground_truth(scenario.problem)
     common = dict(method=name, seeds=seeds, noise_sigma=sigma, params={**registry.defaults(name), **params},

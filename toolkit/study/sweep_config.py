@@ -163,7 +163,7 @@ def load_config(path) -> SweepConfig:
         try:
             if skey not in built:
                 built[skey] = build_scenario(scenario, **overrides)
-            check_method_params(method, cell_params)
+            check_method_params(method, cell_params, registry.defaults(method))
             registry.check_params(method, built[skey], cell_params)
         except InputError as exc:
             raise InputError(f"{path}: cell {values}: {exc}") from None

@@ -47,6 +47,7 @@ import numpy as np
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import SCENARIOS, build_scenario
+from ..validation import parse_number
 from ..shutdown import worker_start
 from .figures import tuning_pareto
 from .output import atomic_write_text, prepare_out_dir
@@ -125,8 +126,6 @@ def parse_range(text: str) -> tuple[str, tuple]:
     parts = rest.split(":")
     if not sep or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] not in ("log", "lin")):
         raise InputError(f"--range: expected NAME=LOW:HIGH[:log|lin], got {text!r}")
-    from ..validation import parse_number
-
     low, high = (parse_number(f"--range {name}: LOW:HIGH", v) for v in parts[:2])
     return name.strip(), (low, high, len(parts) == 3 and parts[2] == "log")
 
@@ -240,9 +239,7 @@ def _ask_batch(config: TuneConfig, dists: dict, history: list, first: int, size:
     its number, from the trials told before the batch (``history``), in a study held in memory. They are a
     function of the settings and of the history only, so a batch interrupted at any point is asked again
     to the same parameters."""
-    import optuna
-
-    memory = optuna.create_study(directions=["minimize", "minimize"])
+    memory = _optuna().create_study(directions=["minimize", "minimize"])
     memory.add_trials(history)
     params = []
     for number in range(first, first + size):
