@@ -1,0 +1,155 @@
+"""The certificate of a gain schedule on a known environment: is the time-varying loop stable, not
+only each frozen step?
+
+Under (50), ``f = -K1(k) x - K2(k) p + e``, the environment (1) becomes
+
+.. math::
+
+    x(k+1) = A_{cl}(k) x(k) - B_e(k) K_2(k) p(k) + B_e(k) e(k), \\qquad A_{cl}(k) = A_e(k) - B_e(k) K_1(k)
+
+and the reference (46) ``p(k+1) = U p(k)`` does not depend on x: the augmented loop (48) is block
+triangular, ``[[A_cl, -Be K2], [0, U]]``. When U is stable or marginally stable (``rho(U) <= 1``, p
+bounded; ``episodic`` re-triggers p), ``-Be K2 p`` is a bounded input and x is bounded for every
+bounded input exactly when ``A_cl(k)`` is uniformly exponentially stable (a finite run's K2 is bounded):
+K2 sets where x goes, K1 whether it gets there. So the certificate is of ``A_cl(k)``; K2 enters only
+through ``rho(U)``, reported beside it.
+
+It combines the window growth of the transition matrix (:mod:`toolkit.truth.transition`, exact), the
+time-varying Lyapunov certificate (:mod:`toolkit.truth.lyapunov`, a proof with a stated constant and
+rate), Desoer's slow-variation condition (:mod:`toolkit.truth.slow_variation`: when the frozen check of
+:mod:`toolkit.truth.stability` suffices), the frozen count itself and, for a periodic schedule, the
+monodromy matrix. The certificate uses the true environment: it verifies a schedule, it does not run
+on the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..validation import _real_array, check_finite
+from .lyapunov import LyapunovCertificate, lyapunov_certificate
+from .slow_variation import SlowVariation, slow_variation
+from .transition import Monodromy, TransitionGrowth, check_schedule, closed_loop_schedule, monodromy, transition_growth
+
+__all__ = ["Certificate", "certify_schedule", "certify_gains"]
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The certificate of one closed-loop schedule.
+
+    ``certified``: the Lyapunov certificate proves ``|Phi(k, j)| <= constant rate^(k-j)`` and the bound
+    falls below 1 within ``lyapunov.max_window`` steps (a proof; it implies ``transition.contracts``);
+    ``agrees``: the Lyapunov verdict and the exact window contraction say the same; ``frozen_unstable_steps``
+    and ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
+    ``reference_radius``: ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
+    """
+
+    steps: int
+    n: int
+    transition: TransitionGrowth
+    lyapunov: LyapunovCertificate
+    slow: SlowVariation
+    frozen_unstable_steps: int
+    frozen_first_unstable_step: int | None
+    frozen_max_radius: float
+    reference_radius: float | None = None
+    monodromy: Monodromy | None = None
+
+    @property
+    def certified(self) -> bool:
+        return self.lyapunov.certified
+
+    @property
+    def agrees(self) -> bool:
+        return self.lyapunov.certified == self.transition.contracts
+
+    @property
+    def reference_bounded(self) -> bool | None:
+        return None if self.reference_radius is None else bool(self.reference_radius <= 1.0 + 1e-12)
+
+    def as_dict(self) -> dict:
+        """The certificate as the ``certificate`` key of ``summary.json`` (plain numbers; inf as is)."""
+        t, ly, sv = self.transition, self.lyapunov, self.slow
+        out = {
+            "certified": self.certified,
+            "constant": ly.constant,
+            "rate": ly.rate,
+            "decay_steps": ly.decay_steps,
+            "max_window": ly.max_window,
+            "c1": ly.c1, "c2": ly.c2, "c2_step": ly.worst_step, "overflow_step": ly.overflow_step,
+            "worst_window": {"start": t.worst_start, "length": t.window, "contraction": t.contraction},
+            "transition_contracts": t.contracts,
+            "transition_rate": t.rate,
+            "transition_constant": t.constant,
+            "peak_growth": t.peak,
+            "peak_length": t.peak_length,
+            "run_growth_log": t.final_growth,
+            "agrees": self.agrees,
+            "slow_variation": {"holds": sv.holds, "delta": sv.delta, "variation": sv.variation},
+            "frozen_unstable_steps": self.frozen_unstable_steps,
+            "frozen_first_unstable_step": self.frozen_first_unstable_step,
+            "frozen_max_spectral_radius": self.frozen_max_radius,
+            "reference_spectral_radius": self.reference_radius,
+            "reference_bounded": self.reference_bounded,
+        }
+        if self.monodromy is not None:
+            m = self.monodromy
+            out["monodromy"] = {"period": m.period, "spectral_radius": m.spectral_radius, "rate": m.rate,
+                                "stable": m.stable, "periodic": m.periodic}
+        return out
+
+    def summary_line(self) -> str:
+        ly, t = self.lyapunov, self.transition
+        verdict = "certified" if self.certified else "NOT certified"
+        return (f"{verdict}: |Phi(k, j)| <= {ly.constant:.4g} * {ly.rate:.6g}^(k-j) (Lyapunov, c1 = {ly.c1:.4g}, "
+                f"c2 = {ly.c2:.4g}, below 1 after {ly.decay_steps:g} steps, window {ly.max_window}); worst window: "
+                f"{t.window} steps from step {t.worst_start}, |Phi| = {t.contraction:.4g}; peak |Phi| over windows "
+                f"up to {t.peak_length} steps {t.peak:.4g}; slow variation "
+                f"{'holds' if self.slow.holds else 'does not hold'} (delta = {self.slow.delta:.3g}); frozen check: "
+                f"{self.frozen_unstable_steps} unstable steps, max radius {self.frozen_max_radius:.4g}")
+
+
+def certify_schedule(A, *, max_window: int | None = None, q: float = 1.0, period: int | None = None,
+                     reference_radius: float | None = None) -> Certificate:
+    """The :class:`Certificate` of a closed-loop schedule ``A`` (N, n, n)."""
+    A = check_schedule(A, "A_cl")
+    rho = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    unstable = np.flatnonzero(rho >= 1.0)
+    return Certificate(
+        steps=A.shape[0], n=A.shape[1],
+        transition=transition_growth(A, max_window=max_window),
+        lyapunov=lyapunov_certificate(A, q=q, max_window=max_window),
+        slow=slow_variation(A, radius=rho),
+        frozen_unstable_steps=int(unstable.size),
+        frozen_first_unstable_step=int(unstable[0]) if unstable.size else None,
+        frozen_max_radius=float(rho.max()),
+        reference_radius=reference_radius,
+        monodromy=None if period is None else monodromy(A, period))
+
+
+def certify_gains(Ae, Be, K, U=None, *, max_window: int | None = None, q: float = 1.0,
+                  period: int | None = None) -> Certificate:
+    """The certificate of the gains ``K`` on the environment ``Ae`` (N, n, n), ``Be`` (N, n, m).
+
+    ``K``: (N, m, n) (K1 alone) or (N, m, n + r) (``[K1 K2]`` of (50), as the critics apply it); ``U``
+    (r, r): the reference generator (46), for ``reference_radius``.
+    """
+    Ae = np.asarray(Ae, dtype=float) if isinstance(Ae, np.ndarray) else Ae
+    K = _real_array("K", K, "an array of shape (N, m, n) or (N, m, n + r)")
+    n = np.shape(Ae)[-1] if np.ndim(Ae) == 3 else None
+    if K.ndim != 3 or n is None or K.shape[2] < n:
+        raise InputError(f"K: expected shape (N, m, n) or (N, m, n + r) with n = {n} (the environment's), "
+                         f"got {K.shape}")
+    check_finite("K", K)
+    A = closed_loop_schedule(Ae, Be, K[:, :, :n])
+    radius = None
+    if U is not None:
+        U = np.atleast_2d(np.asarray(U, dtype=float))
+        if U.shape != (K.shape[2] - n,) * 2 and K.shape[2] > n:
+            raise InputError(f"U: expected shape {(K.shape[2] - n,) * 2} (K2 has {K.shape[2] - n} columns), got {U.shape}")
+        radius = float(np.max(np.abs(np.linalg.eigvals(U))))
+    return certify_schedule(A, max_window=max_window, q=q, period=period, reference_radius=radius)
