@@ -210,3 +210,54 @@ def test_lmi_cannot_bound_the_growing_counter_example():
     A_short = A[:8]  # over 8 steps the growth is modest and the LMI optimum is again the recursion's c2
     status, t = lmi_least_c2(A_short, terminal_weight(A_short[-1], 1.0))
     assert status == "optimal" and t == pytest.approx(lyapunov_certificate(A_short).c2, rel=1e-5)
+
+
+# --- occ certify ----------------------------------------------------------------------------------
+
+def _write(path, header, rows):
+    path.write_text(",".join(header) + "\n" + "".join(",".join(map(repr, r)) + "\n" for r in rows))
+    return str(path)
+
+
+def test_occ_certify_exit_codes(tmp_path, capsys):
+    from toolkit.cli import main
+
+    Ae, Be, K1 = counter_example_environment(steps=120)
+    env_cols = ["Ae_1_1", "Ae_1_2", "Ae_2_1", "Ae_2_2", "Be_1_1", "Be_1_2", "Be_2_1", "Be_2_2"]
+    k_cols = ["K1_1_1", "K1_1_2", "K1_2_1", "K1_2_2"]
+    env = _write(tmp_path / "env.csv", env_cols, [Ae[k].ravel().tolist() + Be[k].ravel().tolist() for k in range(120)])
+    grow = _write(tmp_path / "grow.csv", k_cols, [K1[k].ravel().tolist() for k in range(120)])
+    assert main(["certify", "--env-file", env, "--gains", grow, "--period", "4", "--out", str(tmp_path / "o")]) == 1
+    out = capsys.readouterr().out
+    assert "NOT certified" in out and "0 unstable steps" in out and "spectral radius 12.12" in out
+    import json
+
+    data = json.loads((tmp_path / "o" / "certificate.json").read_text())
+    assert data["certified"] is False and data["frozen_unstable_steps"] == 0 and data["monodromy"]["periodic"]
+    # the converse: a contracting environment, one step's gain makes the frozen loop unstable
+    cenv = _write(tmp_path / "cenv.csv", env_cols, [[0.5, 0.0, 0.0, 0.6, 1.0, 0.0, 0.0, 1.0]] * 100)
+    rows = [[0.0, 0.0, 0.0, 0.0]] * 100
+    rows[40] = [-1.0, 0.0, -0.3, 0.1]
+    assert main(["certify", "--env-file", cenv, "--gains", _write(tmp_path / "c.csv", k_cols, rows)]) == 0
+    assert "certified" in capsys.readouterr().out
+    # bad input: the wrong length, a missing column, a U that does not match K2
+    short = _write(tmp_path / "short.csv", k_cols, [K1[k].ravel().tolist() for k in range(119)])
+    assert main(["certify", "--env-file", env, "--gains", short]) == 2
+    assert "expected one row per step of the environment (120 rows), got 119" in capsys.readouterr().err
+    missing = _write(tmp_path / "missing.csv", k_cols[:3], [K1[k].ravel().tolist()[:3] for k in range(120)])
+    assert main(["certify", "--env-file", env, "--gains", missing]) == 2
+    assert "missing ['K1_2_2']" in capsys.readouterr().err
+    assert main(["certify", "--env-file", env, "--gains", grow, "--U", "[[1, 0], [0, 1]]"]) == 2
+    assert "K2 columns" in capsys.readouterr().err
+
+
+def test_occ_certify_reads_a_trace(tmp_path, capsys):
+    """A ``trace.csv`` of ``occ simulate`` is both an environment file and a gains file."""
+    from toolkit.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", "--method", "lqr", "--out", str(out), "--no-progress"]) == 0
+    trace = str(out / "trace.csv")
+    assert main(["certify", "--env-file", trace, "--gains", trace, "--U", "0.99"]) == 0
+    text = capsys.readouterr().out
+    assert "500 steps, n = 1: certified" in text

@@ -349,5 +349,5 @@ def monodromy(A, period: int) -> Monodromy:
 def _is_periodic(A: np.ndarray, T: int) -> bool:
     if T == A.shape[0]:
         return True
-    tol = np.spacing(max(float(np.max(np.abs(A))), 1.0)) * 100
+    tol = 1e-9 * max(float(np.max(np.abs(A))), 1.0)  # a profile computed from sin/cos repeats to ~1e-13 only
     return bool(np.max(np.abs(A[T:] - A[:-T])) <= tol)
