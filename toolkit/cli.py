@@ -256,6 +256,10 @@ def _simulate(args) -> int:
             "cost_opt", "cost_ratio", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
     print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
           ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
+    cert = data["certificate"]
+    print(f"certificate of the applied gains: {'certified' if cert['certified'] else 'NOT certified'}, "
+          f"|Phi(k, j)| <= {_fmt(cert['constant'])} * {_fmt(cert['rate'])}^(k-j); frozen check: "
+          f"{cert['frozen_unstable_steps']} unstable steps")
     print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")
     return 0
 

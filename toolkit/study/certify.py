@@ -100,3 +100,63 @@ def run_summary_certificate(problem, K: np.ndarray) -> dict:
     n = problem.n
     U = problem.A[0, n:, n:]
     return certify_gains(problem.A[:, :n, :n], problem.B[:, :n], K, U=U).as_dict()
+
+
+CERTIFICATE_COLUMNS = ("certified", "certificate_constant", "certificate_rate", "certificate_decay_steps",
+                       "certificate_worst_window_contraction", "certificate_worst_window_length",
+                       "certificate_agrees", "frozen_unstable_steps_all")
+"""The certificate's columns of a sweep's ``metrics.csv`` (beside ``unstable_steps``, the frozen count
+after the scoring's own rules)."""
+
+
+def flat_certificate(cert: dict | None) -> dict:
+    """A certificate dict as the flat :data:`CERTIFICATE_COLUMNS` (None when there is none: a diverged seed)."""
+    if cert is None:
+        return {c: None for c in CERTIFICATE_COLUMNS}
+    w = cert["worst_window"]
+    return dict(zip(CERTIFICATE_COLUMNS, (cert["certified"], cert["constant"], cert["rate"], cert["decay_steps"],
+                                          w["contraction"], w["length"], cert["agrees"], cert["frozen_unstable_steps"])))
+
+
+def trace_certificates(result, problem) -> list[dict]:
+    """The certificate of every seed's applied gains in a traced :class:`toolkit.study.run.RunResult`."""
+    return [run_summary_certificate(problem, result.trace.K[:, b]) for b in range(result.trace.K.shape[1])]
+
+
+def seed_certificates(scenario, method: str, seeds, params: dict | None = None, noise: float | None = None) -> list:
+    """The certificate of each seed's applied gains: the seeds rerun on the per-step path (which keeps the
+    gains the fused ensemble does not; the same gains to 1e-12, tests/test_ensemble.py). A seed that
+    diverges gets None."""
+    from ..errors import DivergenceError
+    from .run import run
+
+    seeds = tuple(seeds)
+    try:
+        return trace_certificates(run(scenario, method, seeds=seeds, params=params, noise=noise), scenario.problem)
+    except DivergenceError:
+        if len(seeds) == 1:
+            return [None]
+    return [c for s in seeds for c in seed_certificates(scenario, method, (s,), params, noise)]
+
+
+def across_seeds(certs: list) -> dict:
+    """Seeds' certificates summarised: how many certified, how many agree with the exact window
+    contraction, the worst constant and rate, the least certain seed's decay and worst window, and the
+    frozen count of all seeds."""
+    ok = [(i, c) for i, c in enumerate(certs) if c is not None]
+    if not ok:
+        return {"seeds": len(certs), "certified_seeds": 0, "diverged_seeds": len(certs)}
+    worst_i, worst = max(ok, key=lambda ic: (not ic[1]["certified"], ic[1]["decay_steps"]))  # the least certain
+    return {
+        "seeds": len(certs),
+        "certified_seeds": sum(c["certified"] for _, c in ok),
+        "agreeing_seeds": sum(c["agrees"] for _, c in ok),
+        "diverged_seeds": len(certs) - len(ok),
+        "certified": all(c["certified"] for _, c in ok) and len(ok) == len(certs),
+        "worst_seed_index": worst_i,
+        "constant_worst": max(c["constant"] for _, c in ok),
+        "rate_worst": max(c["rate"] for _, c in ok),
+        "decay_steps_worst": worst["decay_steps"],
+        "worst_window": {**worst["worst_window"], "seed_index": worst_i},
+        "frozen_unstable_steps": sum(c["frozen_unstable_steps"] for _, c in ok),
+    }

@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.scenarios import Scenario
 from ..truth.stability import spectral_radius
+from .certify import run_summary_certificate
 from .run import RunResult
 
 __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",
@@ -25,8 +26,10 @@ SIMULATE_FILES = ("trace.csv", "summary.json", "inner.csv")
 SUMMARY_KEYS = ("status", "method", "scenario", "seed", "steps", "warmup", "K1_relerr_median", "K1_relerr_p95",
                 "K2_relerr_median_excited", "K2_relerr_p95_excited", "settle_step", "frozen_subopt_median",
                 "frozen_subopt_p95", "unstable_steps", "cost", "cost_lqr", "cost_opt", "cost_ratio", "K2_relerr_median",
-                "K2_relerr_p95", "K1_relerr_median_frozen", "K1_relerr_median_forward", "wall_s")
-"""Top-level keys of ``summary.json`` that scripts can rely on."""
+                "K2_relerr_p95", "K1_relerr_median_frozen", "K1_relerr_median_forward", "wall_s", "certificate")
+"""Top-level keys of ``summary.json`` that scripts can rely on. ``certificate``: the stability certificate
+of the applied gain schedule on the scenario's environment (:meth:`toolkit.truth.certificate.Certificate.as_dict`:
+``certified``, ``constant``, ``rate``, ``worst_window``, ...); ``unstable_steps`` stays the frozen count."""
 
 
 def prepare_out_dir(path) -> Path:
@@ -256,6 +259,7 @@ def summary(result: RunResult, scenario: Scenario, b: int = 0) -> dict:
         "warmup": spec.warmup,
         **metrics,
         "wall_s": result.wall_s,
+        "certificate": run_summary_certificate(scenario.problem, result.trace.K[:, b]),
         "peak_abs_x": float(np.max(np.abs(result.trace.x[:, b]))),
         "peak_abs_f": float(np.max(np.abs(result.trace.f[:, b]))),
         **({} if result.robot is None else {

@@ -117,6 +117,8 @@ def verify_case(case: Case) -> dict:
     """Run the case (without traces) and compare each statistic with its tolerance."""
     from ..model.scenarios import build_scenario
     from ..validation import check_nonnegative_int
+    from .certify import across_seeds as certificates_across_seeds
+    from .certify import seed_certificates
     from .run import run
 
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
@@ -126,8 +128,11 @@ def verify_case(case: Case) -> dict:
     stats = case_statistics(res, cost_opt)
     tol = case.tolerance()
     checks = within_tolerance(stats, tol)
+    # the certificate of every seed's applied gains (reported beside the frozen count, not gated)
+    certs = seed_certificates(sc, case.method, seeds, params=dict(case.params))
     return {"case": case.name, "method": res.method, "seeds": len(res.metrics), "stats": stats, "tolerance": tol,
-            "checks": checks, "passed": all(checks.values()), "wall_s": res.wall_s}
+            "checks": checks, "passed": all(checks.values()), "wall_s": res.wall_s,
+            "certificate": certificates_across_seeds(certs), "certificates": certs}
 
 
 def verify(cases) -> list[dict]:
@@ -136,8 +141,9 @@ def verify(cases) -> list[dict]:
 
 def table(rows: list[dict]) -> str:
     keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "cost_ratio", "diverged")
-    head = "| case | method | seeds | " + " | ".join(f"{k} (tol)" for k in keys) + " | unstable_all | result |"
-    lines = [head, "|" + "---|" * (len(keys) + 5)]
+    head = ("| case | method | seeds | " + " | ".join(f"{k} (tol)" for k in keys) +
+            " | unstable_all | certified (agree) | result |")
+    lines = [head, "|" + "---|" * (len(keys) + 6)]
     for r in rows:
         cells = []
         for k in keys:
@@ -149,5 +155,16 @@ def table(rows: list[dict]) -> str:
                     else f"{v:.4g} ({t:g})" if k == "cost_ratio" else f"{v} ({t})")
             cells.append(text + ("" if r["checks"][k] else " FAIL"))
         lines.append(f"| {r['case']} | {r['method']} | {r['seeds']} | " + " | ".join(cells) +
-                     f" | {r['stats']['unstable_all']} | {'pass' if r['passed'] else 'FAIL'} |")
+                     f" | {r['stats']['unstable_all']} | {_certified_cell(r.get('certificate'))} | "
+                     f"{'pass' if r['passed'] else 'FAIL'} |")
     return "\n".join(lines)
+
+
+def _certified_cell(cert) -> str:
+    """``certified seeds / seeds (agreeing with the exact window contraction)``, and the worst rate."""
+    if not cert:
+        return "–"
+    if "agreeing_seeds" not in cert:
+        return f"0/{cert['seeds']} (diverged)"
+    return (f"{cert['certified_seeds']}/{cert['seeds']} ({cert['agreeing_seeds']}), rate <= "
+            f"{cert['rate_worst']:.4g}")
