@@ -78,11 +78,18 @@ def _label(S1, R1) -> str:
     return f"S1-{S1:g}_R1-{R1:g}"
 
 
-def _row(case: str, res) -> dict:
+def _row(case: str, res, scenario) -> dict:
+    """A report row, with the certificate of every seed's applied gains on ``scenario``'s environment
+    beside the frozen count ``unstable_steps`` (a run without traces is rerun on the per-step path for it)."""
+    from . import certify
     from .metrics import across_seeds
 
+    if res.trace is not None:
+        certs = certify.trace_certificates(res, scenario.problem)
+    else:
+        certs = certify.seed_certificates(scenario, res.method, res.seeds, params=res.params, noise=res.noise_sigma)
     return {"case": case, "method": res.method, "seeds": len(res.metrics), **across_seeds(res.metrics),
-            "wall_s": res.wall_s}
+            "wall_s": res.wall_s, "certificate": certify.across_seeds(certs)}
 
 
 def _fmt(key, v) -> str:
@@ -124,7 +131,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
                       figures.forces(lines, desired, dt, title, tmp / f"fig{ff:02d}_forces_{lab}.png"),
                       figures.gains(lines, dt, title, tmp / f"fig{fg:02d}_gains_{lab}.png")]
             bar.advance()
-            rows += [_row(f"paper_{lab}", prop), _row(f"paper_{lab}", crit)]
+            rows += [_row(f"paper_{lab}", prop, sc), _row(f"paper_{lab}", crit, sc)]
             by_case[(S1, R1)] = (prop, crit)
         # the expected qualitative results of §IV-A, for the paper's method and the improved critic
         expected = []
@@ -140,7 +147,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         # --- the other methods on paper, S1 = 1, R1 = 0.2 (the table) ----------------------------
         sc = build_scenario("paper")
         for name in ("time-invariant", "indirect"):
-            rows.append(_row("paper_S1-1_R1-0.2", run(sc, name, seeds=SEEDS)))
+            rows.append(_row("paper_S1-1_R1-0.2", run(sc, name, seeds=SEEDS), sc))
             bar.advance()
         # --- episodic: a full period of (53) ------------------------------------------------------
         sc = build_scenario("episodic")
@@ -149,7 +156,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         for name in EPISODIC:
             epi[name] = run(sc, name, seeds=SEEDS, traces=False)
             bar.advance()
-            rows.append(_row("episodic_S1-1_R1-0.2", epi[name]))
+            rows.append(_row("episodic_S1-1_R1-0.2", epi[name], sc))
         # the comparison figures: every method at one noise level, seed 0 (Figs. 11, 12 and the episodic ones)
         sigma = comparison_noise()
         same = {name: run(sc, name, seeds=(0,), noise=sigma)
@@ -201,7 +208,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         sc = build_scenario("paper")
         rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True).for_robot(robot))
         bar.advance()
-        row = _row("paper_S1-1_R1-0.2_robot-planar2", rres)
+        row = _row("paper_S1-1_R1-0.2_robot-planar2", rres, sc)
         row.update(tracking_rms_m=rres.robot.tracking_rms_m, tracking_max_m=rres.robot.tracking_max_m,
                    torque_peak_Nm=rres.robot.torque_peak_Nm)
         rows.append(row)
@@ -214,7 +221,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
 
         panda = load_robot("panda")
         pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
-        prow = _row("paper_S1-1_R1-0.2_robot-panda", pres)
+        prow = _row("paper_S1-1_R1-0.2_robot-panda", pres, sc)
         prow.update(tracking_rms_m=pres.robot.tracking_rms_m, tracking_max_m=pres.robot.tracking_max_m,
                     torque_peak_Nm=pres.robot.torque_peak_Nm)
         rows.append(prow)
@@ -276,10 +283,14 @@ def _markdown(report: dict) -> str:
         nums = json.dumps(_json_safe(c["numbers"]))
         tag = "PASS" if c["passed"] else ("FAIL" if c.get("gating", True) else "FAIL (reported, not gating)")
         lines.append(f"- **{tag}**: {c['check']}. `{nums}`" + (f" {c['note']}." if c.get("note") else ""))
-    lines += ["", "## Metrics", "", "| case | method | " + " | ".join(keys) + " |",
-              "|" + "---|" * (len(keys) + 2)]
+    lines += ["", "## Metrics", "", "`unstable_steps` counts the frozen loops with spectral radius >= 1; `certified` the "
+              "seeds whose time-varying loop the Lyapunov certificate proves stable (docs/topics/certificate.md), "
+              "with the worst rate per step.", "",
+              "| case | method | " + " | ".join(keys) + " | certified | rate_worst |", "|" + "---|" * (len(keys) + 4)]
     for r in report["rows"]:
-        lines.append(f"| {r['case']} | {r['method']} | " + " | ".join(_fmt(k, r[k]) for k in keys) + " |")
+        cert = r.get("certificate") or {}
+        lines.append(f"| {r['case']} | {r['method']} | " + " | ".join(_fmt(k, r[k]) for k in keys) +
+                     f" | {cert.get('certified_seeds', 0)}/{cert.get('seeds', 0)} | {_fmt('rate', cert.get('rate_worst'))} |")
     robot = [r for r in report["rows"] if "tracking_rms_m" in r]
     if robot:
         r = robot[0]

@@ -70,6 +70,7 @@ def _scenario_of(chunk: dict):
 def run_chunk(chunk: dict) -> dict:
     """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
     processes and Dask workers alike (plain data in, plain data out)."""
+    from .certify import flat_certificate, seed_certificates
     from .run import run
 
     threads = chunk.get("threads")
@@ -85,7 +86,9 @@ def run_chunk(chunk: dict) -> dict:
     scenario = _scenario_of(chunk)
     result = run(scenario, chunk["method"], chunk["seeds"], params=chunk["params"], noise=chunk["noise"],
                  traces=False, block=len(chunk["seeds"]), threads=threads)
-    rows = [{"seed": s, **m} for s, m in zip(result.seeds, result.metrics)]
+    # the certificate of each seed's applied gains (the per-step path keeps them; beside the frozen count)
+    certs = seed_certificates(scenario, chunk["method"], result.seeds, params=chunk["params"], noise=chunk["noise"])
+    rows = [{"seed": s, **m, **flat_certificate(c)} for s, m, c in zip(result.seeds, result.metrics, certs)]
     return {"cell": chunk["cell"], "values": chunk["values"], "inputs": chunk.get("inputs", {}), "rows": rows,
             "wall_s": result.wall_s, "seed_steps": len(result.seeds) * scenario.steps}
 
@@ -337,9 +340,10 @@ def _on_dask(client, chunks: list[dict]):
 
 
 def _metric_keys() -> tuple:
+    from .certify import CERTIFICATE_COLUMNS
     from .metrics import METRIC_KEYS
 
-    return METRIC_KEYS
+    return METRIC_KEYS + CERTIFICATE_COLUMNS
 
 
 def write_metrics(config: SweepConfig, out: Path) -> list[dict]:

@@ -32,7 +32,8 @@ from ..errors import InputError
 from ..validation import _real_array, check_finite
 from .lyapunov import LyapunovCertificate, lyapunov_certificate
 from .slow_variation import SlowVariation, slow_variation
-from .transition import Monodromy, TransitionGrowth, check_schedule, closed_loop_schedule, monodromy, transition_growth
+from .transition import (Monodromy, TransitionGrowth, check_schedule, closed_loop_schedule, monodromy, spectral_radii,
+                         transition_growth)
 
 __all__ = ["Certificate", "certify_schedule", "certify_gains"]
 
@@ -117,7 +118,8 @@ def certify_schedule(A, *, max_window: int | None = None, q: float = 1.0, period
                      reference_radius: float | None = None) -> Certificate:
     """The :class:`Certificate` of a closed-loop schedule ``A`` (N, n, n)."""
     A = check_schedule(A, "A_cl")
-    rho = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    rho = np.empty(A.shape[0])
+    spectral_radii(A, rho)  # the frozen check
     unstable = np.flatnonzero(rho >= 1.0)
     return Certificate(
         steps=A.shape[0], n=A.shape[1],

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..engine.config import JIT
-from .transition import check_schedule, log_norm2, sym_eig_extremes
+from .transition import check_schedule, log_norm2, spectral_radii, sym_eig_extremes
 
 __all__ = ["SlowVariation", "slow_variation", "frozen_lyapunov"]
 
@@ -46,7 +46,9 @@ def frozen_lyapunov(A, stable, P):
             continue
         Ak[:, :] = A[k]
         Pk = P[k]
-        Pk[:, :] = np.eye(n)
+        for i in range(n):
+            for j in range(n):
+                Pk[i, j] = 1.0 if i == j else 0.0
         for it in range(64):
             for i in range(n):  # T = P Ak
                 for j in range(n):
@@ -60,7 +62,9 @@ def frozen_lyapunov(A, stable, P):
                     for r in range(n):
                         acc += Ak[r, i] * T[r, j]
                     nxt[i, j] = Pk[i, j] + acc
-            Pk[:, :] = 0.5 * (nxt + nxt.T)
+            for i in range(n):
+                for j in range(n):
+                    Pk[i, j] = 0.5 * (nxt[i, j] + nxt[j, i])
             ss = 0.0
             for i in range(n):  # Ak <- Ak Ak
                 for j in range(n):
@@ -127,7 +131,10 @@ def slow_variation(A, radius=None) -> SlowVariation:
     when already computed (N,)."""
     A = check_schedule(A)
     N, n = A.shape[:2]
-    rho = np.max(np.abs(np.linalg.eigvals(A)), axis=-1) if radius is None else np.asarray(radius, dtype=float)
+    if radius is None:
+        radius = np.empty(N)
+        spectral_radii(A, radius)
+    rho = np.asarray(radius, dtype=float)
     stable = np.ascontiguousarray(rho < 1.0)
     P = np.empty((N, n, n))
     frozen_lyapunov(A, stable, P)  # NaN where a frozen loop is unstable

@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..validation import _real_array, check_finite, check_nonnegative_int
 
 __all__ = ["closed_loop_schedule", "check_schedule", "TransitionGrowth", "transition_growth", "Monodromy",
-           "monodromy", "sym_eig_extremes", "log_norm2"]
+           "monodromy", "sym_eig_extremes", "log_norm2", "spectral_radii"]
 
 
 def closed_loop_schedule(Ae, Be, K1) -> np.ndarray:
@@ -180,8 +180,23 @@ def _double(W, logs, L, W2, logs2, lognorm2):
 
 
 @njit(**JIT)
+def _gram_max(M, gram, work):
+    """``lambda_max(M'M) = |M|_2^2``."""
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for r in range(n):
+                acc += M[r, i] * M[r, j]
+            gram[i, j] = acc
+    return sym_eig_extremes(gram, work)[1]
+
+
+@njit(**JIT)
 def _peak(A, length):
-    """``max_{j, 1 <= i <= length} log |Phi(j+i, j)|_2`` over every window that fits (exact, O(N length))."""
+    """``max_{j, 1 <= i <= length} log |Phi(j+i, j)|_2`` over every window that fits (exact, O(N length)).
+    Each start's product runs unscaled and is rescaled only when its norm leaves [1e-100, 1e100], so
+    the logarithm is taken once per rescaling, not per product."""
     N, n = A.shape[0], A.shape[1]
     gram = np.empty((n, n))
     work = np.empty((n, n))
@@ -189,20 +204,58 @@ def _peak(A, length):
     nxt = np.empty((n, n))
     best = -np.inf
     for j in range(N):
-        scale = 0.0
         for a in range(n):
             for b in range(n):
                 cur[a, b] = 1.0 if a == b else 0.0
+        scale = 0.0  # log of the factor taken out of cur
+        local = 0.0  # the largest |cur|_2^2 since the last rescaling
         for i in range(min(length, N - j)):
-            s = _scaled_product(A[j + i], cur, nxt)
-            if not np.isfinite(s):
-                break
-            scale += s
+            Ak = A[j + i]
+            for a in range(n):
+                for b in range(n):
+                    acc = 0.0
+                    for r in range(n):
+                        acc += Ak[a, r] * cur[r, b]
+                    nxt[a, b] = acc
             cur[:, :] = nxt
-            v = scale + log_norm2(cur, gram, work)
-            if v > best:
-                best = v
+            g = _gram_max(cur, gram, work)
+            if g > local:
+                local = g
+            if g > 1e200 or (0.0 < g < 1e-200):
+                if local > 0.0:
+                    best = max(best, scale + 0.5 * np.log(local))
+                f = np.sqrt(g)
+                for a in range(n):
+                    for b in range(n):
+                        cur[a, b] /= f
+                scale += np.log(f)
+                local = 1.0
+            elif g == 0.0:
+                break
+        if local > 0.0:
+            best = max(best, scale + 0.5 * np.log(local))
     return best
+
+
+@njit(**JIT)
+def spectral_radii(A, out):
+    """The frozen spectral radius of every ``A(k)`` (N, n, n) into ``out`` (N,): the 2 x 2 eigenvalues
+    ``tr/2 -+ sqrt(tr^2/4 - det)`` in closed form, larger n through LAPACK."""
+    N, n = A.shape[0], A.shape[1]
+    for k in range(N):
+        if n == 1:
+            out[k] = abs(A[k, 0, 0])
+        elif n == 2:
+            half = 0.5 * (A[k, 0, 0] + A[k, 1, 1])
+            det = A[k, 0, 0] * A[k, 1, 1] - A[k, 0, 1] * A[k, 1, 0]
+            disc = half * half - det
+            if disc >= 0.0:
+                r = np.sqrt(disc)
+                out[k] = max(abs(half + r), abs(half - r))
+            else:
+                out[k] = np.sqrt(det)  # complex pair: |lambda|^2 = det
+        else:
+            out[k] = np.max(np.abs(np.linalg.eigvals(A[k].astype(np.complex128))))
 
 
 @dataclass(frozen=True)
@@ -212,7 +265,8 @@ class TransitionGrowth:
     ``window``: the window L the verdict uses (the shortest power of two up to ``max_window`` whose every
     window contracts, else ``max_window``); ``contraction``: ``theta = max_j |Phi(j+L, j)|`` (the worst
     window), ``worst_start`` its j; ``peak``: ``max |Phi(j+i, j)|`` over ``1 <= i <= peak_length``, exact;
-    ``peak_bound``: a bound on every window shorter than L (at least 1, the empty window);
+    ``peak_bound``: a bound on every window shorter than L (at least 1, the empty window); when the
+    loop does not contract, ``peak_length`` is at most 8;
     ``contractions``: theta for L = 1, 2, 4, ... as computed; ``final_growth``: ``log |Phi(N, 0)|`` over
     the whole run. When the loop contracts and ``L <= peak_length``, ``peak`` is the largest
     ``|Phi(k, j)|`` over all pairs ``k > j`` of the run, exactly (a longer window is full windows, each
@@ -280,7 +334,8 @@ def transition_growth(A, max_window: int | None = None, peak_length: int = 32) -
     L, theta, worst = chosen
     # every window longer than L is full windows (each <= theta < 1) times a shorter one: when the loop
     # contracts, the largest |Phi| over all pairs is over lengths 1..L, exact when L <= peak_length
-    plen = min(L if theta < 1.0 else peak_length, peak_length, N)
+    # (a loop that does not contract shows its growth in theta and final_growth: 8 lengths are searched)
+    plen = min(L if theta < 1.0 else 8, peak_length, N)
     with np.errstate(over="ignore"):  # a growing loop's figures are inf, not an error
         peak = float(np.exp(_peak(A, plen)))
         # windows shorter than L: exact up to plen, beyond it the product over the binary digits of the length
