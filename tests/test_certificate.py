@@ -261,3 +261,28 @@ def test_occ_certify_reads_a_trace(tmp_path, capsys):
     assert main(["certify", "--env-file", trace, "--gains", trace, "--U", "0.99"]) == 0
     text = capsys.readouterr().out
     assert "500 steps, n = 1: certified" in text
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())  # the same certificate in summary.json
+    cert = summary["certificate"]
+    assert cert["certified"] is True and cert["agrees"] is True and cert["reference_spectral_radius"] == 0.99
+    assert cert["frozen_unstable_steps"] == summary["unstable_steps"] == 0
+    assert set(cert["worst_window"]) == {"start", "length", "contraction"} and 0 < cert["rate"] < 1
+
+
+def test_verify_and_sweep_rows_carry_the_certificate(tmp_path, capsys):
+    from toolkit.cli import main
+    from toolkit.study.sweep import read_metrics
+
+    assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "certified (agree)" in out and "| 2/2 (2), rate <= " in out
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('scenario = "paper"\nmethod = "critic"\nsteps = 300\nseeds = [0, 1]\n[grid]\nnoise = [0.1, 0.3]\n')
+    assert main(["sweep", "--config", str(cfg), "--out", str(tmp_path / "s"), "--no-progress", "--workers", "1",
+                 "--no-figures"]) == 0
+    rows = read_metrics(tmp_path / "s" / "metrics.csv")
+    assert len(rows) == 4
+    for r in rows:
+        assert r["certified"] == "True" and r["certificate_agrees"] == "True" and 0 < r["certificate_rate"] < 1
+        assert r["frozen_unstable_steps_all"] == 0
