@@ -15,7 +15,8 @@ import numpy as np
 from ..errors import InputError
 from ..truth.certificate import Certificate, certify_gains
 
-__all__ = ["read_gains", "certify_files", "run_summary_certificate"]
+__all__ = ["read_gains", "certify_files", "run_summary_certificate", "add_arguments", "command", "seed_certificates",
+           "trace_certificates", "across_seeds", "flat_certificate", "CERTIFICATE_COLUMNS"]
 
 
 def _columns(prefix: str, rows: int, cols: int) -> list[str]:
@@ -160,3 +161,40 @@ def across_seeds(certs: list) -> dict:
         "worst_window": {**worst["worst_window"], "seed_index": worst_i},
         "frozen_unstable_steps": sum(c["frozen_unstable_steps"] for _, c in ok),
     }
+
+
+def add_arguments(parser) -> None:
+    """The arguments of ``occ certify``."""
+    from ..cli import _matrix_arg as matrix_arg
+
+    parser.add_argument("--env-file", required=True, help="the environment (1): columns Ae,Be (or Ae_i_j, Be_i_j), one "
+                                                        "row per step (a trace.csv is one)")
+    parser.add_argument("--gains", required=True, help="the gains: the K columns of trace.csv (K1, K2 or K1_i_j, "
+                                                     "K2_i_j), one row per step of the environment")
+    parser.add_argument("--U", type=matrix_arg, default=None, help="reference generator U of (46) (its spectral "
+                                                                  "radius is reported: p is a bounded input when <= 1)")
+    parser.add_argument("--G", type=matrix_arg, default=None, help="reference output G of (46) (checked with U)")
+    parser.add_argument("--window", type=int, default=None, help="the longest window the verdict may use (default: the "
+                                                               "largest power of two at most half the run)")
+    parser.add_argument("--period", type=int, default=None, help="the schedule's period: report the monodromy matrix")
+    parser.add_argument("--out", default=None, metavar="DIR", help="also write DIR/certificate.json")
+
+
+def command(args) -> int:
+    """``occ certify``: print the certificate (and write ``DIR/certificate.json``); 0 certified, 1 not."""
+    from ..validation import check_nonnegative_int
+    from .output import _json_safe, prepare_out_dir, write_summary
+
+    window = None if args.window is None else check_nonnegative_int("--window", args.window, minimum=1)
+    period = None if args.period is None else check_nonnegative_int("--period", args.period, minimum=1)
+    cert = certify_files(args.env_file, args.gains, U=args.U, G=args.G, window=window, period=period)
+    print(f"{cert.steps} steps, n = {cert.n}: {cert.summary_line()}")
+    if cert.monodromy is not None:
+        m = cert.monodromy
+        print(f"monodromy over {m.period} steps: spectral radius {m.spectral_radius:.6g} (rate {m.rate:.6g} per step)"
+              + ("" if m.periodic else "; the schedule does not repeat with this period: first period only"))
+    if args.out is not None:
+        out = prepare_out_dir(args.out)
+        write_summary(out / "certificate.json", _json_safe(cert.as_dict()))
+        print(f"wrote {out / 'certificate.json'}")
+    return 0 if cert.certified else 1
