@@ -137,11 +137,11 @@ class RobotLoopCertificate:
 
     @property
     def rate_inner(self) -> float:
-        return float(self.outer.lyapunov.rate ** (1.0 / self.n_inner))
+        return float(self.outer.rate ** (1.0 / self.n_inner))
 
     @property
     def constant_inner(self) -> float:
-        return float(self.outer.lyapunov.constant * self.head * self.tail)
+        return float(self.outer.constant * self.head * self.tail)
 
     def as_dict(self) -> dict:
         return {**self.outer.as_dict(), "n_inner": self.n_inner, "rate_inner": self.rate_inner,

@@ -103,9 +103,10 @@ def run_summary_certificate(problem, K: np.ndarray) -> dict:
     return certify_gains(problem.A[:, :n, :n], problem.B[:, :n], K, U=U).as_dict()
 
 
-CERTIFICATE_COLUMNS = ("certified", "certificate_constant", "certificate_rate", "certificate_decay_steps",
+CERTIFICATE_COLUMNS = ("certified", "certificate_constant", "certificate_rate",
                        "certificate_worst_window_contraction", "certificate_worst_window_length",
-                       "certificate_agrees", "frozen_unstable_steps_all")
+                       "certificate_lyapunov_certified", "certificate_lyapunov_rate", "certificate_agrees",
+                       "frozen_unstable_steps_all")
 """The certificate's columns of a sweep's ``metrics.csv`` (beside ``unstable_steps``, the frozen count
 after the scoring's own rules)."""
 
@@ -115,8 +116,9 @@ def flat_certificate(cert: dict | None) -> dict:
     if cert is None:
         return {c: None for c in CERTIFICATE_COLUMNS}
     w = cert["worst_window"]
-    return dict(zip(CERTIFICATE_COLUMNS, (cert["certified"], cert["constant"], cert["rate"], cert["decay_steps"],
-                                          w["contraction"], w["length"], cert["agrees"], cert["frozen_unstable_steps"])))
+    return dict(zip(CERTIFICATE_COLUMNS, (cert["certified"], cert["constant"], cert["rate"], w["contraction"],
+                                          w["length"], cert["lyapunov_certified"], cert["lyapunov_rate"],
+                                          cert["agrees"], cert["frozen_unstable_steps"])))
 
 
 def trace_certificates(result, problem) -> list[dict]:
@@ -141,13 +143,12 @@ def seed_certificates(scenario, method: str, seeds, params: dict | None = None, 
 
 
 def across_seeds(certs: list) -> dict:
-    """Seeds' certificates summarised: how many certified, how many agree with the exact window
-    contraction, the worst constant and rate, the least certain seed's decay and worst window, and the
-    frozen count of all seeds."""
+    """Seeds' certificates summarised: how many certified, how many the Lyapunov proof certifies too
+    (agreeing), the worst constant and rates, the slowest seed's worst window, and the frozen count of all seeds."""
     ok = [(i, c) for i, c in enumerate(certs) if c is not None]
     if not ok:
         return {"seeds": len(certs), "certified_seeds": 0, "diverged_seeds": len(certs)}
-    worst_i, worst = max(ok, key=lambda ic: (not ic[1]["certified"], ic[1]["decay_steps"]))  # the least certain
+    worst_i, worst = max(ok, key=lambda ic: (not ic[1]["certified"], ic[1]["rate"]))  # the slowest
     return {
         "seeds": len(certs),
         "certified_seeds": sum(c["certified"] for _, c in ok),
@@ -155,9 +156,10 @@ def across_seeds(certs: list) -> dict:
         "diverged_seeds": len(certs) - len(ok),
         "certified": all(c["certified"] for _, c in ok) and len(ok) == len(certs),
         "worst_seed_index": worst_i,
+        "lyapunov_certified_seeds": sum(c["lyapunov_certified"] for _, c in ok),
         "constant_worst": max(c["constant"] for _, c in ok),
         "rate_worst": max(c["rate"] for _, c in ok),
-        "decay_steps_worst": worst["decay_steps"],
+        "lyapunov_rate_worst": max(c["lyapunov_rate"] for _, c in ok),
         "worst_window": {**worst["worst_window"], "seed_index": worst_i},
         "frozen_unstable_steps": sum(c["frozen_unstable_steps"] for _, c in ok),
     }

@@ -42,9 +42,11 @@ __all__ = ["Certificate", "certify_schedule", "certify_gains"]
 class Certificate:
     """The certificate of one closed-loop schedule.
 
-    ``certified``: the Lyapunov certificate proves ``|Phi(k, j)| <= constant rate^(k-j)`` and the bound
-    falls below 1 within ``lyapunov.max_window`` steps (a proof; it implies ``transition.contracts``);
-    ``agrees``: the Lyapunov verdict and the exact window contraction say the same; ``frozen_unstable_steps``
+    ``certified``: every window of ``transition.window`` steps contracts (exact), which proves
+    ``|Phi(k, j)| <= constant rate^(k-j)`` for every pair (``constant``, ``rate`` of the transition growth);
+    ``lyapunov``: the independent time-varying Lyapunov proof, whose verdict (its bound below 1 within the
+    window) implies the exact one but can miss it on a short run (its bound needs about ``c2 ln(c2/c1)``
+    steps); ``agrees``: the two verdicts are the same; ``frozen_unstable_steps``
     and ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
     ``reference_radius``: ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
     """
@@ -62,7 +64,15 @@ class Certificate:
 
     @property
     def certified(self) -> bool:
-        return self.lyapunov.certified
+        return self.transition.contracts
+
+    @property
+    def constant(self) -> float:
+        return self.transition.constant
+
+    @property
+    def rate(self) -> float:
+        return self.transition.rate
 
     @property
     def agrees(self) -> bool:
@@ -77,15 +87,16 @@ class Certificate:
         t, ly, sv = self.transition, self.lyapunov, self.slow
         out = {
             "certified": self.certified,
-            "constant": ly.constant,
-            "rate": ly.rate,
-            "decay_steps": ly.decay_steps,
-            "max_window": ly.max_window,
-            "c1": ly.c1, "c2": ly.c2, "c2_step": ly.worst_step, "overflow_step": ly.overflow_step,
+            "constant": self.constant,
+            "rate": self.rate,
             "worst_window": {"start": t.worst_start, "length": t.window, "contraction": t.contraction},
+            "max_window": t.max_window,
+            "lyapunov_certified": ly.certified,
+            "lyapunov_constant": ly.constant,
+            "lyapunov_rate": ly.rate,
+            "lyapunov_decay_steps": ly.decay_steps,
+            "c1": ly.c1, "c2": ly.c2, "c2_step": ly.worst_step, "overflow_step": ly.overflow_step,
             "transition_contracts": t.contracts,
-            "transition_rate": t.rate,
-            "transition_constant": t.constant,
             "peak_growth": t.peak,
             "peak_length": t.peak_length,
             "run_growth_log": t.final_growth,
@@ -106,10 +117,12 @@ class Certificate:
     def summary_line(self) -> str:
         ly, t = self.lyapunov, self.transition
         verdict = "certified" if self.certified else "NOT certified"
-        return (f"{verdict}: |Phi(k, j)| <= {ly.constant:.4g} * {ly.rate:.6g}^(k-j) (Lyapunov, c1 = {ly.c1:.4g}, "
-                f"c2 = {ly.c2:.4g}, below 1 after {ly.decay_steps:g} steps, window {ly.max_window}); worst window: "
-                f"{t.window} steps from step {t.worst_start}, |Phi| = {t.contraction:.4g}; peak |Phi| over windows "
-                f"up to {t.peak_length} steps {t.peak:.4g}; slow variation "
+        bound = f"|Phi(k, j)| <= {t.constant:.4g} * {t.rate:.6g}^(k-j)" if self.certified else "no contracting window"
+        return (f"{verdict}: worst window {t.window} steps from step {t.worst_start}, |Phi| = {t.contraction:.4g} "
+                f"(windows up to {t.max_window}), {bound}; peak |Phi| over windows up to {t.peak_length} steps "
+                f"{t.peak:.4g}; Lyapunov {'certified' if ly.certified else 'NOT certified'}: |Phi(k, j)| <= "
+                f"{ly.constant:.4g} * {ly.rate:.6g}^(k-j) (c1 = {ly.c1:.4g}, c2 = {ly.c2:.4g}, below 1 after "
+                f"{ly.decay_steps:g} steps); slow variation "
                 f"{'holds' if self.slow.holds else 'does not hold'} (delta = {self.slow.delta:.3g}); frozen check: "
                 f"{self.frozen_unstable_steps} unstable steps, max radius {self.frozen_max_radius:.4g}")
 

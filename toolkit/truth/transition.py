@@ -294,7 +294,10 @@ class TransitionGrowth:
 
     @property
     def constant(self) -> float:
-        return float(self.peak_bound / self.contraction) if self.contracts and self.contraction > 0 else float("inf")
+        """``M / theta`` (``M`` when theta = 0: every window of L steps maps to 0)."""
+        if not self.contracts:
+            return float("inf")
+        return float(self.peak_bound / self.contraction) if self.contraction > 0 else float(self.peak_bound)
 
 
 def default_window(steps: int) -> int:
