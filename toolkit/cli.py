@@ -172,6 +172,16 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--out", required=True, metavar="DIR", help="output directory (the study resumes from it)")
     tun.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
+    cert = _sub(sub, "certify", "certify a gain schedule on an environment: exit 0 certified, 1 not",
+                "The stability certificate of the time-varying loop x(k+1) = (Ae(k) - Be(k) K1(k)) x(k) (+ the "
+                "reference as a bounded input): the window growth of its transition matrix, a time-varying "
+                "Lyapunov bound |Phi(k, j)| <= c r^(k-j), Desoer's slow-variation condition and the frozen check "
+                "beside them (docs/topics/certificate.md). It uses the environment given: it verifies, it does not "
+                "run on the robot. Exit 0 certified, 1 not certified, 2 bad input.")
+    from .study.certify import add_arguments as add_certify_arguments  # cheap: no python-control
+
+    add_certify_arguments(cert)
+
     bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension",
                  "Benchmarks that print their figures (µs per step, steps per second, real-time factor, memory) "
                  "as one JSON object per line.")
@@ -266,6 +276,10 @@ def _simulate(args) -> int:
             "cost_opt", "cost_ratio", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
     print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
           ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
+    cert = data["certificate"]
+    print(f"certificate of the applied gains: {'certified' if cert['certified'] else 'NOT certified'}, "
+          f"|Phi(k, j)| <= {_fmt(cert['constant'])} * {_fmt(cert['rate'])}^(k-j); frozen check: "
+          f"{cert['frozen_unstable_steps']} unstable steps")
     print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")
     return 0
 
@@ -417,12 +431,18 @@ def _bench(args) -> int:
     return 0
 
 
+def _certify(args) -> int:
+    from .study.certify import command
+
+    return command(args)
+
+
 def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce, "verify": _verify,
-            "sweep": _sweep, "tune": _tune, "bench": _bench}
+            "sweep": _sweep, "tune": _tune, "bench": _bench, "certify": _certify}
 
 
 def main(argv=None) -> int:
