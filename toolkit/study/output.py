@@ -18,6 +18,7 @@ from ..errors import InputError
 from ..model.scenarios import Scenario
 from ..truth.stability import spectral_radius
 from .certify import run_summary_certificate
+from .ownership import MARKER, check_out, claim, read_marker, write_marker
 from .run import RunResult
 
 __all__ = ["SUMMARY_KEYS", "summary", "write_trace", "write_summary", "prepare_out_dir", "atomic_write_text",

@@ -21,7 +21,7 @@ from ..robot.catalog import load_robot
 from ..robot.loop import RobotOptions
 from ..truth.ground_truth import cached_ground_truth
 from ..truth.stability import spectral_radius
-from . import checks, figures
+from . import certify, checks, figures
 from .metrics import across_seeds
 from .output import ResultSet, _json_safe
 from .pareto import dominated, nondominated
@@ -89,9 +89,6 @@ def _label(S1, R1) -> str:
 def _row(case: str, res, scenario) -> dict:
     """A report row, with the certificate of every seed's applied gains on ``scenario``'s environment
     beside the frozen count ``unstable_steps`` (a run without traces is rerun on the per-step path for it)."""
-    from . import certify
-    from .metrics import across_seeds
-
     if res.trace is not None:
         certs = certify.trace_certificates(res, scenario.problem)
     else:

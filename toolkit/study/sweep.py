@@ -29,6 +29,7 @@ from ..progress import Progress
 from ..shutdown import worker_start
 from ..validation import check_nonnegative_int
 from .figures import sweep_heatmap, sweep_lines
+from .certify import CERTIFICATE_COLUMNS, flat_certificate, seed_certificates
 from .metrics import METRIC_KEYS
 from .output import _json_safe, atomic_write_text, prepare_out_dir
 from .run import run
@@ -80,9 +81,6 @@ def _scenario_of(chunk: dict):
 def run_chunk(chunk: dict) -> dict:
     """Run one chunk (a cell and some seeds) and return its rows; the unit of work of local
     processes and Dask workers alike (plain data in, plain data out)."""
-    from .certify import flat_certificate, seed_certificates
-    from .run import run
-
     threads = chunk.get("threads")
     if threads is None:
         threads = _dask_worker_threads()
@@ -327,9 +325,6 @@ def _on_dask(client, chunks: list[dict]):
 
 
 def _metric_keys() -> tuple:
-    from .certify import CERTIFICATE_COLUMNS
-    from .metrics import METRIC_KEYS
-
     return METRIC_KEYS + CERTIFICATE_COLUMNS
 
 

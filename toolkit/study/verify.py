@@ -11,6 +11,8 @@ from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..validation import check_nonnegative_int
 from .checks import TOLERANCES, case_statistics, within_tolerance
+from .certify import across_seeds as certificates_across_seeds
+from .certify import seed_certificates
 from .run import run
 
 __all__ = ["Case", "CASES", "load_cases", "verify_case", "verify", "table"]
@@ -117,12 +119,6 @@ def load_cases(path) -> dict:
 
 def verify_case(case: Case) -> dict:
     """Run the case (without traces) and compare each statistic with its tolerance."""
-    from ..model.scenarios import build_scenario
-    from ..validation import check_nonnegative_int
-    from .certify import across_seeds as certificates_across_seeds
-    from .certify import seed_certificates
-    from .run import run
-
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
