@@ -147,17 +147,25 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--out", required=True, metavar="DIR", help="output directory (the study resumes from it)")
     tun.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
-    bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension",
+    bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension; "
+                 "generalise: a method over a family of tasks",
                  "Benchmarks that print their figures (µs per step, steps per second, real-time factor, memory) "
-                 "as one JSON object per line.")
-    bench.add_argument("which", choices=["core", "longrun", "robot", "ensemble", "dimension"],
+                 "as one JSON object per line. generalise runs methods over N tasks of the task family "
+                 "(toolkit/model/tasks.py), gates each task and prints the pass fraction with its interval.")
+    bench.add_argument("which", choices=["core", "longrun", "robot", "ensemble", "dimension", "generalise"],
                        help="core: µs per step of each method; longrun: a streamed long run; robot: the arm in the "
-                            "loop; ensemble: seed-steps per second; dimension: cost against the dimension n")
+                            "loop; ensemble: seed-steps per second; dimension: cost against the dimension n; "
+                            "generalise: pass fraction over a task family")
     bench.add_argument("--steps", type=int, default=None,
                        help="longrun: number of steps (1000000); ensemble: steps per seed (26000)")
     bench.add_argument("--batch", type=int, default=None, help="ensemble: seeds (default: 1, 10, 100, 1000)")
     bench.add_argument("--robot", default="planar2", help="robot: planar2 (default), double_pendulum or panda")
-    bench.add_argument("--method", default="critic", choices=NAMES, help="ensemble: the method (default critic)")
+    bench.add_argument("--method", action="append", default=None, metavar="METHOD",
+                       help="ensemble: the method (default critic); generalise: NAME[:KEY=VALUE,...] (noise= sets "
+                            "the run's noise), repeatable (default critic)")
+    from .study.generalise import add_arguments
+
+    add_arguments(bench)
     return parser
 
 
@@ -364,6 +372,7 @@ def _tune(args) -> int:
 
 
 def _bench(args) -> int:
+    from .critics.registry import NAMES
     from .study import bench
     from .validation import check_nonnegative_int
 
@@ -374,7 +383,16 @@ def _bench(args) -> int:
         bench.bench_robot(robot=args.robot)
     elif args.which == "ensemble":
         batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
-        bench.bench_ensemble(batch=batch, steps=steps or 26000, method=args.method)
+        if args.method and len(args.method) > 1:
+            raise InputError(f"--method: ensemble measures one method, got {args.method}")
+        method = args.method[0] if args.method else "critic"
+        if method not in NAMES:
+            raise InputError(f"--method: expected one of {list(NAMES)}, got {method!r}")
+        bench.bench_ensemble(batch=batch, steps=steps or 26000, method=method)
+    elif args.which == "generalise":
+        from .study.generalise import command
+
+        command(args)
     elif args.which == "dimension":
         bench.bench_dimension(steps=steps)
     else:

@@ -71,8 +71,8 @@ class TaskFamily:
       phase uniform in [0, 2 pi).
     * ``drift`` -0.7..0.7: ``delta``, the log of the mean's factor over the run (up to x2 either way).
     * ``step_probability`` 0.5, ``step_factor`` 0.3-3 (log-uniform), ``step_at`` 0.2-0.8 of the run.
-    * ``ramp_probability`` 0.25, ``ramp_factor`` 0.5-2 (log-uniform), ``ramp_length`` 200-2000 steps,
-      starting uniformly where it ends within the run.
+    * ``ramp_probability`` 0.25, ``ramp_factor`` 0.5-2 (log-uniform), ``ramp_length`` 200-2000 steps
+      (at most the run), starting uniformly where it ends within the run.
     * ``stiffness``, ``force_gain`` 0.5-2 (log-uniform, per axis): ``s``, ``g``.
     * ``coupling`` -0.5..0.5 and ``force_coupling`` -0.3..0.3: ``rho`` of ``C_s`` and ``C_f`` (n = 2).
     * ``S1`` 0.5-2, ``R1`` 0.01-1 (log-uniform): the weights of (44).
@@ -143,8 +143,8 @@ class TaskFamily:
                 if not ok:
                     raise InputError(f"TaskFamily.{name}: expected {what}, got {value!r}")
             object.__setattr__(self, name, (low, high))
-        if self.ramp_length[0] < 1 or self.ramp_length[1] > steps:
-            raise InputError(f"TaskFamily.ramp_length: expected steps in [1, {steps}], got {self.ramp_length!r}")
+        if self.ramp_length[0] < 1:
+            raise InputError(f"TaskFamily.ramp_length: expected at least 1 step, got {self.ramp_length!r}")
         if self.period[0] < 2:
             raise InputError(f"TaskFamily.period: expected periods of at least 2 steps, got {self.period!r}")
 
@@ -280,7 +280,7 @@ def draw_task(family: TaskFamily, family_seed: int, index: int) -> Task:
     for draw in range(1, f.max_draws + 1):
         n = 2 if rng.uniform() < f.two_axis_fraction else 1
         has_step, has_ramp = rng.uniform() < f.step_probability, rng.uniform() < f.ramp_probability
-        ramp_length = int(round(_draw(rng, f.ramp_length, False)))
+        ramp_length = min(int(round(_draw(rng, f.ramp_length, False))), f.steps)  # a short run: the whole run
         task = Task(
             family=f, family_seed=family_seed, index=index, draws=draw, n=n,
             period=_axes(_draw(rng, f.period, True, n)), amplitude=_axes(_draw(rng, f.amplitude, False, n)),

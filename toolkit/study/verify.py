@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from ..errors import InputError
+from ..validation import check_nonnegative_int
 from .checks import TOLERANCES, case_statistics, within_tolerance
 
 __all__ = ["Case", "CASES", "load_cases", "verify_case", "verify", "table"]
@@ -23,8 +24,12 @@ class Case:
     method: str = "critic"
     params: dict = field(default_factory=dict)
     tolerances: dict = field(default_factory=dict)
+    family_seed: int | None = None  # scenario "family": tasks of toolkit.model.tasks.TaskFamily(), seeds per task
+    tasks: int = 0
 
     def tolerance(self) -> dict:
+        if self.scenario == "family":  # a family case is gated only on what it states
+            return dict(self.tolerances)
         tol = {**TOLERANCES, **self.tolerances}
         if self.scenario != "paper" and "settle" not in self.tolerances:
             tol.pop("settle")  # the strict settle step of a long run measures its latest spike, not its learning
@@ -49,7 +54,7 @@ CRITIC_EPISODIC = {
 limits: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
 against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
 
-GATED = set(TOLERANCES) | {"cost_ratio", "K2_median"}
+GATED = set(TOLERANCES) | {"cost_ratio", "K2_median", "fail_fraction", "unstable_task_worst"}
 """The statistics a case may set a tolerance on."""
 
 CASES = {c.name: c for c in (
@@ -110,15 +115,29 @@ def load_cases(path) -> dict:
                 raise InputError(f"--case-file {str(path)!r}, case {raw['name']!r}: tolerances.{key}: expected a "
                                  f"number >= 0, got {value!r}")
         cases[raw["name"]] = replace(Case(name=raw["name"]), **raw)
+        if cases[raw["name"]].scenario == "family":
+            _check_family_case(cases[raw["name"]], f"--case-file {str(path)!r}, case {raw['name']!r}: ")
     return cases
+
+
+def _check_family_case(case: Case, where: str = "") -> None:
+    """A family case judges: its family seed must not be one a calibration or tuning may use."""
+    from .generalise import check_family_seed
+
+    try:
+        check_family_seed(case.family_seed, "evaluate")
+        check_nonnegative_int("tasks", case.tasks, minimum=1)
+    except InputError as exc:
+        raise InputError(f"{where}{exc}") from None
 
 
 def verify_case(case: Case) -> dict:
     """Run the case (without traces) and compare each statistic with its tolerance."""
     from ..model.scenarios import build_scenario
-    from ..validation import check_nonnegative_int
     from .run import run
 
+    if case.scenario == "family":
+        return _verify_family(case)
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
@@ -130,12 +149,42 @@ def verify_case(case: Case) -> dict:
             "checks": checks, "passed": all(checks.values()), "wall_s": res.wall_s}
 
 
+def _verify_family(case: Case) -> dict:
+    """The family case: ``case.tasks`` tasks of the family ``case.family_seed``, each gated by
+    :data:`toolkit.study.generalise.TASK_GATES`; the case's tolerances bound the fraction that fails,
+    the median cost ratio and K1 median over tasks, and the worst task's unstable steps."""
+    import numpy as np
+
+    from ..model.tasks import TaskFamily, draw_tasks
+    from .generalise import MethodChoice, run_family, summarise
+
+    _check_family_case(case, f"case {case.name}: ")
+    tasks = draw_tasks(TaskFamily(), case.family_seed, case.tasks)
+    choice = MethodChoice(label=case.method, method=case.method, params=dict(case.params))
+    rows = run_family(tasks, [choice], seeds=check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
+    rows = rows[case.method]
+    summary = summarise(rows)
+    stats = {"fail_fraction": 1.0 - summary["pass_fraction"], "cost_ratio": summary["metrics"]["cost_ratio"]["median"],
+             "K1_median": float(np.median([r.stats["K1_median"] for r in rows])),
+             "K1_p95": float(np.median([r.stats["K1_p95"] for r in rows])),
+             "unstable_task_worst": max(r.stats["unstable_all"] for r in rows),
+             "unstable_all": sum(r.stats["unstable_all"] for r in rows),
+             "diverged": sum(r.stats["diverged"] for r in rows), "passed_tasks": summary["passed"],
+             "interval95": summary["interval95"]}
+    tol = case.tolerance()
+    checks = within_tolerance(stats, tol)
+    return {"case": case.name, "method": case.method, "seeds": f"{case.tasks} tasks x {case.seeds}", "stats": stats,
+            "tolerance": tol, "checks": checks, "passed": all(checks.values()),
+            "wall_s": float(sum(r.wall_s for r in rows))}
+
+
 def verify(cases) -> list[dict]:
     return [verify_case(c) for c in cases]
 
 
 def table(rows: list[dict]) -> str:
-    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "cost_ratio", "diverged")
+    keys = ("K1_median", "K1_p95", "subopt_p95", "unstable", "settle", "cost_ratio", "diverged", "fail_fraction",
+            "unstable_task_worst")
     head = "| case | method | seeds | " + " | ".join(f"{k} (tol)" for k in keys) + " | unstable_all | result |"
     lines = [head, "|" + "---|" * (len(keys) + 5)]
     for r in rows:
@@ -145,7 +194,7 @@ def table(rows: list[dict]) -> str:
                 cells.append("–")
                 continue
             v, t = r["stats"][k], r["tolerance"][k]
-            text = (f"{100 * v:.3g} % ({100 * t:.3g} %)" if k in ("K1_median", "K1_p95", "subopt_p95")
+            text = (f"{100 * v:.3g} % ({100 * t:.3g} %)" if k in ("K1_median", "K1_p95", "subopt_p95", "fail_fraction")
                     else f"{v:.4g} ({t:g})" if k == "cost_ratio" else f"{v} ({t})")
             cells.append(text + ("" if r["checks"][k] else " FAIL"))
         lines.append(f"| {r['case']} | {r['method']} | {r['seeds']} | " + " | ".join(cells) +
