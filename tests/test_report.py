@@ -12,7 +12,7 @@ def test_verify_passes_for_the_improved_critic(capsys):
 
     assert main(["verify"]) == 0  # every case, 20 seeds each
     out = capsys.readouterr().out
-    assert f"{len(CASES)} of {len(CASES)} cases within tolerance" in out and len(CASES) == 9
+    assert f"{len(CASES)} of {len(CASES)} cases within tolerance" in out and len(CASES) == 10  # issue 20 added the family case
 
 
 def test_verify_fails_for_a_detuned_critic(capsys):

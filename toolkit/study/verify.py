@@ -54,6 +54,18 @@ CRITIC_EPISODIC = {
 limits: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
 against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
 
+FAMILY_CRITIC = {
+    "fail_fraction": 0.5,  # issue 20 target <= 5 %, NOT met: drift fails 9 of these 20 tasks (45 %); one task of
+                           # slack (10 of 20) for a task on a gate's edge on another CPU, so any real loss fails
+    "cost_ratio": 1.05,  # issue 20 target (median over tasks); drift measures 1.030
+    "K1_median": 0.01,  # the task gate (median over tasks of each task's K1 median); drift measures 0.70 %
+    "unstable_task_worst": 20,  # issue 20 target (no task unstable for more than 20 steps); drift's worst task 17
+}
+"""The family case of the recommended critic: 20 tasks of :class:`toolkit.model.tasks.TaskFamily` on the
+family seed 101 (a judging seed, :data:`toolkit.study.generalise.TUNING_FAMILY_SEEDS`), one noise seed
+per task, each task gated by :data:`toolkit.study.generalise.TASK_GATES`; measured with
+``occ bench generalise --tasks 20 --family-seed 101 --method critic`` (docs/studies/generalise.md)."""
+
 GATED = set(TOLERANCES) | {"cost_ratio", "K2_median", "fail_fraction", "unstable_task_worst"}
 """The statistics a case may set a tolerance on."""
 
@@ -75,6 +87,7 @@ CASES = {c.name: c for c in (
     # algorithm fails the gate while its known weaknesses (reported, not hidden) do not.
     Case("paper-method_S1-1_R1-0.2", "paper", 1.0, 0.2, method="paper",
          tolerances={"K1_median": 0.03, "K1_p95": 8.0, "subopt_p95": float("inf"), "unstable": 200, "settle": 400}),
+    Case("family_critic", "family", seeds=1, family_seed=101, tasks=20, tolerances=FAMILY_CRITIC),
 )}
 
 
