@@ -74,6 +74,7 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(repr|len|abs|min|max|float|int|dict|list|tuple|str|bool|range|print|isinstance|ValueError|TypeError)"),
     (r"py:.*", r"(.*\.)?_[A-Za-z].*"),                   # private names a docstring mentions
     (r"py:func", r"done_seeds"),                          # toolkit.study.sweep's helper, not in its __all__
+    (r"py:data", r"kernel"),                              # CompiledMethod's attribute, named bare in its summary line
     (r"py:data", r"INDIRECT_TRACK"),                      # the record dtype of toolkit.critics.baselines, not exported
     (r"py:func", r"(toolkit\.robot\.model\.)?planar_ik"),  # toolkit.robot.model's helper, not in its __all__
     (r"py:class", r"(array_like|array|ndarray|float|int|bool|str|dict|list|tuple|callable|optional|object|None|default.*|shape.*|\(.*)"),
@@ -169,8 +170,10 @@ class ToolkitExports(SphinxDirective):
     """An autosummary table of every name ``toolkit`` exports, each linked to its module's page."""
 
     def run(self):
-        lines = ["```{autosummary}"] + [f"~toolkit.{module}.{name}" for name, module in toolkit._WHERE.items()]
-        return self.parse_text_to_nodes("\n".join(lines + ["```", ""]))  # its page is MyST markdown
+        # its page is MyST markdown, and autosummary writes reStructuredText: an eval-rst block
+        lines = ["```{eval-rst}", ".. autosummary::", ""]
+        lines += [f"   ~toolkit.{module}.{name}" for name, module in toolkit._WHERE.items()]
+        return self.parse_text_to_nodes("\n".join(lines + ["```", ""]))
 
 
 GLOB_PAGES = ("topics",)   # the pages with a glob-toctree: re-read at every build, pages come and go
