@@ -1,14 +1,30 @@
-"""The notebooks run top to bottom (they are jupytext percent files; nbclient executes them)."""
+"""The notebooks run top to bottom (they are jupytext percent files; nbclient executes them).
+
+Each executed notebook is stored in the documentation's jupyter-cache (``docs/_build/.jupyter_cache``,
+keyed on the notebook's code), so the site's build in ``tests/test_site.py``, collected after this file,
+renders these executions instead of running the notebooks a second time."""
 
 from pathlib import Path
 
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.py"))
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
+DOCS_CACHE = ROOT / "docs" / "_build" / ".jupyter_cache"
 
 
 def test_there_are_notebooks():
     assert len(NOTEBOOKS) >= 4
+
+
+def store_for_the_docs(nb, path):
+    """Put the executed notebook where the docs' build (``nb_execution_mode = "cache"``) finds it."""
+    from jupyter_cache import get_cache
+    from jupyter_cache.base import CacheBundleIn
+
+    cache = get_cache(str(DOCS_CACHE))
+    cache.cache_notebook_bundle(CacheBundleIn(nb, str(path)), check_validity=False, overwrite=True)
+    assert cache.match_cache_notebook(nb) is not None
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
@@ -20,3 +36,4 @@ def test_notebook_runs(path, tmp_path):
     NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors
+    store_for_the_docs(nb, path)
