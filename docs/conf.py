@@ -39,7 +39,8 @@ exclude_patterns = ["_build", "conf.py", "**/.ipynb_checkpoints", "notebooks/__p
 templates_path = ["_templates"]
 html_theme = "alabaster"
 html_title = f"occ-toolkit {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_favicon = "_static/favicon.svg"   # a page without one makes the browser ask for /favicon.ico (a 404)
 
 # --- MyST and the notebooks -------------------------------------------------------------------------------
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
