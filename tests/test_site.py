@@ -162,7 +162,6 @@ def test_math_renders(browser, served, page):
     _wait(browser, "return window.MathJax && MathJax.startup && MathJax.startup.document"
                    " && MathJax.startup.document.math.toArray().length > 0"
                    " && document.querySelectorAll('mjx-container').length > 0")
-    _wait(browser, "return window.MathJax.startup.promise.then(() => true) && true")
     rendered = browser.execute_script("return document.querySelectorAll('mjx-container').length")
     errors = browser.execute_script("return document.querySelectorAll('mjx-merror, merror').length")
     assert rendered > 0 and errors == 0, (page, rendered, errors)
