@@ -34,6 +34,9 @@ METHOD_PAGE = "method.html"
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
+    prebuilt = os.environ.get("OCC_SITE_DIR")  # a site built by the README's command: check it, don't build
+    if prebuilt:
+        return Path(prebuilt), subprocess.CompletedProcess([], 0, "", "")
     out = tmp_path_factory.mktemp("site")
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-b", "html",
            "-d", str(out / "doctrees"), str(ROOT / "docs"), str(out / "html")]
@@ -45,6 +48,8 @@ def site(tmp_path_factory):
 
 
 def test_site_builds_with_warnings_as_errors(site):
+    if os.environ.get("OCC_SITE_DIR"):
+        pytest.skip("OCC_SITE_DIR: checking a site built elsewhere")
     html, res = site
     assert "WARNING" not in res.stderr, res.stderr[-8000:]
     for page in (LANDING, API_PAGE, NOTEBOOK_PAGE, REPRODUCE_PAGE, METHOD_PAGE, "search.html"):
