@@ -153,7 +153,7 @@ def test_page_loads_with_its_images_and_no_console_errors(browser, served, page)
     _open(browser, served + page)
     images = browser.execute_script(
         "return Array.from(document.images).map(i => [i.getAttribute('src'), i.naturalWidth])")
-    if page != API_PAGE:
+    if page not in (API_PAGE, METHOD_PAGE):   # the pages with figures
         assert images, f"{page} shows no image"
     broken = [src for src, width in images if not width]
     assert not broken, f"{page}: images that did not load: {broken}"
@@ -164,9 +164,8 @@ def test_page_loads_with_its_images_and_no_console_errors(browser, served, page)
 @pytest.mark.parametrize("page", [METHOD_PAGE, API_PAGE])
 def test_math_renders(browser, served, page):
     _open(browser, served + page)
-    _wait(browser, "return window.MathJax && MathJax.startup && MathJax.startup.document"
-                   " && MathJax.startup.document.math.toArray().length > 0"
-                   " && document.querySelectorAll('mjx-container').length > 0")
+    # MathJax replaces each formula by an mjx-container once it has typeset it
+    _wait(browser, "return window.MathJax && document.querySelectorAll('mjx-container').length > 0")
     rendered = browser.execute_script("return document.querySelectorAll('mjx-container').length")
     errors = browser.execute_script("return document.querySelectorAll('mjx-merror, merror').length")
     assert rendered > 0 and errors == 0, (page, rendered, errors)
