@@ -4,9 +4,9 @@
     python benchmarks/certificate_agreement.py --all-methods   # every registered method on paper and episodic
 
 For each case, every seed's applied gains (rerun on the per-step path) are certified
-(:func:`toolkit.study.certify.seed_certificates`) and counted: the seeds certified (every window of the
-chosen length contracts, exact), those the Lyapunov proof certifies too (``agrees`` when the verdicts
-are the same), and the seeds whose frozen check counts an unstable step. Prints one JSON object
+(:func:`toolkit.study.certify.seed_certificates`) and counted: the seeds the Lyapunov certificate
+proves stable, the seeds whose exact window contraction (``transition_contracts``) says the same
+(``agrees``), and the seeds whose frozen check counts an unstable step. Prints one JSON object
 per case and a last line with the totals; exits 1 if any seed disagrees.
 """
 
@@ -38,7 +38,7 @@ def main(argv) -> int:
         ok = [c for c in certs if c is not None]
         row = {"case": case.name, "method": case.method, "seeds": len(certs),
                "certified": sum(c["certified"] for c in ok), "agree": sum(c["agrees"] for c in ok),
-               "lyapunov_certified": sum(c["lyapunov_certified"] for c in ok),
+               "transition_contracts": sum(c["transition_contracts"] for c in ok),
                "frozen_unstable_seeds": sum(c["frozen_unstable_steps"] > 0 for c in ok),
                "diverged": len(certs) - len(ok), "rate_worst": max((c["rate"] for c in ok), default=None),
                "wall_s": round(time.perf_counter() - t0, 1)}

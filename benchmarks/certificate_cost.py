@@ -71,8 +71,8 @@ def main() -> None:
             best = min(best, time.perf_counter() - t0)
         print(json.dumps({"schedule": name, "steps": STEPS, "n": 2, "certify_s": round(best, 4),
                           "target_s": 1.0, "certified": cert.certified, "constant": cert.constant,
-                          "rate": cert.rate, "lyapunov_certified": cert.lyapunov.certified,
-                          "lyapunov_constant": cert.lyapunov.constant, "lyapunov_rate": cert.lyapunov.rate, "frozen_unstable_steps": cert.frozen_unstable_steps,
+                          "rate": cert.rate, "transition_contracts": cert.transition.contracts,
+                          "transition_constant": cert.transition.constant, "transition_rate": cert.transition.rate, "frozen_unstable_steps": cert.frozen_unstable_steps,
                           "worst_window": [cert.transition.worst_start, cert.transition.window,
                                            cert.transition.contraction]}), flush=True)
 

@@ -52,11 +52,11 @@ def test_planar_arm_loop_certified_and_a_too_light_admittance_is_not(short_episo
     K = cached_ground_truth(sc.problem).K_opt
     # the Lyapunov bound falls below 1 after ~c2 ln(c2/c1) = 352 outer steps here (c2 = 80.6), more than the
     # default window of a 600-step run (256): over this short run only the exact window contraction
-    # (16 steps) proves the loop contracting; the whole profile is certified by both with the default (the slow test)
+    # (16 steps) shows the loop contracting; the whole profile is certified with the default (the slow test)
     short = certify_robot_loop(sc, robot, K)
-    assert short.certified and not short.outer.lyapunov.certified and not short.outer.agrees
+    assert not short.certified and short.outer.transition.contracts and not short.outer.agrees
     cert = certify_robot_loop(sc, robot, K, max_window=512)
-    assert cert.certified and cert.outer.agrees and 0.999 < cert.rate_inner < 1.0  # 0.3014^(1/16) per outer step
+    assert cert.certified and cert.outer.agrees and 0.999 < cert.rate_inner < 1.0
     light = certify_robot_loop(sc, robot, K, RobotOptions(admittance_mass=0.0005))  # dt c / m_v = 2.2-2.8 here
     assert not light.certified and light.inner_frozen_max_radius > 1.0
     with pytest.raises(InputError, match="mass_scale = 1"):

@@ -105,7 +105,7 @@ def run_summary_certificate(problem, K: np.ndarray) -> dict:
 
 CERTIFICATE_COLUMNS = ("certified", "certificate_constant", "certificate_rate",
                        "certificate_worst_window_contraction", "certificate_worst_window_length",
-                       "certificate_lyapunov_certified", "certificate_lyapunov_rate", "certificate_agrees",
+                       "certificate_transition_contracts", "certificate_transition_rate", "certificate_agrees",
                        "frozen_unstable_steps_all")
 """The certificate's columns of a sweep's ``metrics.csv`` (beside ``unstable_steps``, the frozen count
 after the scoring's own rules)."""
@@ -117,7 +117,7 @@ def flat_certificate(cert: dict | None) -> dict:
         return {c: None for c in CERTIFICATE_COLUMNS}
     w = cert["worst_window"]
     return dict(zip(CERTIFICATE_COLUMNS, (cert["certified"], cert["constant"], cert["rate"], w["contraction"],
-                                          w["length"], cert["lyapunov_certified"], cert["lyapunov_rate"],
+                                          w["length"], cert["transition_contracts"], cert["transition_rate"],
                                           cert["agrees"], cert["frozen_unstable_steps"])))
 
 
@@ -143,8 +143,9 @@ def seed_certificates(scenario, method: str, seeds, params: dict | None = None, 
 
 
 def across_seeds(certs: list) -> dict:
-    """Seeds' certificates summarised: how many certified, how many the Lyapunov proof certifies too
-    (agreeing), the worst constant and rates, the slowest seed's worst window, and the frozen count of all seeds."""
+    """Seeds' certificates summarised: how many certified, how many whose exact window contraction says
+    the same (agreeing), the worst constant and rates, the slowest seed's worst window, and the frozen
+    count of all seeds."""
     ok = [(i, c) for i, c in enumerate(certs) if c is not None]
     if not ok:
         return {"seeds": len(certs), "certified_seeds": 0, "diverged_seeds": len(certs)}
@@ -156,10 +157,10 @@ def across_seeds(certs: list) -> dict:
         "diverged_seeds": len(certs) - len(ok),
         "certified": all(c["certified"] for _, c in ok) and len(ok) == len(certs),
         "worst_seed_index": worst_i,
-        "lyapunov_certified_seeds": sum(c["lyapunov_certified"] for _, c in ok),
+        "transition_contracts_seeds": sum(c["transition_contracts"] for _, c in ok),
         "constant_worst": max(c["constant"] for _, c in ok),
         "rate_worst": max(c["rate"] for _, c in ok),
-        "lyapunov_rate_worst": max(c["lyapunov_rate"] for _, c in ok),
+        "transition_rate_worst": max(c["transition_rate"] for _, c in ok),
         "worst_window": {**worst["worst_window"], "seed_index": worst_i},
         "frozen_unstable_steps": sum(c["frozen_unstable_steps"] for _, c in ok),
     }

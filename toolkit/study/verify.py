@@ -161,7 +161,7 @@ def table(rows: list[dict]) -> str:
 
 
 def _certified_cell(cert) -> str:
-    """``certified seeds / seeds (of them the Lyapunov proof reaches too)``, and the worst rate."""
+    """``certified seeds / seeds (agreeing with the exact window contraction)``, and the worst rate."""
     if not cert:
         return "–"
     if "agreeing_seeds" not in cert:

@@ -42,11 +42,12 @@ __all__ = ["Certificate", "certify_schedule", "certify_gains"]
 class Certificate:
     """The certificate of one closed-loop schedule.
 
-    ``certified``: every window of ``transition.window`` steps contracts (exact), which proves
-    ``|Phi(k, j)| <= constant rate^(k-j)`` for every pair (``constant``, ``rate`` of the transition growth);
-    ``lyapunov``: the independent time-varying Lyapunov proof, whose verdict (its bound below 1 within the
-    window) implies the exact one but can miss it on a short run (its bound needs about ``c2 ln(c2/c1)``
-    steps); ``agrees``: the two verdicts are the same; ``frozen_unstable_steps``
+    ``certified``: the time-varying Lyapunov certificate proves ``|Phi(k, j)| <= constant rate^(k-j)``
+    for every pair and its bound falls below 1 within the window (``lyapunov.max_window``): a proof with
+    a stated constant and rate, which implies that every window of some length contracts
+    (``transition.contracts``, exact, with its own bound ``transition_constant``, ``transition_rate``).
+    The converse can fail: windows that contract only over long stretches, with a huge transient growth
+    between (a constant of 1e69), are not certified; ``agrees``: the two verdicts are the same; ``frozen_unstable_steps``
     and ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
     ``reference_radius``: ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
     """
@@ -64,15 +65,15 @@ class Certificate:
 
     @property
     def certified(self) -> bool:
-        return self.transition.contracts
+        return self.lyapunov.certified
 
     @property
     def constant(self) -> float:
-        return self.transition.constant
+        return self.lyapunov.constant
 
     @property
     def rate(self) -> float:
-        return self.transition.rate
+        return self.lyapunov.rate
 
     @property
     def agrees(self) -> bool:
@@ -91,12 +92,11 @@ class Certificate:
             "rate": self.rate,
             "worst_window": {"start": t.worst_start, "length": t.window, "contraction": t.contraction},
             "max_window": t.max_window,
-            "lyapunov_certified": ly.certified,
-            "lyapunov_constant": ly.constant,
-            "lyapunov_rate": ly.rate,
-            "lyapunov_decay_steps": ly.decay_steps,
+            "decay_steps": ly.decay_steps,
             "c1": ly.c1, "c2": ly.c2, "c2_step": ly.worst_step, "overflow_step": ly.overflow_step,
             "transition_contracts": t.contracts,
+            "transition_constant": t.constant,
+            "transition_rate": t.rate,
             "peak_growth": t.peak,
             "peak_length": t.peak_length,
             "run_growth_log": t.final_growth,
@@ -117,12 +117,12 @@ class Certificate:
     def summary_line(self) -> str:
         ly, t = self.lyapunov, self.transition
         verdict = "certified" if self.certified else "NOT certified"
-        bound = f"|Phi(k, j)| <= {t.constant:.4g} * {t.rate:.6g}^(k-j)" if self.certified else "no contracting window"
-        return (f"{verdict}: worst window {t.window} steps from step {t.worst_start}, |Phi| = {t.contraction:.4g} "
-                f"(windows up to {t.max_window}), {bound}; peak |Phi| over windows up to {t.peak_length} steps "
-                f"{t.peak:.4g}; Lyapunov {'certified' if ly.certified else 'NOT certified'}: |Phi(k, j)| <= "
-                f"{ly.constant:.4g} * {ly.rate:.6g}^(k-j) (c1 = {ly.c1:.4g}, c2 = {ly.c2:.4g}, below 1 after "
-                f"{ly.decay_steps:g} steps); slow variation "
+        exact = (f"every {t.window}-step window contracts, |Phi| <= {t.contraction:.4g} (from step {t.worst_start}), "
+                 f"|Phi(k, j)| <= {t.constant:.4g} * {t.rate:.6g}^(k-j)") if t.contracts else \
+            f"no window up to {t.max_window} steps contracts (|Phi| = {t.contraction:.4g} from step {t.worst_start})"
+        return (f"{verdict}: |Phi(k, j)| <= {ly.constant:.4g} * {ly.rate:.6g}^(k-j) (Lyapunov, c1 = {ly.c1:.4g}, "
+                f"c2 = {ly.c2:.4g}, below 1 after {ly.decay_steps:g} steps, window {ly.max_window}); exact: {exact}; "
+                f"peak |Phi| over windows up to {t.peak_length} steps {t.peak:.4g}; slow variation "
                 f"{'holds' if self.slow.holds else 'does not hold'} (delta = {self.slow.delta:.3g}); frozen check: "
                 f"{self.frozen_unstable_steps} unstable steps, max radius {self.frozen_max_radius:.4g}")
 
