@@ -5,6 +5,8 @@ The public API is re-exported here, as python-control exports ``control.dare``: 
 so ``import toolkit`` (and ``occ --help``) loads nothing heavy; ``dir(toolkit)`` lists them all.
 """
 
+import importlib
+
 from .version import __version__
 
 # name -> module (relative to this package) that defines it; the API reference documents each at its module
@@ -80,8 +82,6 @@ __all__ = ["__version__", *_WHERE]
 
 def __getattr__(name):
     if name in _WHERE:
-        import importlib
-
         value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
         globals()[name] = value  # the next access skips this hook
         return value

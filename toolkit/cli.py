@@ -178,9 +178,17 @@ def _parser() -> argparse.ArgumentParser:
                 "Lyapunov bound |Phi(k, j)| <= c r^(k-j), Desoer's slow-variation condition and the frozen check "
                 "beside them (docs/topics/certificate.md). It uses the environment given: it verifies, it does not "
                 "run on the robot. Exit 0 certified, 1 not certified, 2 bad input.")
-    from .study.certify import add_arguments as add_certify_arguments  # cheap: no python-control
-
-    add_certify_arguments(cert)
+    cert.add_argument("--env-file", required=True, help="the environment (1): columns Ae,Be (or Ae_i_j, Be_i_j), one "
+                                                        "row per step (a trace.csv is one)")
+    cert.add_argument("--gains", required=True, help="the gains: the K columns of trace.csv (K1, K2 or K1_i_j, "
+                                                     "K2_i_j), one row per step of the environment")
+    cert.add_argument("--U", type=_matrix_arg, default=None, help="reference generator U of (46) (its spectral "
+                                                                  "radius is reported: p is a bounded input when <= 1)")
+    cert.add_argument("--G", type=_matrix_arg, default=None, help="reference output G of (46) (checked with U)")
+    cert.add_argument("--window", type=int, default=None, help="the longest window the verdict may use (default: the "
+                                                               "largest power of two at most half the run)")
+    cert.add_argument("--period", type=int, default=None, help="the schedule's period: report the monodromy matrix")
+    cert.add_argument("--out", default=None, metavar="DIR", help="also write DIR/certificate.json")
 
     bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension; "
                  "generalise: a method over a family of tasks",
@@ -450,9 +458,24 @@ def _bench(args) -> int:
 
 
 def _certify(args) -> int:
-    from .study.certify import command
+    """``occ certify``: print the certificate (and write ``DIR/certificate.json``); 0 certified, 1 not."""
+    from .study.certify import certify_files  # lazy, as every command's: NumPy and Numba take 1 s
+    from .study.output import _json_safe, prepare_out_dir, write_summary
+    from .validation import check_nonnegative_int
 
-    return command(args)
+    window = None if args.window is None else check_nonnegative_int("--window", args.window, minimum=1)
+    period = None if args.period is None else check_nonnegative_int("--period", args.period, minimum=1)
+    cert = certify_files(args.env_file, args.gains, U=args.U, G=args.G, window=window, period=period)
+    print(f"{cert.steps} steps, n = {cert.n}: {cert.summary_line()}")
+    if cert.monodromy is not None:
+        m = cert.monodromy
+        print(f"monodromy over {m.period} steps: spectral radius {m.spectral_radius:.6g} (rate {m.rate:.6g} per step)"
+              + ("" if m.periodic else "; the schedule does not repeat with this period: first period only"))
+    if args.out is not None:
+        out = prepare_out_dir(args.out)
+        write_summary(out / "certificate.json", _json_safe(cert.as_dict()))
+        print(f"wrote {out / 'certificate.json'}")
+    return 0 if cert.certified else 1
 
 
 def _fmt(v):

@@ -155,7 +155,7 @@ def certify_robot_loop(scenario, robot, K1, options=None, max_window: int | None
 
     ``options``: :class:`toolkit.robot.RobotOptions` (default: the defaults), completed for ``robot``.
     """
-    from .loop import RobotOptions
+    from .loop import RobotOptions  # lazy: the robot loop imports Pinocchio (1 s)
 
     options = (RobotOptions() if options is None else options).for_robot(robot)
     options, n_inner = options.validated(scenario.spec.sample_time, robot)

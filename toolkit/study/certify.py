@@ -12,10 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import DivergenceError, InputError
+from ..model.environment import from_csv
 from ..truth.certificate import Certificate, certify_gains
+from ..validation import as_matrix, check_observable
+from .run import run
 
-__all__ = ["read_gains", "certify_files", "run_summary_certificate", "add_arguments", "command", "seed_certificates",
+__all__ = ["read_gains", "certify_files", "run_summary_certificate", "seed_certificates",
            "trace_certificates", "across_seeds", "flat_certificate", "CERTIFICATE_COLUMNS"]
 
 
@@ -78,9 +81,6 @@ def certify_files(env_file, gains_file, U=None, G=None, window: int | None = Non
                   period: int | None = None) -> Certificate:
     """Read the environment (:func:`toolkit.model.environment.from_csv`) and the gains, check ``U``, ``G``
     (46) as ``occ simulate`` does, and certify."""
-    from ..model.environment import from_csv
-    from ..validation import as_matrix, check_observable
-
     env = from_csv(env_file)
     Um = None if U is None else as_matrix("--U", U)
     if Um is not None and Um.shape[0] != Um.shape[1]:
@@ -130,9 +130,6 @@ def seed_certificates(scenario, method: str, seeds, params: dict | None = None, 
     """The certificate of each seed's applied gains: the seeds rerun on the per-step path (which keeps the
     gains the fused ensemble does not; the same gains to 1e-12, tests/test_ensemble.py). A seed that
     diverges gets None."""
-    from ..errors import DivergenceError
-    from .run import run
-
     seeds = tuple(seeds)
     try:
         return trace_certificates(run(scenario, method, seeds=seeds, params=params, noise=noise), scenario.problem)
@@ -164,40 +161,3 @@ def across_seeds(certs: list) -> dict:
         "worst_window": {**worst["worst_window"], "seed_index": worst_i},
         "frozen_unstable_steps": sum(c["frozen_unstable_steps"] for _, c in ok),
     }
-
-
-def add_arguments(parser) -> None:
-    """The arguments of ``occ certify``."""
-    from ..cli import _matrix_arg as matrix_arg
-
-    parser.add_argument("--env-file", required=True, help="the environment (1): columns Ae,Be (or Ae_i_j, Be_i_j), one "
-                                                        "row per step (a trace.csv is one)")
-    parser.add_argument("--gains", required=True, help="the gains: the K columns of trace.csv (K1, K2 or K1_i_j, "
-                                                     "K2_i_j), one row per step of the environment")
-    parser.add_argument("--U", type=matrix_arg, default=None, help="reference generator U of (46) (its spectral "
-                                                                  "radius is reported: p is a bounded input when <= 1)")
-    parser.add_argument("--G", type=matrix_arg, default=None, help="reference output G of (46) (checked with U)")
-    parser.add_argument("--window", type=int, default=None, help="the longest window the verdict may use (default: the "
-                                                               "largest power of two at most half the run)")
-    parser.add_argument("--period", type=int, default=None, help="the schedule's period: report the monodromy matrix")
-    parser.add_argument("--out", default=None, metavar="DIR", help="also write DIR/certificate.json")
-
-
-def command(args) -> int:
-    """``occ certify``: print the certificate (and write ``DIR/certificate.json``); 0 certified, 1 not."""
-    from ..validation import check_nonnegative_int
-    from .output import _json_safe, prepare_out_dir, write_summary
-
-    window = None if args.window is None else check_nonnegative_int("--window", args.window, minimum=1)
-    period = None if args.period is None else check_nonnegative_int("--period", args.period, minimum=1)
-    cert = certify_files(args.env_file, args.gains, U=args.U, G=args.G, window=window, period=period)
-    print(f"{cert.steps} steps, n = {cert.n}: {cert.summary_line()}")
-    if cert.monodromy is not None:
-        m = cert.monodromy
-        print(f"monodromy over {m.period} steps: spectral radius {m.spectral_radius:.6g} (rate {m.rate:.6g} per step)"
-              + ("" if m.periodic else "; the schedule does not repeat with this period: first period only"))
-    if args.out is not None:
-        out = prepare_out_dir(args.out)
-        write_summary(out / "certificate.json", _json_safe(cert.as_dict()))
-        print(f"wrote {out / 'certificate.json'}")
-    return 0 if cert.certified else 1
