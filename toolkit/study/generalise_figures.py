@@ -41,6 +41,8 @@ def pass_fail(outcomes: dict, path: Path) -> Path:
             ax.set_yscale("log")
             if log:
                 ax.set_xscale("log")
+                ax.xaxis.set_minor_formatter(plt.NullFormatter())  # decade labels only: the minor ones overlap
+            ax.tick_params(labelsize=7)
             if r == len(labels) - 1:
                 ax.set_xlabel(name)
             if c == 0:
@@ -92,6 +94,7 @@ def regret_curves(task, choices, seeds: int = 50, show_progress: bool = False) -
     from ..critics.baselines import LQRMethod
     from ..engine.noise import exploration_noise
     from ..engine.stepwise import simulate
+    from ..errors import DivergenceError
     from ..progress import Progress
     from ..truth.ground_truth import cached_ground_truth
 
@@ -108,7 +111,11 @@ def regret_curves(task, choices, seeds: int = 50, show_progress: bool = False) -
             sigma = registry.spec(c.method).default_noise if c.noise is None else c.noise
             e = exploration_noise([task.noise_seed + j for j in range(seeds)], sc.steps, pb.m, sigma).transpose(1, 0, 2)
             runner = registry.make(c.method, sc, truth, seeds, c.params)
-            tr = simulate(pb, sc.env, sc.ref, runner, sc.x0, np.ascontiguousarray(e), progress=bar)
+            try:
+                tr = simulate(pb, sc.env, sc.ref, runner, sc.x0, np.ascontiguousarray(e), progress=bar)
+            except DivergenceError as exc:  # the figure leaves the method out and says why in its legend
+                out[f"{c.label} (diverged at step {exc.step})"] = np.full((seeds, sc.steps), np.nan)
+                continue
             out[c.label] = np.cumsum(_stage_cost(tr.x, tr.xd, tr.f, S1, R1), axis=0).T - c_opt[None, :]
     finally:
         bar.close()
@@ -122,6 +129,9 @@ def regret(curves: RegretCurves, title: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, R in curves.regret.items():
         t = np.arange(1, R.shape[1] + 1)
+        if not np.all(np.isfinite(R)):
+            ax.plot([], [], label=label)
+            continue
         lo, med, hi = np.percentile(R, [10, 50, 90], axis=0)
         line, = ax.plot(t, np.where(med > 0, med, np.nan), label=label)
         ax.fill_between(t, np.where(lo > 0, lo, np.nan), np.where(hi > 0, hi, np.nan), color=line.get_color(), alpha=0.2)
