@@ -320,13 +320,13 @@ def add_arguments(parser) -> None:
     """The options of ``occ bench generalise`` on the ``bench`` parser (``--method`` is the parser's own)."""
     parser.add_argument("--tasks", type=int, default=20, help="generalise: the number of tasks (default 20)")
     parser.add_argument("--family-seed", type=int, default=100, help="generalise: the family seed (default 100; "
-                       "0-99 are the tuning family seeds)")
+                        "0-99 are the tuning family seeds)")
     parser.add_argument("--seeds", type=int, default=1, help="generalise: noise seeds per task (default 1)")
     parser.add_argument("--family-option", action="append", default=[], metavar="NAME=VALUE",
-                       help="generalise: a TaskFamily parameter (a JSON value, e.g. two_axis_fraction=1)")
+                        help="generalise: a TaskFamily parameter (a JSON value, e.g. two_axis_fraction=1)")
     parser.add_argument("--regret-seeds", type=int, default=50, help="generalise: seeds of the regret figure (50)")
     parser.add_argument("--regret-task", type=int, default=0, help="generalise: the task of the regret figure (0)")
     parser.add_argument("--out", default=None, metavar="DIR", help="generalise: write tasks.csv, summary.json and "
-                                                                  "the figures to DIR")
+                        "the figures to DIR")
     parser.add_argument("--no-figures", action="store_true", help="generalise: the tables only")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
