@@ -206,9 +206,18 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--method", action="append", default=None, metavar="METHOD",
                        help="ensemble: the method (default critic); generalise: NAME[:KEY=VALUE,...] (noise= sets "
                             "the run's noise), repeatable (default critic)")
-    from .study.generalise import add_arguments
-
-    add_arguments(bench)
+    bench.add_argument("--tasks", type=int, default=20, help="generalise: the number of tasks (default 20)")
+    bench.add_argument("--family-seed", type=int, default=100, help="generalise: the family seed (default 100; "
+                        "0-99 are the tuning family seeds)")
+    bench.add_argument("--seeds", type=int, default=1, help="generalise: noise seeds per task (default 1)")
+    bench.add_argument("--family-option", action="append", default=[], metavar="NAME=VALUE",
+                        help="generalise: a TaskFamily parameter (a JSON value, e.g. two_axis_fraction=1)")
+    bench.add_argument("--regret-seeds", type=int, default=50, help="generalise: seeds of the regret figure (50)")
+    bench.add_argument("--regret-task", type=int, default=0, help="generalise: the task of the regret figure (0)")
+    bench.add_argument("--out", default=None, metavar="DIR", help="generalise: write tasks.csv, summary.json and "
+                        "the figures to DIR")
+    bench.add_argument("--no-figures", action="store_true", help="generalise: the tables only")
+    bench.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
 
 

@@ -15,20 +15,28 @@ family seeds >= 100 only; :func:`check_family_seed` refuses an overlap either wa
 
 from __future__ import annotations
 
+import csv
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..critics import registry
 from ..errors import InputError
+from ..model.tasks import TaskFamily, draw_tasks, with_options
+from ..progress import Progress
 from ..validation import check_nonnegative_int
+from . import generalise_figures as gf
 from .checks import TOLERANCES, case_statistics, within_tolerance
+from .output import prepare_out_dir
+from .run import run
 
 __all__ = ["TASK_GATES", "FAMILY_COST_RATIO", "TUNING_FAMILY_SEEDS", "MethodChoice", "TaskOutcome", "check_family_seed",
            "parse_method", "wilson_interval", "run_family", "summarise", "report_lines", "write_outputs",
-           "generalise", "parse_family_options", "command", "add_arguments"]
+           "generalise", "parse_family_options", "command"]
 
 FAMILY_COST_RATIO = 1.2
 """The cost gate of a task (issue 20): learning may cost at most 20 % over the noise-free optimum."""
@@ -74,7 +82,6 @@ class MethodChoice:
 
 
 def parse_method(text: str) -> MethodChoice:
-    from ..critics import registry
 
     name, _, rest = str(text).partition(":")
     registry.resolve(name.strip())
@@ -139,7 +146,6 @@ class TaskOutcome:
 def run_family(tasks, choices, seeds: int = 1, progress=None) -> dict:
     """Every method of ``choices`` (:class:`MethodChoice`) on every task, ``seeds`` noise seeds each
     (``task.noise_seed + j``), in the fused ensemble without traces. Returns ``{label: [TaskOutcome]}``."""
-    from .run import run
 
     seeds = check_nonnegative_int("seeds", seeds, minimum=1)
     out = {c.label: [] for c in choices}
@@ -219,7 +225,6 @@ def report_lines(label: str, s: dict) -> list[str]:
 
 def write_outputs(out, outcomes: dict, summaries: dict, settings: dict) -> list:
     """``tasks.csv`` (one row per method and task) and ``summary.json``; returns their paths."""
-    import csv
 
     rows = [o.row() for label in outcomes for o in outcomes[label]]
     path_csv = out / "tasks.csv"
@@ -244,10 +249,7 @@ def _jsonable(v):
 def generalise(tasks: int, family_seed: int, methods, seeds: int = 1, out=None, family=None, figures: bool = True,
                regret_seeds: int = 50, regret_task: int = 0, show_progress: bool = True, stream=None) -> dict:
     """The command: draw the tasks, run every method, print the summaries, write the outputs and the figures."""
-    import sys
 
-    from ..model.tasks import TaskFamily, draw_tasks
-    from ..progress import Progress
 
     stream = sys.stdout if stream is None else stream
     family = TaskFamily() if family is None else family
@@ -271,15 +273,12 @@ def generalise(tasks: int, family_seed: int, methods, seeds: int = 1, out=None, 
             print(line, file=stream)
     written = []
     if out is not None:
-        from .output import prepare_out_dir
 
         out = prepare_out_dir(out)
         settings = {"tasks": tasks, "family_seed": family_seed, "seeds": seeds, "methods": [c.label for c in choices],
                     "family": family}
         written += write_outputs(out, outcomes, summaries, settings)
         if figures:
-            from . import generalise_figures as gf
-
             written.append(gf.pass_fail(outcomes, out / "pass_fail.png"))
             written.append(gf.cost_ratio_cdf(outcomes, out / "cost_ratio_cdf.png", FAMILY_COST_RATIO))
             task = drawn[min(check_nonnegative_int("--regret-task", regret_task), tasks - 1)]
@@ -309,24 +308,7 @@ def parse_family_options(items) -> dict:
 
 def command(args) -> dict:
     """``occ bench generalise`` from its parsed arguments."""
-    from ..model.tasks import with_options
 
     return generalise(args.tasks, args.family_seed, args.method, seeds=args.seeds, out=args.out,
                       family=with_options(**parse_family_options(args.family_option)), figures=not args.no_figures,
                       regret_seeds=args.regret_seeds, regret_task=args.regret_task, show_progress=not args.no_progress)
-
-
-def add_arguments(parser) -> None:
-    """The options of ``occ bench generalise`` on the ``bench`` parser (``--method`` is the parser's own)."""
-    parser.add_argument("--tasks", type=int, default=20, help="generalise: the number of tasks (default 20)")
-    parser.add_argument("--family-seed", type=int, default=100, help="generalise: the family seed (default 100; "
-                        "0-99 are the tuning family seeds)")
-    parser.add_argument("--seeds", type=int, default=1, help="generalise: noise seeds per task (default 1)")
-    parser.add_argument("--family-option", action="append", default=[], metavar="NAME=VALUE",
-                        help="generalise: a TaskFamily parameter (a JSON value, e.g. two_axis_fraction=1)")
-    parser.add_argument("--regret-seeds", type=int, default=50, help="generalise: seeds of the regret figure (50)")
-    parser.add_argument("--regret-task", type=int, default=0, help="generalise: the task of the regret figure (0)")
-    parser.add_argument("--out", default=None, metavar="DIR", help="generalise: write tasks.csv, summary.json and "
-                        "the figures to DIR")
-    parser.add_argument("--no-figures", action="store_true", help="generalise: the tables only")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

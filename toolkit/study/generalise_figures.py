@@ -8,6 +8,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..critics import registry
+from ..critics.baselines import LQRMethod
+from ..engine.noise import exploration_noise
+from ..engine.stepwise import simulate
+from ..errors import DivergenceError
+from ..progress import Progress
+from ..truth.ground_truth import cached_ground_truth
 from .figures import _plt, save
 
 __all__ = ["PARAMETER_AXES", "RegretCurves", "pass_fail", "cost_ratio_cdf", "regret_curves", "regret"]
@@ -90,13 +97,6 @@ def _stage_cost(x, xd, f, S1, R1) -> np.ndarray:
 def regret_curves(task, choices, seeds: int = 50, show_progress: bool = False) -> RegretCurves:
     """Every method of ``choices`` on ``task`` for ``seeds`` noise seeds, per step (the traced path of
     :func:`toolkit.engine.stepwise.simulate`, which gives the fused ensemble's numbers)."""
-    from ..critics import registry
-    from ..critics.baselines import LQRMethod
-    from ..engine.noise import exploration_noise
-    from ..engine.stepwise import simulate
-    from ..errors import DivergenceError
-    from ..progress import Progress
-    from ..truth.ground_truth import cached_ground_truth
 
     sc = task.scenario()
     pb, truth = sc.problem, cached_ground_truth(sc.problem)

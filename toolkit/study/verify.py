@@ -7,12 +7,16 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import InputError
 from ..model.scenarios import build_scenario
+from ..model.tasks import TaskFamily, draw_tasks
 from ..validation import check_nonnegative_int
 from .checks import TOLERANCES, case_statistics, within_tolerance
 from .certify import across_seeds as certificates_across_seeds
 from .certify import seed_certificates
+from .generalise import MethodChoice, check_family_seed, run_family, summarise
 from .run import run
 
 __all__ = ["Case", "CASES", "load_cases", "verify_case", "verify", "table"]
@@ -138,8 +142,6 @@ def load_cases(path) -> dict:
 
 def _check_family_case(case: Case, where: str = "") -> None:
     """A family case judges: its family seed must not be one a calibration or tuning may use."""
-    from .generalise import check_family_seed
-
     try:
         check_family_seed(case.family_seed, "evaluate")
         check_nonnegative_int("tasks", case.tasks, minimum=1)
@@ -169,10 +171,6 @@ def _verify_family(case: Case) -> dict:
     """The family case: ``case.tasks`` tasks of the family ``case.family_seed``, each gated by
     :data:`toolkit.study.generalise.TASK_GATES`; the case's tolerances bound the fraction that fails,
     the median cost ratio and K1 median over tasks, and the worst task's unstable steps."""
-    import numpy as np
-
-    from ..model.tasks import TaskFamily, draw_tasks
-    from .generalise import MethodChoice, run_family, summarise
 
     _check_family_case(case, f"case {case.name}: ")
     tasks = draw_tasks(TaskFamily(), case.family_seed, case.tasks)
