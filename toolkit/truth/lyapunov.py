@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..engine.config import JIT
+from ..jit import JIT
 from ..validation import check_nonnegative_int, check_positive
 from .transition import check_schedule, default_window, sym_eig_extremes
 

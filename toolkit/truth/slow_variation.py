@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..engine.config import JIT
+from ..jit import JIT
 from .transition import check_schedule, log_norm2, spectral_radii, sym_eig_extremes
 
 __all__ = ["SlowVariation", "slow_variation", "frozen_lyapunov"]

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..engine.config import JIT
+from ..jit import JIT
 from ..errors import InputError
 from ..validation import _real_array, check_finite, check_nonnegative_int
 
