@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from toolkit.cli import main
-from toolkit.study.ownership import MARKER  # the toolkit's ownership marker, in every folder it writes
+from toolkit.study.ownership import MARKER, write_marker  # the toolkit's ownership marker, in every folder it writes
 
 PY = [sys.executable, "-m", "toolkit"]
 WALL_TIME_FIELDS = ("wall_s",)  # differ between any two runs; everything else must be identical
@@ -151,6 +151,7 @@ def test_sigterm_of_reproduce_leaves_no_temporary_folder_and_no_old_report(tmp_p
     out.mkdir()
     (out / "report.md").write_text("# an old report\n")
     (out / "fig02_old.png").write_bytes(b"old")
+    write_marker(out, "reproduce", ["report.md", "fig02_old.png"])  # an earlier set, proven by its marker
     proc = subprocess.Popen([*PY, "reproduce", "--out", str(out), "--no-progress"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(random.Random(12).uniform(3.0, 8.0))
