@@ -35,6 +35,7 @@ CHEAP = {  # the cheapest invocation of each subcommand; {out} and {config} are 
     "sweep": ["sweep", "--config", "{config}", "--out", "{out}", "--workers", "1", "--no-progress"],
     "tune": ["tune", "--method", "paper", "--trials", "2", "--batch", "2", "--seeds", "1000", "--steps", "30",
              "--out", "{out}", "--no-progress"],
+    "certify": ["certify", "--env-file", "{env}", "--gains", "{gains}"],
     "bench": None,  # one case per benchmark: BENCH
 }
 BENCH = {
@@ -43,6 +44,8 @@ BENCH = {
     "robot": ["bench", "robot"],
     "ensemble": ["bench", "ensemble", "--batch", "2", "--steps", "600"],
     "dimension": ["bench", "dimension", "--steps", "200"],
+    "generalise": ["bench", "generalise", "--tasks", "1", "--method", "lqr:noise=0", "--family-option", "steps=200",
+                   "--family-option", "warmup=20", "--no-figures", "--no-progress"],
 }
 SLOW = {"reproduce", "bench core", "bench robot", "bench dimension", "bench longrun"}
 
@@ -57,7 +60,10 @@ def _args(case: str, tmp_path) -> list[str]:
     assert case in CHEAP, f"occ {case}: add its cheapest invocation to CHEAP"
     config = tmp_path / "sweep.toml"
     config.write_text(SWEEP)
-    return [a.format(out=tmp_path / "out", config=config) for a in CHEAP[case]]
+    env, gains = tmp_path / "env.csv", tmp_path / "gains.csv"  # 20 steps of a stable contact, a fixed gain
+    env.write_text("Ae,Be\n" + "0.5,-0.1\n" * 20)
+    gains.write_text("K1\n" + "0.5\n" * 20)  # Ae - Be K1 = 0.55: certified
+    return [a.format(out=tmp_path / "out", config=config, env=env, gains=gains) for a in CHEAP[case]]
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW else c for c in CASES])

@@ -7,8 +7,6 @@ from __future__ import annotations
 import errno
 import json
 
-import pytest
-
 from toolkit.cli import main
 from toolkit.study import sweep as sweep_module
 

@@ -75,10 +75,16 @@ NOISE_PEAK = 10.0
 largest is about 5)."""
 
 
-def _check_noise_scale(sigma: float, scenario: Scenario, divergence_bound: float) -> None:
+DIVERGENCE_BOUND = 1e100
+"""The size of the state beyond which a run is declared diverged, by default."""
+
+
+def _check_noise_scale(sigma: float, scenario: Scenario) -> None:
     """The exploration noise (43) must leave the run's numbers meaningful: its largest force, about
-    ``NOISE_PEAK sigma``, and that force's effect on the state, ``|Be| NOISE_PEAK sigma``, stay below the
-    bound at which a run is declared diverged (else the noise alone, not the closed loop, is what diverges)."""
+    ``NOISE_PEAK sigma``, and that force's effect on the state, ``|Be| NOISE_PEAK sigma``, stay below
+    :data:`DIVERGENCE_BOUND` (else the noise alone, not the closed loop, is what diverges). A caller's
+    smaller ``divergence_bound`` is a choice to stop runs early, not a limit on the noise."""
+    divergence_bound = DIVERGENCE_BOUND
     limit = divergence_bound / (NOISE_PEAK * max(1.0, float(np.max(np.abs(scenario.env.Be)))))
     if not sigma < limit:
         raise InputError(f"noise: expected a standard deviation whose forces and their effect on the state stay "
@@ -88,7 +94,7 @@ def _check_noise_scale(sigma: float, scenario: Scenario, divergence_bound: float
 
 def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None, noise: float | None = None, *,
         traces: bool = True, block: int = DEFAULT_BLOCK, threads: int | None = None,
-        progress: Progress | None = None, divergence_bound: float = 1e100, robot=None,
+        progress: Progress | None = None, divergence_bound: float = DIVERGENCE_BOUND, robot=None,
         robot_options=None) -> RunResult:
     """``method`` on ``scenario`` for every seed, scored against the ground truth.
 
@@ -101,7 +107,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     name = registry.resolve(method)
     params = dict(params or {})
     sigma = registry.spec(name).default_noise if noise is None else check_nonnegative("noise", noise)
-    _check_noise_scale(sigma, scenario, divergence_bound)
+    _check_noise_scale(sigma, scenario)
     seeds = tuple(check_nonnegative_int("seed", s) for s in seeds)
     if not seeds:
         raise InputError("seeds: expected at least one seed, got none")
