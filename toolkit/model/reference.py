@@ -35,6 +35,11 @@ class Reference:
         if p0.shape != (U.shape[0],):
             raise InputError(f"p0: expected {U.shape[0]} entries to match U {U.shape}, got {p0.shape[0]}")
         check_observable(U, G)
+        radius = float(np.max(np.abs(np.linalg.eigvals(U))))
+        if not radius < 1.0:  # p is not driven by f: (48) is stabilisable only if U is Schur stable
+            raise InputError(f"U: expected a reference generator whose eigenvalues lie inside the unit circle (the "
+                             f"force f does not act on p, so the cost (49) of the augmented problem (47)-(48) is "
+                             f"finite only when p decays; the paper takes U = 0.99), got spectral radius {radius:.6g}")
         if self.retrigger is not None:
             object.__setattr__(self, "retrigger", check_nonnegative_int("retrigger", self.retrigger, minimum=1))
         object.__setattr__(self, "U", U)
