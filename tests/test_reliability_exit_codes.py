@@ -21,9 +21,16 @@ def test_an_exploding_env_file_is_a_divergence_exit_3(tmp_path, capsys):
     code = main(["simulate", "--env-file", str(env), "--out", str(tmp_path / "o"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 3, err
-    assert "diverged at step 16" in err and "max|eta|" in err and "expected finite" not in err
+    # one rule in every path (tests/test_one_loop.py): the run stops at the first step whose position is
+    # beyond the bound 1e100, the step the ensemble reports for the same run
+    from toolkit.model.scenarios import build_scenario
+    from toolkit.study.run import run
+
+    step = run(build_scenario("paper", env_file=str(env)), "critic", traces=False).metrics[0]["diverged_step"]
+    assert step is not None and 0 < step < 60
+    assert f"diverged at step {step} " in err and "max|eta|" in err and "expected finite" not in err
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert summary["status"] == "diverged" and summary["diverged_step"] == 16
+    assert summary["status"] == "diverged" and summary["diverged_step"] == step
     assert summary["state_size"] > 1e100  # the state's size at that step: past any meaningful number
     assert not (tmp_path / "o" / "trace.csv").exists()
 

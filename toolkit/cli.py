@@ -33,7 +33,7 @@ def _sub(sub, name: str, help_: str, description: str) -> argparse.ArgumentParse
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .critics.registry import NAMES  # cheap: no python-control
+    from .critics.registry import NAMES, help_text  # cheap: no python-control
 
     parser = argparse.ArgumentParser(
         prog="occ", epilog=EXIT_CODES,
@@ -49,9 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", default="paper", choices=SCENARIOS,
                      help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
                           "reference re-triggered every 300 steps (26000 steps)")
-    sim.add_argument("--method", default="critic", choices=NAMES,
-                     help="critic (= drift, the recommended critic), lstdq (LSTD-Q), paper (the paper's critic as stated), lqr "
-                          "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
+    sim.add_argument("--method", default="critic", choices=NAMES, help=help_text())
     sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
                                                                    "matrix (default 1)")
     sim.add_argument("--R1", type=_matrix_arg, default=None, help="force weight of (44) (default 0.2)")
@@ -202,7 +200,7 @@ def _simulate(args) -> int:
     if options is not None:
         options.validated(scenario.spec.sample_time, robot)  # bad robot options fail before any work
     params = _method_params(args)
-    if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
+    if {"rho0", "rho1"} & set(params) - registry.spec(method).parameters:
         raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
     out = Path(args.out)
     result_set = ResultSet(out, "summary.json", lambda name: name in SIMULATE_FILES)

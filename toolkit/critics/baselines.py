@@ -204,7 +204,7 @@ class IndirectMethod(CompiledMethod):
     name = "indirect"
     kernel = INDIRECT
 
-    def __init__(self, n: int, m: int, U: np.ndarray, S: np.ndarray, R: np.ndarray, batch: int = 1,
+    def __init__(self, n: int, m: int, U: np.ndarray, S: np.ndarray, R: np.ndarray, batch: int = 1, *,
                  forgetting: float = 0.9, rho0: float = 100.0, gain_limit: float = 1e3):
         U, S, R = (np.array(a, dtype=float, order="C") for a in (U, S, R))  # copies: the caller's stay theirs
         r = n + m

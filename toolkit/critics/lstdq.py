@@ -178,7 +178,7 @@ class LSTDQCritic(CompiledMethod):
     name = "lstdq"
     kernel = KERNEL
 
-    def __init__(self, l: int, m: int, batch: int = 1, forgetting: float = 0.9, reg: float = 1e-6,
+    def __init__(self, l: int, m: int, batch: int = 1, *, forgetting: float = 0.9, reg: float = 1e-6,
                  H0=None, gain_limit: float = 1e3,
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = 0.5):
         self.basis = QuadraticBasis(l, m)

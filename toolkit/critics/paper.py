@@ -177,7 +177,7 @@ class PaperCritic(CompiledMethod):
     name = "paper"
     kernel = KERNEL
 
-    def __init__(self, l: int, m: int, batch: int = 1, forgetting: float = 0.99, rho0: float = 100.0,
+    def __init__(self, l: int, m: int, batch: int = 1, *, forgetting: float = 0.99, rho0: float = 100.0,
                  rho1: float = 1e-3, H0=None, gain_limit: float = 1e3,
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = float("inf"),
                  explore_start: float = 1.0, explore_start_steps: int = 0, explore_info: float = 1.0,

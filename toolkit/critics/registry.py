@@ -18,7 +18,8 @@ from .drift import DriftCritic
 from .lstdq import LSTDQCritic
 from .paper import PaperCritic
 
-__all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "resolve", "spec", "defaults", "check_params", "make"]
+__all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "RECOMMENDED", "PROPOSED", "OPTIMUM", "FROZEN", "names", "help_text",
+           "resolve", "spec", "defaults", "check_params", "make"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,10 @@ class MethodSpec:
     ``defaults`` are its parameters; ``default_noise`` is the standard deviation of (43) its runs use
     when the run does not set one (the noise is a setting of the run, never of the method). ``search``
     is the tuning protocol's search space (``occ tune``: every free parameter, the noise included, as
-    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside)."""
+    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside).
+    ``kind`` is ``"critic"`` (model-free, learns a Q-function), ``"identification"`` (learns a model of
+    the environment) or ``"model"`` (the model known: learns nothing); ``label`` is the few words
+    ``occ --help`` shows beside the name."""
 
     name: str
     summary: str
@@ -39,6 +43,8 @@ class MethodSpec:
     matrix_params: tuple = field(default=())
     search: dict = field(default_factory=dict)
     domains: dict = field(default_factory=dict)
+    kind: str = "critic"
+    label: str = ""
 
     @property
     def parameters(self) -> set:
@@ -46,9 +52,11 @@ class MethodSpec:
 
 
 def _signature_defaults(cls) -> dict:
-    skip = {"self", "l", "m", "n", "batch", "H0", "U", "S", "R", "K_opt", "A0", "B0", "steps"}
+    """A method's parameters: the keyword-only arguments of its constructor (those before the ``*`` are the
+    problem's dimensions and matrices, which the build supplies), each with its default; a matrix parameter
+    (default None, such as ``H0``) is not among them: see ``MethodSpec.matrix_params``."""
     return {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
-            if k not in skip and p.default is not inspect.Parameter.empty}
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is not None}
 
 
 def _critic(cls):
@@ -113,28 +121,30 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
                        "explore_start": (1.0, 8.0, False), "explore_info": (1.0, 4.0, False),
                        "noise": (0.002, 0.1, True)},  # its main settings; the rest keep their calibration
                domains={**_DOMAINS, "forgetting_fast": (0.0, 1.0), "explore_start": (0.0, 1e3),
-                        "explore_info": (0.0, 1e3)}),
+                        "explore_info": (0.0, 1e3)}, label="LSTD-Q with a drift model and a change detector"),
     MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before drift)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
-               domains=_DOMAINS),
+               domains=_DOMAINS, label="LSTD-Q"),
     MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
                _critic(PaperCritic), {**_signature_defaults(PaperCritic), **PAPER_TUNED}, PAPER_TUNED_NOISE, True,
                ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "rho0": (1.0, 1e4, True), "rho1": (1e-6, 1e-1, True),
                        "noise": (0.01, 1.0, True), "h0_scale": (1e-2, 1e2, True)},
-               domains=_DOMAINS),
+               domains=_DOMAINS, label="the paper's critic as stated"),
     MethodSpec("lqr", "the time-varying optimum, model known: backward Riccati (9) gains",
-               lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False),
+               lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False, kind="model",
+               label="the optimum, model known"),
     MethodSpec("time-invariant", "gains from the DARE of the initial environment, fixed (Section IV-B)",
                lambda sc, truth, batch, params: TimeInvariantMethod(sc.problem.A[0], sc.problem.B[0], sc.problem.S,
                                                                     sc.problem.R, sc.steps, batch=batch),
-               {}, 0.0, False),
+               {}, 0.0, False, kind="model", label="Section IV-B"),
     MethodSpec("indirect", "recursive least squares of [Ae Be] with forgetting, and the DARE gain of the estimate",
                lambda sc, truth, batch, params: IndirectMethod(sc.problem.n, sc.problem.m, sc.ref.U, sc.problem.S,
                                                                sc.problem.R, batch=batch, **params),
                _signature_defaults(IndirectMethod), 0.1, True,
-               search={"forgetting": (0.5, 0.9999, False), "noise": (0.005, 1.0, True)}, domains=_DOMAINS),
+               search={"forgetting": (0.5, 0.9999, False), "noise": (0.005, 1.0, True)}, domains=_DOMAINS,
+               kind="identification", label="RLS + DARE"),
 )}
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
@@ -146,6 +156,28 @@ at almost no exploration cost and passes every weight case of ``occ verify`` wit
 own verify cases: as accurate, at 2-5 times the realised cost (episodic 2.13 against 1.035, paper 10.6 against 1.94)."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
+"""Every name a command accepts (the CLI's choices): the methods, then the aliases."""
+
+RECOMMENDED = "critic"
+"""The name under which the toolkit recommends its model-free critic (an alias of :data:`ALIASES`)."""
+PROPOSED = "paper"
+"""The paper's own method: "proposed" in Figs. 2-10 and the method whose tuned noise every comparison uses."""
+OPTIMUM = "lqr"
+"""The ground truth every learner is scored against: the time-varying optimum (9)."""
+FROZEN = "time-invariant"
+"""The paper's comparison of Section IV-B: the DARE gain of the initial environment, kept for the run."""
+
+
+def names(kind: str | None = None) -> tuple:
+    """The methods (not the aliases), in the order of :data:`METHODS`; of one ``kind`` where given."""
+    return tuple(n for n, s in METHODS.items() if kind is None or s.kind == kind)
+
+
+def help_text() -> str:
+    """``name (label)`` for every name, for the CLI's help: the aliases say what they stand for."""
+    parts = [f"{a} (= {r}, the recommended critic)" for a, r in ALIASES.items()]
+    parts += [f"{n} ({s.label})" if s.label else n for n, s in METHODS.items()]
+    return ", ".join(parts)
 
 
 def resolve(name: str) -> str:

@@ -10,18 +10,20 @@ functions as the per-step path (:func:`toolkit.engine.loop.loop_one`, the critic
 from __future__ import annotations
 
 import threading
+import types
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
-from .config import PARALLEL
+from .config import JIT, PARALLEL
 from .linalg import finite
 from .loop import cost_one, loop_one
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row
 from .score import SUMMARY, score_one_inline, score_workspace, summarise_one
 
-__all__ = ["LoopInputs", "Scoring", "run_block", "driver_for", "new_outputs", "KERNEL_LOCK"]
+__all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_one", "run_block", "driver_for", "run_for",
+           "new_outputs", "KERNEL_LOCK"]
 
 
 class LoopInputs(NamedTuple):
@@ -53,109 +55,192 @@ class Scoring(NamedTuple):
     threshold: float
 
 
-@njit(**PARALLEL)
-def run_block(state, settings, inputs, noise, bound, truth, scoring, K_ref, out, cost, cost_ref, diverged):
-    """All ``N`` steps of Algorithm 2 for the B runs of ``noise`` (B, N, m), in place on ``state``, the
-    runs split across Numba's threads.
+class Block(NamedTuple):
+    """What a block of B runs does not share: ``noise`` (B, N, m) the drawn exploration (43) of each run,
+    ``bound`` the divergence bound on ``|x|`` and ``start`` the step index of the block's first step (the
+    critic sees ``start + k``: a long run continued in chunks)."""
 
-    Each run b, at each step k: its gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``),
-    scored against the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; ``None``: no
-    score, and Numba compiles that variant without it) into the run's own arrays, reduced to ``out[b]``
-    (a :data:`toolkit.engine.score.SUMMARY` record) when it ends; the closed loop with the noise
-    ``noise[b, k]`` times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`,
-    1.0 for a method without a schedule); the summand of (44) into ``cost[b]``; at a valid transition the
-    method's step. With a reference schedule ``K_ref`` (N, m, l) (the ``lqr`` gains), the same pass then
-    runs the reference closed loop under the noise the run applied and sums its (44) into ``cost_ref[b]``
-    (the reference does not stop with the run: its cost is that of all N steps, the steps after a
-    divergence with the noise as drawn).
+    noise: np.ndarray
+    bound: float
+    start: int
 
-    A run whose state becomes non-finite or exceeds ``bound`` stops there: ``diverged[b]`` is that
-    step (else -1) and its summary is left undefined.
+
+class Outputs(NamedTuple):
+    """Per run b: ``summary[b]`` (a :data:`toolkit.engine.score.SUMMARY` record), ``cost[b]`` the sum
+    (44), ``cost_ref[b]`` that of the reference (NaN without one), ``diverged[b]`` the step where the run
+    stopped (-1: it did not)."""
+
+    summary: np.ndarray
+    cost: np.ndarray
+    cost_ref: np.ndarray
+    diverged: np.ndarray
+
+
+class TraceArrays(NamedTuple):
+    """What a traced run keeps (:class:`toolkit.engine.stepwise.Trace`): the position ``X`` (N, B, n)
+    and the force ``F`` (N, B, m) at step k, the gain applied ``Ks`` (N, B, m, l), the noise applied
+    ``E`` (N, B, m) ((43) times the method's exploration factor) and ``x_last`` (B, n) the position
+    after the last step (after a divergence: the offending one)."""
+
+    X: np.ndarray
+    F: np.ndarray
+    Ks: np.ndarray
+    E: np.ndarray
+    x_last: np.ndarray
+
+
+@njit(**JIT)
+def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, trace):
+    """All ``N`` steps of Algorithm 2 for run b of the block, in place on row b of ``state``: the one
+    loop every path runs (the ensemble calls it once per run, in parallel; the traced path once per
+    run with ``trace``).
+
+    At each step k: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
+    the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; ``None``: no score, and
+    Numba compiles that variant without it) into the run's own arrays, reduced to
+    ``outputs.summary[b]`` when the run ends; the closed loop (50), (1), (51) with the drawn noise
+    times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`, 1.0 for
+    a method without a schedule); the summand of (44) into ``outputs.cost[b]``; at a valid transition
+    the method's step (:func:`toolkit.engine.protocol.critic_step`). With ``K_ref`` (N, m, l) (the
+    ``lqr`` gains; ``None``: none) the same
+    pass then runs the reference closed loop under the noise the run applied and sums its (44) into
+    ``outputs.cost_ref[b]`` (over all N steps, the steps after a divergence with the noise as drawn).
+    With ``trace`` (a :class:`TraceArrays`; ``None``: nothing kept) the steps are written to column b
+    of its arrays.
+
+    A run whose state becomes non-finite or exceeds ``block.bound`` stops there:
+    ``outputs.diverged[b]`` is that step (else -1) and its summary is left undefined.
     """
-    B, N, m = noise.shape
-    # Named tuples are unpacked here, once, and the score's workspace once per run: an array taken out of
-    # a tuple inside the step loop costs its reference count at every step (measured: 0.1 us per step).
+    # Named tuples are unpacked here, once: an array taken out of a tuple inside the step loop costs its
+    # reference count at every step.
     x0, P, UP, valid, Ae, Be, S, R, xd, S1, R1 = inputs
+    noise, bound, start = block
+    N, m = noise.shape[1], noise.shape[2]
     n = x0.shape[1]
     q = P.shape[1]
     l = n + q
-    E = noise.reshape(B * N, m)
+    E = noise[b]
     K = state.K
+    x = np.empty((1, n))
+    for i in range(n):
+        x[0, i] = x0[b, i]
+    eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
+    ws = critic_workspace(state, settings, l, m)
     if truth is not None:
         K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward = truth
         after, scored2, ranks, threshold = scoring
-    for b in prange(B):
-        x = np.empty((1, n))
-        for i in range(n):
-            x[0, i] = x0[b, i]
-        eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
         F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22 = score_workspace(n, q, m)
-        ws = critic_workspace(state, settings, l, m)
         e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
-        c = 0.0
-        Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
-        for k in range(N):
+    c = 0.0
+    Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
+    for k in range(N):
+        for i in range(m):
+            Ea[k, i] = E[k, i]
+    diverged = -1
+    for k in range(N):
+        bad = False
+        for i in range(n):
+            if not (abs(x[0, i]) <= bound):
+                bad = True
+        if bad:
+            diverged = k
+            break
+        kk = np.int64(gain_row(state, b, k))
+        if truth is not None:
+            e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(
+                K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward,
+                F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22)
+        scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
+        for i in range(m):
+            Ea[k, i] = scale * Ea[k, i]
+        g = loop_one(x, 0, P, UP, k, K, kk, Ea, k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
+        c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
+        if trace is not None:
+            for i in range(n):
+                trace.X[k, b, i] = x[0, i]
             for i in range(m):
-                Ea[k, i] = E[b * N + k, i]
-        for k in range(N):
-            bad = False
+                trace.F[k, b, i] = f[0, i]
+                trace.E[k, b, i] = Ea[k, i]
+                for j in range(l):
+                    trace.Ks[k, b, i, j] = K[kk, i, j]
+        for i in range(n):
+            x[0, i] = eta_next[0, i]
+        if not (np.isfinite(g) and finite(eta_next)):
+            diverged = k + 1
+            break
+        if valid[k]:
+            critic_step(b, 0, start + k, eta, f, g, eta_next, state, settings, ws)  # the method's own step
+    outputs.cost[b] = c
+    outputs.diverged[b] = diverged
+    if trace is not None:
+        for i in range(n):
+            trace.x_last[b, i] = x[0, i]
+    if K_ref is not None:
+        xr = np.empty((1, n))
+        for i in range(n):
+            xr[0, i] = x0[b, i]
+        etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
+        cr = 0.0
+        for k in range(N):  # the reference under the same noise: (50), (1), (44)
+            loop_one(xr, 0, P, UP, k, K_ref, k, Ea, k, Ae, Be, k, S, R, etar, fr, etar_next, 0)
+            cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
             for i in range(n):
-                if not (abs(x[0, i]) <= bound):
-                    bad = True
-            if bad:
-                diverged[b] = k
-                break
-            kk = np.int64(gain_row(state, b, k))  # (the prange index is unsigned)
-            if truth is not None:
-                e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(
-                    K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward,
-                    F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22)
-            scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
-            for i in range(m):
-                Ea[k, i] = scale * Ea[k, i]
-            g = loop_one(x, 0, P, UP, k, K, kk, Ea, k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
-            c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
-            if not (np.isfinite(g) and finite(eta_next)):
-                diverged[b] = k + 1
-                break
-            if valid[k]:
-                critic_step(np.int64(b), 0, k, eta, f, g, eta_next, state, settings, ws)  # the method's own step
-            for i in range(n):
-                x[0, i] = eta_next[0, i]
-        cost[b] = c
-        if K_ref is not None:
-            xr = np.empty((1, n))
-            for i in range(n):
-                xr[0, i] = x0[b, i]
-            etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
-            cr = 0.0
-            for k in range(N):  # the reference under the same noise: (50), (1), (44)
-                loop_one(xr, 0, P, UP, k, K_ref, k, Ea, k, Ae, Be, k, S, R, etar, fr, etar_next, 0)
-                cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
-                for i in range(n):
-                    xr[0, i] = etar_next[0, i]
-            cost_ref[b] = cr
-        if truth is not None and diverged[b] < 0:
-            summarise_one(e1s, e2s, subs, ezs, efs, after, scored2, ranks, threshold, scratch, out, b)
+                xr[0, i] = etar_next[0, i]
+        outputs.cost_ref[b] = cr
+    if truth is not None and diverged < 0:
+        summarise_one(e1s, e2s, subs, ezs, efs, after, scored2, ranks, threshold, scratch, outputs.summary, b)
 
 
-run_block_uncached = njit(error_model="numpy")(run_block.py_func)
+@njit(**PARALLEL)
+def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs):
+    """:func:`run_one` for every run b of the block (``block.noise`` (B, N, m)), the runs split across
+    Numba's threads, in place on ``state`` and ``outputs``.
+
+    The parallel loop's body is that one call, and no named tuple is read inside it: Numba's parallel
+    lowering drops a write to an array reached through a named tuple's attribute inside a ``prange``
+    body (``st.x[b] = v``, written there or in a function inlined there, has no effect; numba issues
+    5872, 7135 and 10338, open in 0.68), whereas inside a called function the write stands. So the
+    ensemble runs exactly the compiled step the traced path runs, every branch of it.
+    """
+    B = block.noise.shape[0]
+    for b in prange(B):
+        run_one(np.int64(b), state, settings, inputs, block, truth, scoring, K_ref, outputs, None)  # (prange's index is unsigned)
+
+
+def _uncached_copy(kernel, **names):
+    """``kernel``'s Python function compiled again, uncached and serial, with ``names`` in its globals."""
+    func = kernel.py_func
+    glob = {**func.__globals__, **names}
+    return njit(error_model="numpy")(types.FunctionType(func.__code__, glob, func.__name__, func.__defaults__))
+
+
+run_one_uncached = _uncached_copy(run_one)
+run_block_uncached = _uncached_copy(run_block, run_one=run_one_uncached)
 """:func:`run_block` for methods registered from outside the package: one thread, compiled once per
 process (about 30 s) and never cached, so that the package's cache index names no module another
 process may lack. (A method moved into the package runs in the cached, threaded driver.)"""
 
 
+def _own(state) -> bool:
+    return type(state).__module__.startswith("toolkit.")
+
+
 def driver_for(state):
     """The driver that runs ``state``'s method: the cached one for the package's own methods."""
-    return run_block if type(state).__module__.startswith("toolkit.") else run_block_uncached
+    return run_block if _own(state) else run_block_uncached
 
 
-def new_outputs(B: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``out`` (B,) of :data:`SUMMARY` (NaN and -1), ``cost`` (B,) and ``diverged`` (B,) for :func:`run_block`."""
+def run_for(state):
+    """:func:`run_one` for ``state``'s method: the cached one for the package's own methods."""
+    return run_one if _own(state) else run_one_uncached
+
+
+def new_outputs(B: int) -> Outputs:
+    """:class:`Outputs` for B runs: the summaries NaN and -1, the costs 0 (the reference's NaN), no divergence."""
     out = np.zeros(B, dtype=SUMMARY)
     for name in SUMMARY.names:
         out[name] = np.nan if SUMMARY[name].kind == "f" else -1
-    return out, np.zeros(B), np.full(B, -1, dtype=np.int64)
+    return Outputs(summary=out, cost=np.zeros(B), cost_ref=np.full(B, np.nan), diverged=np.full(B, -1, dtype=np.int64))
 
 
 KERNEL_LOCK = threading.Lock()

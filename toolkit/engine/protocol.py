@@ -41,7 +41,8 @@ from numba.extending import overload
 
 from .config import INLINE
 
-__all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row", "exploration_scale"]
+__all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row", "exploration_scale",
+           "is_registered"]
 
 
 class CriticKernel(NamedTuple):
@@ -76,6 +77,11 @@ def kernel_of(state) -> CriticKernel:
         return _KERNELS[type(state)]
     except KeyError:
         raise TypeError(f"no compiled kernel is registered for the state {type(state).__name__}") from None
+
+
+def is_registered(state) -> bool:
+    """Whether ``state`` is an instance of a registered state class (a compiled method's state)."""
+    return type(state) in _KERNELS
 
 
 def _registered(state_type):

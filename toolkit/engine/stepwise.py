@@ -13,8 +13,10 @@ from ..model.augmented import AugmentedProblem, augment
 from ..model.environment import Environment
 from ..model.reference import Reference
 from ..progress import Progress
+from .fused import Block, LoopInputs, TraceArrays, new_outputs, run_for
 from .loop import closed_loop_step
 from .noise import NoiseStream
+from .protocol import is_registered
 
 __all__ = ["Trace", "simulate", "simulate_chunks"]
 
@@ -65,6 +67,8 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
     n, l = env.n, problem.l
     S, R = problem.S, problem.R
     p, valid = ref.states(N, start=start, p_start=p_start)
+    if is_registered(getattr(method, "state", None)):
+        return _simulate_compiled(problem, env, ref, method, x0, noise, divergence_bound, progress, start, p, valid)
     Up = p[:N] @ ref.U.T  # the successor U p(k) of (46), also across a re-trigger
     X = np.empty((N, B, n))
     F = np.empty((N, B, m))
@@ -91,6 +95,37 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
                 progress.advance(min(check_every, (k % check_every) + 1))
     xd = p[:N] @ ref.G.T
     return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=applied, x_last=x, p_last=p[N])
+
+
+def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, start, p, valid) -> Trace:
+    """:func:`simulate` for a compiled method: the loop of the fused ensemble,
+    :func:`toolkit.engine.fused.run_one`, once per run, keeping the trace."""
+    N, B, m = noise.shape
+    n, l = env.n, problem.l
+    c = np.ascontiguousarray
+    x0 = np.asarray(x0, dtype=float)
+    x = c(x0 if x0.ndim == 2 else np.broadcast_to(x0.reshape(n), (B, n)), dtype=float)  # (B, n) continues a run
+    inputs = LoopInputs(x0=x, P=c(p[:N]), UP=c(p[:N] @ ref.U.T), valid=c(valid), Ae=c(env.Ae, dtype=float),
+                        Be=c(env.Be, dtype=float), S=c(problem.S), R=c(problem.R), xd=c(p[:N] @ ref.G.T),
+                        S1=np.zeros((n, n)), R1=np.zeros((m, m)))  # (44) is not kept: zero weights
+    block = Block(noise=c(np.asarray(noise, dtype=float).transpose(1, 0, 2)), bound=float(bound), start=int(start))
+    trace = TraceArrays(X=np.empty((N, B, n)), F=np.empty((N, B, m)), Ks=np.empty((N, B, m, l)),
+                        E=np.empty((N, B, m)), x_last=np.empty((B, n)))
+    outputs = new_outputs(B)
+    one = run_for(method.state)
+    for b in range(B):
+        one(b, method.state, method.settings, inputs, block, None, None, None, outputs, trace)
+        if progress is not None:
+            progress.advance(N * (b + 1) // B - N * b // B)
+    stopped = outputs.diverged
+    if np.any(stopped >= 0):
+        b = int(np.argmin(np.where(stopped >= 0, stopped, N + 1)))
+        value = trace.x_last[b]
+        with np.errstate(over="ignore", invalid="ignore"):
+            size = float(np.max(np.abs(value)))
+        raise DivergenceError(start + int(stopped[b]), f"the position x = {value.tolist()} is non-finite or beyond "
+                                                       f"{bound:g}; the applied gains destabilise the environment", size)
+    return Trace(x=trace.X, p=p[:N], xd=inputs.xd, f=trace.F, K=trace.Ks, e=trace.E, x_last=trace.x_last, p_last=p[N])
 
 
 def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, steps: int, seeds,

@@ -27,10 +27,12 @@ WEIGHT_CASES = (  # (S1, R1, the paper's figure numbers for trajectories, forces
     (0.5, 0.2, (8, 9, 10)),
 )
 SEEDS = range(5)  # the report's statistics; the figures show seed 0
-PROPOSED = "paper"
+PROPOSED = registry.PROPOSED
 """Figs. 2-10 draw the paper's own method as "proposed" (the improved critic as an extra line)."""
-EPISODIC = ("critic", "paper", "time-invariant", "indirect")
-EXPLORATION_FIGURE = ("paper", "lstdq", "drift")  # episodic_exploration_cost.png (issue 11)
+BASELINES = tuple(n for n in registry.names() if registry.spec(n).kind != "critic" and n != registry.OPTIMUM)
+"""The methods the critics are compared with, the optimum aside (the fixed gain of Section IV-B, the indirect one)."""
+EPISODIC = (registry.RECOMMENDED, PROPOSED) + BASELINES
+EXPLORATION_FIGURE = registry.names("critic")  # episodic_exploration_cost.png: every model-free critic
 WINDOW = (8900, 9900)
 """Figs. 11-12: the steps of ``episodic`` around the dip of (53) to Ae = 0.6 at step 9425, where the
 time-invariant gains destabilise the loop (``paper``'s 500 steps move Ae by 0.7 %: no method differs there)."""
@@ -114,8 +116,8 @@ def reproduce(out, show_progress: bool = True) -> dict:
         for S1, R1, (ft, ff, fg) in WEIGHT_CASES:
             sc = build_scenario("paper", S1=S1, R1=R1)
             prop = run(sc, PROPOSED, seeds=SEEDS)
-            crit = run(sc, "critic", seeds=SEEDS)
-            desired = run(sc, "lqr", seeds=(0,), noise=0.0)
+            crit = run(sc, registry.RECOMMENDED, seeds=SEEDS)
+            desired = run(sc, registry.OPTIMUM, seeds=(0,), noise=0.0)
             bar.advance()
             lab = _label(S1, R1)
             title = f"paper scenario, S1 = {S1:g}, R1 = {R1:g}"
@@ -139,7 +141,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
             expected += found
         # --- the other methods on paper, S1 = 1, R1 = 0.2 (the table) ----------------------------
         sc = build_scenario("paper")
-        for name in ("time-invariant", "indirect"):
+        for name in BASELINES:
             rows.append(_row("paper_S1-1_R1-0.2", run(sc, name, seeds=SEEDS)))
             bar.advance()
         # --- episodic: a full period of (53) ------------------------------------------------------
@@ -153,43 +155,45 @@ def reproduce(out, show_progress: bool = True) -> dict:
         # the comparison figures: every method at one noise level, seed 0 (Figs. 11, 12 and the episodic ones)
         sigma = comparison_noise()
         same = {name: run(sc, name, seeds=(0,), noise=sigma)
-                for name in ("paper", "critic", "time-invariant", "lqr")}
-        desired = run(sc, "lqr", seeds=(0,), noise=0.0)
+                for name in (PROPOSED, registry.RECOMMENDED, registry.FROZEN, registry.OPTIMUM)}
+        desired = run(sc, registry.OPTIMUM, seeds=(0,), noise=0.0)
         bar.advance()
         window_title = (f"episodic, steps {WINDOW[0]}-{WINDOW[1]} (Ae dips to 0.6 at step 9425); every method at "
                         f"σ = {sigma:g}")
-        shown = {"LQR (9) under the same noise": same["lqr"], "time-invariant": same["time-invariant"],
-                 "proposed (the paper's critic)": same["paper"]}  # drawn in this order: proposed on top
+        shown = {"LQR (9) under the same noise": same[registry.OPTIMUM], "time-invariant": same[registry.FROZEN],
+                 "proposed (the paper's critic)": same[PROPOSED]}  # drawn in this order: proposed on top
         files += [figures.methods_window(shown, desired, dte, WINDOW, "trajectory", tmp / "fig11_trajectories_methods.png",
                                          "Fig. 11: " + window_title),
                   figures.methods_window(shown, desired, dte, WINDOW, "force", tmp / "fig12_forces_methods.png",
                                          "Fig. 12: " + window_title)]
         pb = sc.problem
-        rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in same.items() if name != "lqr"}
+        rho = {name: spectral_radius(pb.A - pb.B @ r.trace.K[:, 0]) for name, r in same.items() if name != registry.OPTIMUM}
         files.append(figures.episodic_gains(desired.truth.K_opt,
-                                            {n: r.trace.K[:, 0] for n, r in same.items() if n != "lqr"}, rho, dte,
+                                            {n: r.trace.K[:, 0] for n, r in same.items() if n != registry.OPTIMUM}, rho, dte,
                                             tmp / "episodic_gains_methods.png"))
         title = "episodic scenario, S1 = 1, R1 = 0.2"
-        lines = {"proposed (the paper's critic)": same["paper"], f"improved critic ({same['critic'].method})": same["critic"]}
+        improved = same[registry.RECOMMENDED]
+        lines = {"proposed (the paper's critic)": same[PROPOSED], f"improved critic ({improved.method})": improved}
         files += [figures.trajectories(lines, desired, dte, title + f", σ = {sigma:g}",
                                        tmp / "episodic_trajectories_S1-1_R1-0.2.png"),
                   figures.forces(lines, desired, dte, title, tmp / "episodic_forces_S1-1_R1-0.2.png"),
                   figures.gains(lines, dte, title + f", σ = {sigma:g}", tmp / "episodic_gains_S1-1_R1-0.2.png"),
-                  figures.methods_comparison({**{n: r for n, r in same.items() if n != "lqr"}, "lqr": same["lqr"]},
+                  figures.methods_comparison({**{n: r for n, r in same.items() if n != registry.OPTIMUM},
+                                              registry.OPTIMUM: same[registry.OPTIMUM]},
                                              dte, "error", tmp / "episodic_errors_methods.png", symlog=True)]
         own = {f"{name} (σ = {registry.spec(name).default_noise:g})": run(sc, name, seeds=(0,))
                for name in EXPLORATION_FIGURE}  # each method at its own noise: what a user of it pays
         files.append(figures.exploration_and_cost(own, desired, sc.weights, dte, tmp / "episodic_exploration_cost.png"))
         bar.advance()
-        critic_name = registry.resolve("critic")
-        ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == "time-invariant")
+        critic_name = registry.resolve(registry.RECOMMENDED)
+        ti = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == registry.FROZEN)
         cr = next(r for r in rows if r["case"].startswith("episodic") and r["method"] == critic_name)
-        first = min((m["first_unstable_step"] for m in epi["time-invariant"].metrics
+        first = min((m["first_unstable_step"] for m in epi[registry.FROZEN].metrics
                      if m["first_unstable_step"] is not None), default=None)
         expected.append(checks.time_invariant_loses_optimality(ti, cr, first))
         crit = [r for r in rows if r["method"] == critic_name]
         expected += [checks.critic_converges(crit), checks.critic_stable(crit)]
-        paper_rows = [r for r in rows if r["method"] == "paper" and r["case"].startswith("paper")]
+        paper_rows = [r for r in rows if r["method"] == PROPOSED and r["case"].startswith("paper")]
         expected.append(checks.paper_converges(paper_rows))
         # --- the tuning records: cost ratio against K1 error of every method (benchmarks/tuning) -----
         records = tuning_records()
@@ -199,7 +203,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         # --- the robot in the loop ---------------------------------------------------------------
         robot = load_robot("planar2")
         sc = build_scenario("paper")
-        rres = run(sc, "critic", seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True).for_robot(robot))
+        rres = run(sc, registry.RECOMMENDED, seeds=(0,), robot=robot, robot_options=RobotOptions(inner_log=True).for_robot(robot))
         bar.advance()
         row = _row("paper_S1-1_R1-0.2_robot-planar2", rres)
         row.update(tracking_rms_m=rres.robot.tracking_rms_m, tracking_max_m=rres.robot.tracking_max_m,
@@ -213,7 +217,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         from ..robot.figures import panda_configuration_and_torques  # the Panda (issue 13)
 
         panda = load_robot("panda")
-        pres = run(sc, "critic", seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
+        pres = run(sc, registry.RECOMMENDED, seeds=(0,), robot=panda, robot_options=RobotOptions(inner_log=True).for_robot(panda))
         prow = _row("paper_S1-1_R1-0.2_robot-panda", pres)
         prow.update(tracking_rms_m=pres.robot.tracking_rms_m, tracking_max_m=pres.robot.tracking_max_m,
                     torque_peak_Nm=pres.robot.torque_peak_Nm)

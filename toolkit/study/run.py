@@ -209,13 +209,12 @@ def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple
     costs, the reference costs (NaN without) and the divergence steps."""
     B = noise.shape[0]
     x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
-    out, cost, diverged = fused.new_outputs(B)
-    cost_ref = np.full(B, np.nan)
+    outputs = fused.new_outputs(B)
     truth, steps = scoring
     driver = fused.driver_for(runner.state)
-    driver(runner.state, runner.settings, inputs._replace(x0=x0), noise, float(bound), truth if score else None, steps,
-           truth.K_opt if reference else None, out, cost, cost_ref, diverged)
-    return summary_rows(out, int(np.sum(steps.scored2))), cost, cost_ref, diverged
+    driver(runner.state, runner.settings, inputs._replace(x0=x0), fused.Block(noise, float(bound), 0),
+           truth if score else None, steps, truth.K_opt if reference else None, outputs)
+    return summary_rows(outputs.summary, int(np.sum(steps.scored2))), outputs.cost, outputs.cost_ref, outputs.diverged
 
 
 def _stepwise_block(scenario: Scenario, truth: GroundTruth, runner, noise: np.ndarray, bound: float):

@@ -7,6 +7,7 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+from ..critics import registry
 from ..errors import InputError
 from .checks import TOLERANCES, case_statistics, within_tolerance
 
@@ -20,7 +21,7 @@ class Case:
     S1: float = 1.0
     R1: float = 0.2
     seeds: int = 20
-    method: str = "critic"
+    method: str = registry.RECOMMENDED
     params: dict = field(default_factory=dict)
     tolerances: dict = field(default_factory=dict)
 
@@ -122,7 +123,7 @@ def verify_case(case: Case) -> dict:
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
-    cost_opt = run(sc, "lqr", seeds=(0,), noise=0.0, traces=False).metrics[0]["cost"]  # noise-free: any seed
+    cost_opt = run(sc, registry.OPTIMUM, seeds=(0,), noise=0.0, traces=False).metrics[0]["cost"]  # noise-free: any seed
     stats = case_statistics(res, cost_opt)
     tol = case.tolerance()
     checks = within_tolerance(stats, tol)
