@@ -232,15 +232,20 @@ def score_gains(K, tr):
 # ---------------------------------------------------------------------------------------------------
 # per-run statistics of the per-step scores (the metrics of toolkit.study.metrics)
 
-SUMMARY = np.dtype([("K1_median", np.float64), ("K1_p95", np.float64), ("K2_median", np.float64),
-                    ("K2_p95", np.float64), ("subopt_median", np.float64), ("subopt_p95", np.float64),
-                    ("settle", np.int64), ("unstable", np.int64), ("first_unstable", np.int64),
-                    ("unstable_after_warmup", np.int64), ("K2_median_all", np.float64), ("K2_p95_all", np.float64),
-                    ("K1_frozen_median", np.float64), ("K1_forward_median", np.float64)], align=True)
-"""One run's statistics: the median and 95th percentile of the K1 error and the frozen-time
-suboptimality after the warm-up, of the K2 error where p is excited and after the warm-up (``_all``),
-the median K1 error against the frozen DARE and the forward recursion (7) (NaN where no step is);
-the settle step (-1: never); the unstable steps (all steps, and after the warm-up) and the first."""
+SUMMARY = np.dtype([("K1_relerr_median", np.float64), ("K1_relerr_p95", np.float64),
+                    ("K2_relerr_median_excited", np.float64), ("K2_relerr_p95_excited", np.float64),
+                    ("K2_excited_steps", np.int64), ("settle_step", np.int64),
+                    ("frozen_subopt_median", np.float64), ("frozen_subopt_p95", np.float64),
+                    ("unstable_steps", np.int64), ("unstable_steps_after_warmup", np.int64),
+                    ("first_unstable_step", np.int64), ("K2_relerr_median", np.float64),
+                    ("K2_relerr_p95", np.float64), ("K1_relerr_median_frozen", np.float64),
+                    ("K1_relerr_median_forward", np.float64)], align=True)
+"""One run's statistics, under the names of ``summary.json`` (:data:`toolkit.study.metrics.METRIC_KEYS`):
+the median and 95th percentile of the K1 error and the frozen-time suboptimality after the warm-up,
+of the K2 error where p is excited (``_excited``, over ``K2_excited_steps`` steps) and after the
+warm-up (no suffix), the median K1 error against the frozen DARE and the forward recursion (7) (NaN
+where no step is); the settle step (-1: never); the unstable steps (all steps, and after the
+warm-up) and the first (-1: none)."""
 
 
 @njit(**JIT)
@@ -294,12 +299,21 @@ def summarise_one(e1, e2, sub, ez, ef, after, scored2, ranks, threshold, scratch
     settle step (-1 for never); the unstable steps, after the warm-up too, and the first (-1 for none)."""
     N = e1.shape[0]
     rec = out[b]
-    rec.K1_median, rec.K1_p95 = two_ranks(e1, after, ranks[0], ranks[1], scratch)
-    rec.K2_median, rec.K2_p95 = two_ranks(e2, scored2, ranks[2], ranks[3], scratch)
-    rec.subopt_median, rec.subopt_p95 = two_ranks(sub, after, ranks[0], ranks[1], scratch)
-    rec.K2_median_all, rec.K2_p95_all = two_ranks(e2, after, ranks[0], ranks[1], scratch)
-    rec.K1_frozen_median = two_ranks(ez, after, ranks[0], ranks[0], scratch)[0]
-    rec.K1_forward_median = two_ranks(ef, after, ranks[0], ranks[0], scratch)[0]
+    # ranks: the median's and the 95th percentile's order statistic after the warm-up, then the same
+    # where p is excited (toolkit.study.metrics.quantile_ranks)
+    median, p95, median_excited, p95_excited = ranks[0], ranks[1], ranks[2], ranks[3]
+    rec.K1_relerr_median, rec.K1_relerr_p95 = two_ranks(e1, after, median, p95, scratch)
+    rec.K2_relerr_median_excited, rec.K2_relerr_p95_excited = two_ranks(e2, scored2, median_excited, p95_excited,
+                                                                        scratch)
+    rec.frozen_subopt_median, rec.frozen_subopt_p95 = two_ranks(sub, after, median, p95, scratch)
+    rec.K2_relerr_median, rec.K2_relerr_p95 = two_ranks(e2, after, median, p95, scratch)
+    rec.K1_relerr_median_frozen = two_ranks(ez, after, median, median, scratch)[0]
+    rec.K1_relerr_median_forward = two_ranks(ef, after, median, median, scratch)[0]
+    excited_steps = 0
+    for k in range(N):
+        if scored2[k]:
+            excited_steps += 1
+    rec.K2_excited_steps = excited_steps
     last = -1
     unstable = 0
     unstable_after = 0
@@ -313,10 +327,10 @@ def summarise_one(e1, e2, sub, ez, ef, after, scored2, ranks, threshold, scratch
                 unstable_after += 1
             if first < 0:
                 first = k
-    rec.settle = 0 if last < 0 else (-1 if last == N - 1 else last + 1)
-    rec.unstable = unstable
-    rec.unstable_after_warmup = unstable_after
-    rec.first_unstable = first
+    rec.settle_step = 0 if last < 0 else (-1 if last == N - 1 else last + 1)
+    rec.unstable_steps = unstable
+    rec.unstable_steps_after_warmup = unstable_after
+    rec.first_unstable_step = first
 
 
 @njit(**JIT)

@@ -110,31 +110,20 @@ def summarise_scores(scores: list[StepScores], after: np.ndarray, excited: np.nd
     out = np.zeros(len(scores), dtype=score.SUMMARY)
     score.summarise_rows(E1, E2, SUB, EZ, EF, c(after), c(after & excited), quantile_ranks(after, excited), SETTLE_THRESHOLD,
                          out)
-    return summary_rows(out, int(np.sum(after & excited)))
+    return summary_rows(out)
 
 
-def summary_rows(out: np.ndarray, k2_steps: int) -> list[dict]:
-    """The per-run :data:`toolkit.engine.score.SUMMARY` records as the metric dicts of ``summary.json``."""
-    rows = []
-    for r in out:
-        rows.append({
-            "K1_relerr_median": _float(r["K1_median"]),
-            "K1_relerr_p95": _float(r["K1_p95"]),
-            "K2_relerr_median_excited": _float(r["K2_median"]),
-            "K2_relerr_p95_excited": _float(r["K2_p95"]),
-            "K2_excited_steps": k2_steps,
-            "settle_step": None if r["settle"] < 0 else int(r["settle"]),
-            "frozen_subopt_median": _float(r["subopt_median"]),
-            "frozen_subopt_p95": _float(r["subopt_p95"]),
-            "unstable_steps": int(r["unstable"]),
-            "unstable_steps_after_warmup": int(r["unstable_after_warmup"]),
-            "first_unstable_step": None if r["first_unstable"] < 0 else int(r["first_unstable"]),
-            "K2_relerr_median": _float(r["K2_median_all"]),
-            "K2_relerr_p95": _float(r["K2_p95_all"]),
-            "K1_relerr_median_frozen": _float(r["K1_frozen_median"]),
-            "K1_relerr_median_forward": _float(r["K1_forward_median"]),
-        })
-    return rows
+def summary_rows(out: np.ndarray) -> list[dict]:
+    """The per-run :data:`toolkit.engine.score.SUMMARY` records as the metric dicts of ``summary.json``,
+    field by field under the same names: NaN as None, and a negative step (never settled, none
+    unstable) as None."""
+    return [{name: _metric(r[name]) for name in out.dtype.names} for r in out]
+
+
+def _metric(v):
+    if isinstance(v, (np.floating, float)):
+        return _float(v)
+    return None if v < 0 else int(v)
 
 
 def gain_metrics(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray, p: np.ndarray, p0: np.ndarray,

@@ -214,7 +214,7 @@ def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple
     driver = fused.driver_for(runner.state)
     driver(runner.state, runner.settings, inputs._replace(x0=x0), fused.Block(noise, float(bound), 0),
            truth if score else None, steps, truth.K_opt if reference else None, outputs)
-    return summary_rows(outputs.summary, int(np.sum(steps.scored2))), outputs.cost, outputs.cost_ref, outputs.diverged
+    return summary_rows(outputs.summary), outputs.cost, outputs.cost_ref, outputs.diverged
 
 
 def _stepwise_block(scenario: Scenario, truth: GroundTruth, runner, noise: np.ndarray, bound: float):
