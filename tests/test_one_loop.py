@@ -22,7 +22,7 @@ SEEDS = (0, 1, 2)
 BRANCHES = {
     # name: (method, scenario, its options, the method's parameters, the diagnostic that shows the branch fired)
     "paper-reset-42": ("paper", "paper", dict(R1=0.01), {"rho1": 10.0}, lambda d: d["covariance_resets"] > 0),
-    "paper-watchdog": ("paper", "paper", {}, {"watchdog": 1.2}, lambda d: d["watchdog_step"] is not None),
+    "paper-watchdog": ("paper", "paper", {}, {"watchdog": 0.9}, lambda d: d["watchdog_step"] is not None),
     "paper-rejected-update": ("paper", "paper", {}, {"rho1": 10.0, "gain_limit": 3.0},
                               lambda d: d["rejected_updates"] > 0),
     "paper-schedule": ("paper", "paper", dict(R1=0.01), {"rho1": 10.0, "explore_start": 3.0, "explore_start_steps": 20,
@@ -32,7 +32,7 @@ BRANCHES = {
     "lstdq-rejected-update": ("lstdq", "paper", {}, {"gain_limit": 3.0}, lambda d: d["rejected_updates"] > 0),
     "drift-change-detected": ("drift", "episodic", dict(steps=3000), {"cd_ratio": 5.0},
                               lambda d: d["changes_detected"] > 0),
-    "drift-watchdog": ("drift", "paper", {}, {"watchdog": 1.2}, lambda d: d["watchdog_step"] is not None),
+    "drift-watchdog": ("drift", "paper", {}, {"watchdog": 0.9}, lambda d: d["watchdog_step"] is not None),
     "indirect-rejected-update": ("indirect", "paper", {}, {"gain_limit": 3.0}, lambda d: d["rejected_updates"] > 0),
 }
 

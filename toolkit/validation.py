@@ -17,6 +17,8 @@ __all__ = [
     "check_nonnegative",
     "check_nonnegative_int",
     "check_observable",
+    "check_range",
+    "check_flag",
 ]
 
 
@@ -170,3 +172,23 @@ def check_observable(U: np.ndarray, G: np.ndarray) -> None:
         raise InputError(
             f"(U, G): expected an observable pair (observability matrix of rank {q}), got rank {rank}"
         )
+
+
+def check_range(name, value, low, high, integer=False):
+    """``low <= value <= high`` (an integer where ``integer``), or an InputError naming the setting."""
+    if integer:
+        v = check_nonnegative_int(name, value, minimum=low)
+        if v > high:
+            raise InputError(f"{name}: expected an integer in [{low}, {high}], got {value!r}")
+        return v
+    v = check_nonnegative(name, value) if low >= 0 else float(value)
+    if not (low <= v <= high):
+        raise InputError(f"{name}: expected a number in [{low:g}, {high:g}], got {value!r}")
+    return v
+
+
+def check_flag(name, value):
+    """A boolean setting: true/false or 1/0, or an InputError naming it."""
+    if value in (0, 1, True, False) and not isinstance(value, float):
+        return bool(value)
+    raise InputError(f"{name}: expected true/false (or 1/0), got {value!r}")

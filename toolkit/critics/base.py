@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..engine.protocol import CriticKernel
+from ..engine.protocol import CriticKernel, observe_for
 from ..errors import InputError
 
 __all__ = ["Method", "CompiledMethod", "refuse_measurement"]
@@ -41,15 +41,15 @@ class Method:
 
 class CompiledMethod(Method):
     """A method whose state lives in the arrays of ``state`` (a ``NamedTuple`` of :data:`kernel`'s
-    class) and whose step is compiled (:class:`toolkit.engine.protocol.CriticKernel`): the per-step
-    path calls ``kernel.observe`` once per step for the batch; the fused ensemble runs ``kernel.step``
-    for every seed and step in one call, on the same ``state`` and ``settings``."""
+    class) and whose step is compiled (:class:`toolkit.engine.protocol.CriticKernel`): the loop of
+    Algorithm 2 (:func:`toolkit.engine.fused.run_one`, traced or in the ensemble) runs ``kernel.step``
+    on ``state`` and ``settings``; a Python loop (the robot's) steps it with :meth:`observe`. The
+    Python view is derived from the kernel: the gain is ``state.K``, the exploration its factor."""
 
     kernel: CriticKernel
 
     def __init__(self, state, settings, batch: int):
         self.state, self.settings, self.batch = state, settings, batch
-        self._args = (tuple(state), tuple(settings))  # plain tuples: Numba types them in C
 
     @property
     def K(self) -> np.ndarray:
@@ -59,10 +59,19 @@ class CompiledMethod(Method):
         return self.state.K
 
     def observe(self, k, eta, f, g, eta_next, valid):
+        """The kernel's step for every run (:func:`toolkit.engine.protocol.observe`); a non-finite
+        measurement is refused with an :class:`InputError`."""
         if not valid:
             return
-        if not self.kernel.observe(k, eta, f, g, eta_next, *self._args):
+        if not observe_for(self.state)(k, eta, f, g, eta_next, self.state, self.settings):
             refuse_measurement(k, eta, f, g, eta_next)
+
+    def exploration_scale(self) -> np.ndarray | None:
+        """The kernel's exploration factor (B,) of each run's next noise, or None for a kernel without one."""
+        exploration = self.kernel.exploration
+        if exploration is None:
+            return None
+        return np.array([exploration(self.state, b) for b in range(self.batch)])
 
 
 def refuse_measurement(k: int, eta, f, g, eta_next) -> None:

@@ -9,7 +9,6 @@ from numba import njit
 
 from ..engine.config import JIT
 from ..engine.dare import DareWorkspace, dare_gain, dare_workspace
-from ..engine.linalg import all_finite
 from ..engine.protocol import CriticKernel, register
 from ..truth.riccati import frozen_dare
 from ..validation import check_in_open_closed, check_positive
@@ -39,7 +38,7 @@ def _no_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
     return
 
 
-SCHEDULE = register(CriticKernel("schedule", ScheduleState, ScheduleSettings, _no_step, _no_workspace, None,
+SCHEDULE = register(CriticKernel("schedule", ScheduleState, ScheduleSettings, _no_step, _no_workspace,
                                  schedule=True))
 
 
@@ -80,7 +79,7 @@ class TimeInvariantMethod(_Schedule):
 
 INDIRECT_TRACK = np.dtype([("rejected", np.int64), ("first_rejection", np.int64)], align=True)
 """Per run: the estimates whose DARE had no stabilising solution or a gain above ``gain_limit``, and
-the first such step (-1: none). (A record, not (B,) arrays: see :data:`toolkit.critics.drift.TRACK`.)"""
+the first such step (-1: none)."""
 
 
 class IndirectState(NamedTuple):
@@ -173,19 +172,8 @@ def _indirect_step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             K[b, i, j] = K_new[i, j]
 
 
-@njit(**JIT)
-def _indirect_observe(k, eta, f, g, eta_next, state, settings):
-    if not all_finite(eta, f, g, eta_next):
-        return False
-    st, se = IndirectState(*state), IndirectSettings(*settings)
-    ws = _indirect_workspace(st, se, eta.shape[1], f.shape[1])
-    for b in range(eta.shape[0]):
-        _indirect_step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
-    return True
-
-
 INDIRECT = register(CriticKernel("indirect", IndirectState, IndirectSettings, _indirect_step, _indirect_workspace,
-                                 _indirect_observe, inline=False))
+                                 inline=False))
 
 
 class IndirectMethod(CompiledMethod):

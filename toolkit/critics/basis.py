@@ -17,7 +17,7 @@ from numba import njit
 
 from ..engine.config import INLINE, JIT
 
-__all__ = ["QuadraticBasis", "indices", "h_from_theta_into"]
+__all__ = ["QuadraticBasis", "indices", "h_from_theta_into", "policy_map", "h_at"]
 
 
 @dataclass(frozen=True)
@@ -83,12 +83,46 @@ def indices(d):
 
 
 @njit(**INLINE)
-def h_from_theta_into(theta, b, rows, cols, H):
-    """(35)/(37): the symmetric ``H`` (d, d) of run b's ``theta[b]``, so that ``z' H z = phi(z)' theta``."""
-    for i in range(rows.shape[0]):
+def h_at(theta, tau, p, rows, cols, H):
+    """(35)/(37): the symmetric ``H`` (d, d) of ``theta0 + tau theta1`` (``theta`` = ``[theta0; theta1]``, the
+    drift critic's; ``tau = 0``: ``theta0`` alone, the first p entries), so that ``z' H z = phi(z)' theta``."""
+    for i in range(p):
+        v = theta[i]
+        if tau != 0.0:
+            v += tau * theta[p + i]  # theta(t) = theta0 + tau theta1
         r, c = rows[i], cols[i]
         if r == c:
-            H[r, r] = theta[b, i]
+            H[r, r] = v
         else:
-            H[r, c] = 0.5 * theta[b, i]
-            H[c, r] = 0.5 * theta[b, i]
+            H[r, c] = 0.5 * v
+            H[c, r] = 0.5 * v
+
+
+@njit(**INLINE)
+def h_from_theta_into(theta, b, rows, cols, H):
+    """(35)/(37): the symmetric ``H`` (d, d) of run b's ``theta[b]``, so that ``z' H z = phi(z)' theta``."""
+    h_at(theta[b], 0.0, rows.shape[0], rows, cols, H)
+
+
+@njit(**INLINE)
+def policy_map(K, b, rows, cols, M, T):
+    """(23) ``T(K)`` (p, r) of run b's gain ``K[b]`` (m, l): ``phi([eta; -K eta]) = T(K) chi(eta)``, with
+    ``chi`` the r = l(l+1)/2 monomials ``eta_c eta_e`` (c <= e) in the order of the basis; ``M`` (l + m, l)
+    receives ``[I; -K]``, the next state-action under the policy, ``z(k+1) = M eta(k+1)``."""
+    l = M.shape[1]
+    m = K.shape[1]
+    for i in range(l):
+        for j in range(l):
+            M[i, j] = 1.0 if i == j else 0.0
+    for i in range(m):
+        for j in range(l):
+            M[l + i, j] = -K[b, i, j]  # (23) u(k+1) = -K eta(k+1)
+    for i in range(rows.shape[0]):  # phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
+        ri, ci = rows[i], cols[i]
+        j = 0
+        for c in range(l):
+            T[i, j] = M[ri, c] * M[ci, c]
+            j += 1
+            for e in range(c + 1, l):
+                T[i, j] = M[ri, c] * M[ci, e] + M[ri, e] * M[ci, c]
+                j += 1

@@ -1,5 +1,5 @@
 """The drift critic: LSTD-Q with a drift model of the Q-parameters, a change detector and its own
-exploration schedule, so that it learns the optimal impedance at almost no exploration cost (issue 11).
+exploration schedule, so that it learns the optimal impedance at almost no exploration cost.
 
 The design and its calibration are the side study ``docs/studies/critic11.md`` (REPORT.md there: the
 ablation that shows what each ingredient buys, and what failed). The equations, each marked in the code:
@@ -39,15 +39,17 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..engine.config import INLINE, JIT
-from ..engine.linalg import all_finite, solve
+from ..engine.config import JIT
 from ..engine.protocol import CriticKernel, register
 from ..errors import InputError
-from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_nonnegative_int, check_positive, \
+from ..validation import as_matrix, check_flag, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
     check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, indices
-from .guard import GainWorkspace, gain_workspace, improve_held, new_guard, report, watchdog
+from .basis import QuadraticBasis, indices, policy_map
+from .exploration import factor as exploration_factor, initial_factor
+from .drift_detector import detect_change
+from .drift_estimator import age_moments, evaluate, improve_at
+from .guard import GainWorkspace, gain_workspace, new_guard, report, watchdog
 
 __all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL"]
 
@@ -59,10 +61,7 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
 (``since``; ``ninfo`` the same as a float, for the schedule), the samples since a re-trigger of (46),
 the detector's sample count, its detections (their number, the first's and the last's step), its long-term scale and short mean of the normalised
 TD residual (and the last one), the window's excitation of p and of x (for holding K2), and the
-exploration factor of the next step. (They are kept in a record: (B,) and (B, 8) arrays written inside
-the fused driver's parallel loop were seen to lose their writes there, where the record's stay. That was
-while the package's cache stamp was not installed (numba 0.68, :mod:`toolkit.engine.config`), when the fused
-driver could run an older step: the same symptom a new ``indirect`` step showed; not re-checked since.)"""
+exploration factor of the next step (:mod:`toolkit.critics.exploration`)."""
 
 class DriftState(NamedTuple):
     """Per run b: the gain ``K[b]`` (m, l); ``theta[b]`` (2p,) = ``[theta0; theta1]`` of the drift model;
@@ -156,135 +155,6 @@ def workspace(state, settings, l, m):
                           np.empty((m, l)), gain_workspace(l, m))
 
 
-@njit(**INLINE)
-def _policy_map(K, b, l, m, rows, cols, Mp, T):
-    """``T(K)``: ``phi([eta; -K eta]) = T(K) chi(eta)`` (23), ``chi`` the monomials ``eta_c eta_e`` (c <= e)."""
-    for i in range(l):
-        for j in range(l):
-            Mp[i, j] = 1.0 if i == j else 0.0
-    for i in range(m):
-        for j in range(l):
-            Mp[l + i, j] = -K[b, i, j]  # (23) u(k+1) = -K eta(k+1)
-    for i in range(rows.shape[0]):
-        ri, ci = rows[i], cols[i]
-        j = 0
-        for c in range(l):
-            T[i, j] = Mp[ri, c] * Mp[ci, c]
-            j += 1
-            for e in range(c + 1, l):
-                T[i, j] = Mp[ri, c] * Mp[ci, e] + Mp[ri, e] * Mp[ci, c]
-                j += 1
-
-
-@njit(**INLINE)
-def _age(theta, mom, cmom, gmom, mf, cf, gf, drift, lam, lam_fast, fast_on, p, r):
-    """One step of time: the anchor of the drift model moves to the new step (``tau <- tau - delta``,
-    binomial rule) and every sum is weighted by its forgetting (39)."""
-    delta = 1.0 - lam
-    if drift:
-        for i in range(p):
-            theta[i] += delta * theta[p + i]  # theta0(k) = theta0(k-1) + delta theta1
-            for j in range(p):
-                m0, m1 = mom[0, i, j], mom[1, i, j]
-                mom[2, i, j] = lam * (mom[2, i, j] - 2.0 * delta * m1 + delta * delta * m0)  # sum w (tau - delta)^2 ...
-                mom[1, i, j] = lam * (m1 - delta * m0)  # sum w (tau - delta) ...
-                mom[0, i, j] = lam * m0  # (39) lambda^(k-i)
-            for j in range(r):
-                c0, c1 = cmom[0, i, j], cmom[1, i, j]
-                cmom[2, i, j] = lam * (cmom[2, i, j] - 2.0 * delta * c1 + delta * delta * c0)
-                cmom[1, i, j] = lam * (c1 - delta * c0)
-                cmom[0, i, j] = lam * c0
-            gmom[1, i] = lam * (gmom[1, i] - delta * gmom[0, i])
-            gmom[0, i] = lam * gmom[0, i]
-    else:
-        for i in range(p):
-            for j in range(p):
-                mom[0, i, j] *= lam  # (39)
-            for j in range(r):
-                cmom[0, i, j] *= lam
-            gmom[0, i] *= lam
-    if fast_on:
-        for i in range(p):
-            for j in range(p):
-                mf[0, i, j] *= lam_fast  # (39) for the fast estimator
-            for j in range(r):
-                cf[0, i, j] *= lam_fast
-            gf[0, i] *= lam_fast
-
-
-@njit(**INLINE)
-def _evaluate(mom, cmom, gmom, theta, drift, delta, mu0, mu1, p, r, T, A, rhs, M):
-    """Policy evaluation (21) in closed form: the LSTD-Q fixed point with the instruments
-    ``[phi; tau phi]``, regularised towards the previous ``theta`` (overwritten on success).
-
-    ``sum w [phi; tau phi] [phi - psi; tau phi - (tau + delta) psi]' theta = sum w [phi; tau phi] g``, ``psi = T(K) chi``:
-    ``A00 = M0 - C0 T'``, ``A01 = M1 - (C1 + delta C0) T'``, ``A10 = M1 - C1 T'``, ``A11 = M2 - (C2 + delta C1) T'``.
-    """
-    for a in range(p):
-        for i in range(p):
-            s00 = mom[0, a, i]
-            for j in range(r):
-                s00 -= cmom[0, a, j] * T[i, j]  # (21)/(38) sum w phi (phi - psi)'
-            A[a, i] = s00
-            if drift:
-                s01 = mom[1, a, i]
-                s10 = mom[1, a, i]
-                s11 = mom[2, a, i]
-                for j in range(r):
-                    t = T[i, j]
-                    s01 -= (cmom[1, a, j] + delta * cmom[0, a, j]) * t  # psi at tau + delta
-                    s10 -= cmom[1, a, j] * t
-                    s11 -= (cmom[2, a, j] + delta * cmom[1, a, j]) * t
-                A[a, p + i] = s01
-                A[p + a, i] = s10
-                A[p + a, p + i] = s11
-        A[a, a] += mu0  # Tikhonov towards the previous estimate (stabilised forgetting)
-        rhs[a, 0] = gmom[0, a] + mu0 * theta[a]  # sum w phi g
-        if drift:
-            A[p + a, p + a] += mu1
-            rhs[p + a, 0] = gmom[1, a] + mu1 * theta[p + a]  # sum w tau phi g
-    if solve(A, rhs, rhs, M):  # (21)
-        for a in range(A.shape[0]):
-            theta[a] = rhs[a, 0]
-
-
-@njit(**INLINE)
-def _h_at(theta, tau, p, rows, cols, H):
-    """(35)/(37): the symmetric H of ``theta0 + tau theta1`` (``tau = 0``: theta0 alone)."""
-    for i in range(p):
-        v = theta[i]
-        if tau != 0.0:
-            v += tau * theta[p + i]  # theta(t) = theta0 + tau theta1
-        r, c = rows[i], cols[i]
-        if r == c:
-            H[r, r] = v
-        else:
-            H[r, c] = 0.5 * v
-            H[c, r] = 0.5 * v
-
-
-@njit(**INLINE)
-def _improve(b, k, theta, tau, hold_from, l, K, se, guard, ws):
-    """Policy improvement (22)/(52) at ``theta0 + tau theta1`` through the guard; returns the relative
-    gain step ``|K_new - K| / |K|`` (0 when the guard kept the gain)."""
-    gw, Kold = ws.gw, ws.Kold
-    m = K.shape[1]
-    _h_at(theta, tau, ws.rows.shape[0], ws.rows, ws.cols, ws.H)
-    old2 = 0.0
-    for i in range(m):
-        for j in range(l):
-            Kold[i, j] = K[b, i, j]
-            old2 += Kold[i, j] * Kold[i, j]
-    improve_held(b, k, ws.H, l, hold_from, K, se.gain_limit, se.max_gain_step, se.require_h_pd, guard, gw.L, gw.Hff,
-                 gw.Hfx, gw.Msolve)  # (22)/(52) K = H_ff^-1 H_f_eta
-    step2 = 0.0
-    for i in range(m):
-        for j in range(l):
-            dk = K[b, i, j] - Kold[i, j]
-            step2 += dk * dk
-    return np.sqrt(step2) / max(np.sqrt(old2), 1e-300)
-
-
 @njit(**JIT)
 def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     """One step of the drift critic for run b, whose data are row ``r0`` of ``eta``, ``f``, ``eta_next``:
@@ -314,7 +184,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.after_retrigger = 0
     rec.last_k = k
     for _ in range(gap):
-        _age(theta, mom, cmom, gmom, mf, cf, gf, drift, lam, se.forgetting_fast, rec.since < se.fast_steps, p, r)
+        age_moments(theta, mom, cmom, gmom, mf, cf, gf, drift, lam, se.forgetting_fast, rec.since < se.fast_steps, p, r)
     fast_on = rec.since < se.fast_steps
     # --- the sample ---------------------------------------------------------------------------------
     z2 = 0.0
@@ -333,7 +203,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             j += 1
     w = (z2 + se.w_eps) ** (-se.w_pow)  # per-sample weight: a sample counts by its direction
     # --- a-priori TD residual under the current model, for the change detector -----------------------
-    _policy_map(K, b, l, m, rows, cols, ws.Mp, T)
+    policy_map(K, b, rows, cols, ws.Mp, T)
     res = -g
     for i in range(p):
         psi_i = 0.0
@@ -344,21 +214,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rn2 = res * res / (z2 + se.w_eps) ** 2  # normalised residual^2
     rec.resid = rn2
     # --- change detection: the short mean of rn2 against its long-term scale (before this sample) -----
-    changed = False
-    if rec.after_retrigger >= se.cd_skip:  # just after a re-trigger the sample points where the window has no data
-        if rec.scale_n == 0:
-            rec.short = rn2
-            rec.resid_scale = rn2
-        else:
-            rec.short = se.cd_short * rec.short + (1.0 - se.cd_short) * rn2
-            changed = rec.since >= se.cd_warm and rec.short > se.cd_ratio * rec.resid_scale
-            if rec.since < se.cd_warm:  # the scale re-learnt quickly after the start / a change
-                rec.resid_scale = se.cd_short * rec.resid_scale + (1.0 - se.cd_short) * rn2
-            elif not changed:  # the running scale, each sample clipped at cd_clip times it (robust)
-                rec.resid_scale = (se.cd_forgetting * rec.resid_scale
-                                   + (1.0 - se.cd_forgetting) * min(rn2, se.cd_clip * rec.resid_scale))
-        rec.scale_n += 1
-    rec.after_retrigger += 1
+    changed = detect_change(rec, rn2, se)  # toolkit.critics.drift_detector
     if changed:
         if rec.changes == 0:
             rec.first_change = k
@@ -424,14 +280,14 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     if not (fast_on or se.solve_every <= 1 or k % se.solve_every == 0):
         sweeps = 0  # between evaluations the drift model carries theta forward: (52) at theta(k+1) only
         if can_improve:
-            _improve(b, k, theta, tau, hold_from, l, K, se, st.guard, ws)
+            improve_at(b, k, theta, tau, hold_from, l, K, se, st.guard, ws)
     for sw in range(sweeps):
         if sw > 0:
-            _policy_map(K, b, l, m, rows, cols, ws.Mp, T)
-        _evaluate(mom, cmom, gmom, theta, drift, delta, mu0, mu1, p, r, T, A, rhs, M)  # (21)
+            policy_map(K, b, rows, cols, ws.Mp, T)
+        evaluate(mom, cmom, gmom, theta, drift, delta, mu0, mu1, p, r, T, A, rhs, M)  # (21)
         if not can_improve or fast_on:
             break
-        if _improve(b, k, theta, tau, hold_from, l, K, se, st.guard, ws) < se.sweep_tol:  # (22)/(52)
+        if improve_at(b, k, theta, tau, hold_from, l, K, se, st.guard, ws) < se.sweep_tol:  # (22)/(52)
             break  # converged (or the guard kept the gain)
     if fast_on:
         tracef = 0.0
@@ -439,18 +295,12 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             tracef += mf[0, a, a]
         muf = (se.reg_fast if rec.since > se.reg_start_steps else se.reg_start) * tracef / p + 1e-300
         for sw in range(se.sweeps_fast):
-            _policy_map(K, b, l, m, rows, cols, ws.Mp, T)
-            _evaluate(mf, cf, gf, thf, False, 0.0, muf, 0.0, p, r, T, ws.A1, ws.b1, ws.M1)  # (21), frozen Q
+            policy_map(K, b, rows, cols, ws.Mp, T)
+            evaluate(mf, cf, gf, thf, False, 0.0, muf, 0.0, p, r, T, ws.A1, ws.b1, ws.M1)  # (21), frozen Q
             if can_improve:
-                _improve(b, k, thf, 0.0, hold_from, l, K, se, st.guard, ws)  # (22)/(52)
+                improve_at(b, k, thf, 0.0, hold_from, l, K, se, st.guard, ws)  # (22)/(52)
     # --- the exploration factor of step k+1 (43) -----------------------------------------------------
-    if rec.changes > 0 and rec.since < se.explore_change_steps:
-        scale = se.explore_change  # re-excite after a detected change
-    elif rec.since < se.explore_start_steps:
-        scale = se.explore_start
-    else:  # Simchowitz & Foster 2020: sigma^2 ~ 1/sqrt(information), above the run's sigma (the drift's floor)
-        scale = np.sqrt(1.0 + (se.explore_info * se.explore_info - 1.0) / np.sqrt(1.0 + rec.ninfo / se.explore_half))
-    rec.explore = scale
+    rec.explore = exploration_factor(rec.since, rec.ninfo, rec.changes > 0, se)  # toolkit.critics.exploration
 
 
 @njit(**JIT)
@@ -459,40 +309,8 @@ def exploration(state, b):
     return state.track[b].explore
 
 
-@njit(**JIT)
-def observe(k, eta, f, g, eta_next, state, settings):
-    """The per-step entry (:mod:`toolkit.engine.protocol`): :func:`step` for every run of the batch;
-    False (and no step) when a measurement is not finite."""
-    if not all_finite(eta, f, g, eta_next):
-        return False
-    st, se = DriftState(*state), DriftSettings(*settings)
-    ws = workspace(st, se, eta.shape[1], f.shape[1])
-    for b in range(eta.shape[0]):
-        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
-    return True
-
-
-KERNEL = register(CriticKernel("drift", DriftState, DriftSettings, step, workspace, observe, exploration=exploration,
+KERNEL = register(CriticKernel("drift", DriftState, DriftSettings, step, workspace, exploration=exploration,
                                inline=False))  # called, not inlined: inlined, the fused driver took 8-13 min to compile
-
-
-def _range(name, value, low, high, integer=False):
-    """``low <= value <= high`` (an integer where ``integer``), or an InputError naming the setting."""
-    if integer:
-        v = check_nonnegative_int(name, value, minimum=low)
-        if v > high:
-            raise InputError(f"{name}: expected an integer in [{low}, {high}], got {value!r}")
-        return v
-    v = check_nonnegative(name, value) if low >= 0 else float(value)
-    if not (low <= v <= high):
-        raise InputError(f"{name}: expected a number in [{low:g}, {high:g}], got {value!r}")
-    return v
-
-
-def _flag(name, value):
-    if value in (0, 1, True, False) and not isinstance(value, float):
-        return bool(value)
-    raise InputError(f"{name}: expected true/false (or 1/0), got {value!r}")
 
 
 class DriftCritic(CompiledMethod):
@@ -524,32 +342,32 @@ class DriftCritic(CompiledMethod):
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 forgetting: float = 0.9341,  # benchmarks/calibration/drift_gates (was 0.97)
+                 forgetting: float = 0.9341,  # benchmarks/calibration/drift_gates
                  drift: bool = True,  # docs/studies/critic11.md ablation: without it episodic K1 p95 9.05 %
-                 w_eps: float = 1e-3,  # docs/studies/critic11.md (the issue's prototype: 1/(|z|^2 + 1e-3)^2)
-                 w_pow: float = 0.9204,  # benchmarks/calibration/drift_gates (was 2.0)
-                 reg: float = 1.436e-8,  # benchmarks/calibration/drift_gates (was 1e-6)
-                 reg_drift: float = 5.912e-4,  # benchmarks/calibration/drift_gates (was 1e-4)
-                 reg_fast: float = 2.230e-6,  # benchmarks/calibration/drift_gates (was 1e-6)
+                 w_eps: float = 1e-3,  # docs/studies/critic11.md (the prototype's 1/(|z|^2 + 1e-3)^2)
+                 w_pow: float = 0.9204,  # benchmarks/calibration/drift_gates
+                 reg: float = 1.436e-8,  # benchmarks/calibration/drift_gates
+                 reg_drift: float = 5.912e-4,  # benchmarks/calibration/drift_gates
+                 reg_fast: float = 2.230e-6,  # benchmarks/calibration/drift_gates
                  reg_start: float = 1e-10,  # docs/studies/critic11.md: the identity H0 is no information
                  reg_start_steps: int = 20,  # docs/studies/critic11.md
                  solve_every: int = 1,  # docs/studies/critic11.md (2: K1 p95 0.92 % on episodic, 20 % faster)
-                 sweeps: int = 2,  # benchmarks/calibration/drift_gates (was 1)
+                 sweeps: int = 2,  # benchmarks/calibration/drift_gates
                  sweep_tol: float = 1e-3,  # docs/studies/critic11.md
-                 first_improve: int = 11,  # benchmarks/calibration/drift_gates (was 6)
-                 fast_steps: int = 254,  # benchmarks/calibration/drift_gates (was 300)
-                 forgetting_fast: float = 0.9058,  # benchmarks/calibration/drift_gates (was 0.9)
-                 sweeps_fast: int = 3,  # benchmarks/calibration/drift_gates (was 3)
+                 first_improve: int = 11,  # benchmarks/calibration/drift_gates
+                 fast_steps: int = 254,  # benchmarks/calibration/drift_gates
+                 forgetting_fast: float = 0.9058,  # benchmarks/calibration/drift_gates
+                 sweeps_fast: int = 3,  # benchmarks/calibration/drift_gates
                  k2_hold: float = 1e-3,  # docs/studies/critic11.md (without: paper 2600 K2 late 4.3 %)
-                 explore_start: float = 5.793,  # benchmarks/calibration/drift_gates (was 4.0)
-                 explore_start_steps: int = 2,  # benchmarks/calibration/drift_gates (was 10)
-                 explore_info: float = 1.19,  # benchmarks/calibration/drift_gates (was 1.6)
-                 explore_half: float = 105.2,  # benchmarks/calibration/drift_gates (was 100.0)
+                 explore_start: float = 5.793,  # benchmarks/calibration/drift_gates
+                 explore_start_steps: int = 2,  # benchmarks/calibration/drift_gates
+                 explore_info: float = 1.19,  # benchmarks/calibration/drift_gates
+                 explore_half: float = 105.2,  # benchmarks/calibration/drift_gates
                  explore_change: float = 8.0,  # docs/studies/critic11.md: 0.1 N = 8 x 0.0125 after a change
                  explore_change_steps: int = 20,  # docs/studies/critic11.md
                  cd_skip: int = 2,  # docs/studies/critic11.md
                  cd_clip: float = 10.0,  # docs/studies/critic11.md
-                 cd_ratio: float = 133.1,  # benchmarks/calibration/drift_gates (was 400.0)
+                 cd_ratio: float = 133.1,  # benchmarks/calibration/drift_gates
                  cd_short: float = 0.7,  # docs/studies/critic11.md
                  cd_forgetting: float = 0.99,  # docs/studies/critic11.md
                  cd_keep: float = 0.0,  # docs/studies/critic11.md (0.02: re-learning 506 steps)
@@ -569,33 +387,33 @@ class DriftCritic(CompiledMethod):
         settings = DriftSettings(
             n=n,
             forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
-            drift=_flag("drift", drift),
-            w_eps=_range("w_eps", w_eps, 0.0, 1e3), w_pow=_range("w_pow", w_pow, 0.0, 3.0),
-            reg=_range("reg", reg, 0.0, 1.0), reg_drift=_range("reg_drift", reg_drift, 0.0, 1e3),
-            reg_fast=_range("reg_fast", reg_fast, 0.0, 1.0), reg_start=_range("reg_start", reg_start, 0.0, 1.0),
-            reg_start_steps=_range("reg_start_steps", reg_start_steps, 0, big, True),
-            solve_every=_range("solve_every", solve_every, 1, 100, True),
-            sweeps=_range("sweeps", sweeps, 1, 10, True), sweep_tol=_range("sweep_tol", sweep_tol, 0.0, 1.0),
-            first_improve=_range("first_improve", first_improve, 1, big, True),
-            fast_steps=_range("fast_steps", fast_steps, 0, big, True),
+            drift=check_flag("drift", drift),
+            w_eps=check_range("w_eps", w_eps, 0.0, 1e3), w_pow=check_range("w_pow", w_pow, 0.0, 3.0),
+            reg=check_range("reg", reg, 0.0, 1.0), reg_drift=check_range("reg_drift", reg_drift, 0.0, 1e3),
+            reg_fast=check_range("reg_fast", reg_fast, 0.0, 1.0), reg_start=check_range("reg_start", reg_start, 0.0, 1.0),
+            reg_start_steps=check_range("reg_start_steps", reg_start_steps, 0, big, True),
+            solve_every=check_range("solve_every", solve_every, 1, 100, True),
+            sweeps=check_range("sweeps", sweeps, 1, 10, True), sweep_tol=check_range("sweep_tol", sweep_tol, 0.0, 1.0),
+            first_improve=check_range("first_improve", first_improve, 1, big, True),
+            fast_steps=check_range("fast_steps", fast_steps, 0, big, True),
             forgetting_fast=check_in_open_closed("forgetting_fast", forgetting_fast, 0.0, 1.0),
-            sweeps_fast=_range("sweeps_fast", sweeps_fast, 1, 10, True),
-            k2_hold=_range("k2_hold", k2_hold, 0.0, 1.0),
-            explore_start=_range("explore_start", explore_start, 0.0, 1e3),
-            explore_start_steps=_range("explore_start_steps", explore_start_steps, 0, big, True),
-            explore_info=_range("explore_info", explore_info, 0.0, 1e3),
+            sweeps_fast=check_range("sweeps_fast", sweeps_fast, 1, 10, True),
+            k2_hold=check_range("k2_hold", k2_hold, 0.0, 1.0),
+            explore_start=check_range("explore_start", explore_start, 0.0, 1e3),
+            explore_start_steps=check_range("explore_start_steps", explore_start_steps, 0, big, True),
+            explore_info=check_range("explore_info", explore_info, 0.0, 1e3),
             explore_half=check_positive("explore_half", explore_half),
-            explore_change=_range("explore_change", explore_change, 0.0, 1e3),
-            explore_change_steps=_range("explore_change_steps", explore_change_steps, 0, big, True),
-            cd_skip=_range("cd_skip", cd_skip, 0, big, True), cd_clip=_range("cd_clip", cd_clip, 1.0, 1e12),
-            cd_ratio=_range("cd_ratio", cd_ratio, 1.0, np.inf),
-            cd_short=_range("cd_short", cd_short, 0.0, 0.999999),
+            explore_change=check_range("explore_change", explore_change, 0.0, 1e3),
+            explore_change_steps=check_range("explore_change_steps", explore_change_steps, 0, big, True),
+            cd_skip=check_range("cd_skip", cd_skip, 0, big, True), cd_clip=check_range("cd_clip", cd_clip, 1.0, 1e12),
+            cd_ratio=check_range("cd_ratio", cd_ratio, 1.0, np.inf),
+            cd_short=check_range("cd_short", cd_short, 0.0, 0.999999),
             cd_forgetting=check_in_open_closed("cd_forgetting", cd_forgetting, 0.0, 1.0),
-            cd_keep=_range("cd_keep", cd_keep, 0.0, 1.0), cd_prior=_flag("cd_prior", cd_prior),
-            cd_warm=_range("cd_warm", cd_warm, 0, big, True),
+            cd_keep=check_range("cd_keep", cd_keep, 0.0, 1.0), cd_prior=check_flag("cd_prior", cd_prior),
+            cd_warm=check_range("cd_warm", cd_warm, 0, big, True),
             gain_limit=check_positive("gain_limit", gain_limit),
             max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
-            require_h_pd=_flag("require_h_pd", require_h_pd), watchdog=check_positive("watchdog", watchdog))
+            require_h_pd=check_flag("require_h_pd", require_h_pd), watchdog=check_positive("watchdog", watchdog))
         p = self.basis.size
         r = l * (l + 1) // 2
         K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model
@@ -604,7 +422,7 @@ class DriftCritic(CompiledMethod):
         track["last_k"] = -1
         track["after_retrigger"] = 1 << 40
         track["first_change"] = track["last_change"] = -1
-        track["explore"] = settings.explore_start if settings.explore_start_steps > 0 else 1.0
+        track["explore"] = initial_factor(settings)
         state = DriftState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
             theta=np.concatenate([np.broadcast_to(theta0, (batch, p)), np.zeros((batch, p))], axis=1),
@@ -614,9 +432,6 @@ class DriftCritic(CompiledMethod):
             track=track,
             K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch))
         super().__init__(state, settings, batch)
-
-    def exploration_scale(self) -> np.ndarray:
-        return self.state.track["explore"]
 
     @property
     def theta(self) -> np.ndarray:

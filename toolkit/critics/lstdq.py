@@ -8,11 +8,11 @@ import numpy as np
 from numba import njit
 
 from ..engine.config import JIT
-from ..engine.linalg import all_finite, solve
+from ..engine.linalg import solve
 from ..engine.protocol import CriticKernel, register
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_positive, check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, h_from_theta_into, indices
+from .basis import QuadraticBasis, h_from_theta_into, indices, policy_map
 from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
 
 __all__ = ["LSTDQState", "LSTDQSettings", "LSTDQCritic", "KERNEL"]
@@ -96,22 +96,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
                 stats[b, a, j] += pa * (eta_next[r0, c] * eta_next[r0, e])  # sum phi chi(eta(k+1))'
                 j += 1
         stats[b, a, p + r] += pa * g  # sum phi g, g of (51)
-    # M = [I; -K]: the next state-action under the policy being evaluated, z(k+1) = M eta(k+1)   (23)
-    for i in range(l):
-        for j in range(l):
-            M[i, j] = 1.0 if i == j else 0.0
-    for i in range(m):
-        for j in range(l):
-            M[l + i, j] = -K[b, i, j]
-    for i in range(p):  # T(K): phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
-        ri, ci = rows[i], cols[i]
-        j = 0
-        for c in range(l):
-            T[i, j] = M[ri, c] * M[ci, c]
-            j += 1
-            for e in range(c + 1, l):
-                T[i, j] = M[ri, c] * M[ci, e] + M[ri, e] * M[ci, c]
-                j += 1
+    policy_map(K, b, rows, cols, M, T)  # (23) T(K), M = [I; -K]: z(k+1) = M eta(k+1)
     trace = 0.0
     for a in range(p):
         trace += stats[b, a, a]
@@ -133,20 +118,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             ws.Msolve)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
-@njit(**JIT)
-def observe(k, eta, f, g, eta_next, state, settings):
-    """The per-step entry (:mod:`toolkit.engine.protocol`): :func:`step` for every run of the batch;
-    False (and no step) when a measurement is not finite."""
-    if not all_finite(eta, f, g, eta_next):
-        return False
-    st, se = LSTDQState(*state), LSTDQSettings(*settings)
-    ws = workspace(st, se, eta.shape[1], f.shape[1])
-    for b in range(eta.shape[0]):
-        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
-    return True
-
-
-KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, observe))
+KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace))
 
 
 class LSTDQCritic(CompiledMethod):

@@ -9,13 +9,13 @@ import numpy as np
 from numba import njit
 
 from ..engine.config import JIT
-from ..engine.linalg import all_finite
 from ..engine.protocol import CriticKernel, register
 from ..validation import (as_matrix, check_in_open_closed, check_nonnegative, check_nonnegative_int, check_positive,
                           check_symmetric_pd)
 from . import ewrls
 from .base import CompiledMethod
 from .basis import QuadraticBasis, h_from_theta_into, indices
+from .exploration import factor as exploration_factor, initial_factor
 from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
 
 __all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
@@ -23,8 +23,7 @@ __all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
 
 SCHEDULE = np.dtype([("since", np.int64), ("explore", np.float64)], align=True)
 """Per run: samples since the start or the last reset (42), and the factor of the next exploration
-noise (a record, as the drift critic's: a (B,) array written in the fused driver's parallel loop and read
-by the driver lost its writes)."""
+noise (:mod:`toolkit.critics.exploration`)."""
 
 
 class PaperState(NamedTuple):
@@ -50,11 +49,11 @@ class PaperSettings(NamedTuple):
     max_gain_step: float
     require_h_pd: bool
     watchdog: float
-    explore_start: float  # exploration factor in the first explore_start_steps samples (as the drift critic's)
-    explore_start_steps: int
-    explore_info: float  # factor at n = 0 of the schedule sqrt(1 + (info^2 - 1) / sqrt(1 + n / half))
+    explore_start: float  # the exploration schedule (43) of toolkit.critics.exploration: the factor in the
+    explore_start_steps: int  # first explore_start_steps samples,
+    explore_info: float  # at n = 0 of sqrt(1 + (info^2 - 1) / sqrt(1 + n / half)),
     explore_half: float
-    explore_change: float  # factor in the first explore_change_steps samples after a reset (42)
+    explore_change: float  # in the first explore_change_steps samples after a reset (42)
     explore_change_steps: int
 
 
@@ -120,22 +119,11 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     ewrls.reset(st.W, b, ws.Wb, se.rho0, se.rho1, st.info_bound, st.resets, ws.Lw)  # (42)
     rec = st.schedule[b]
     rec.since = 0 if st.resets[b] != resets else rec.since + 1
-    rec.explore = _schedule(rec.since, st.resets[b] > 0, se)  # (43) the next step's exploration factor
+    rec.explore = exploration_factor(rec.since, rec.since, st.resets[b] > 0, se)  # (43) the next step's factor
     h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H(k) from theta
     gw = ws.gw
     improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
             gw.Msolve)  # (52) K = H_ff^-1 H_f_eta
-
-
-@njit(**JIT)
-def _schedule(since, reset, se):
-    """The exploration factor after ``since`` samples (from the start or the last reset (42)): the drift
-    critic's schedule (:mod:`toolkit.critics.drift`); 1.0 exactly with the defaults (the noise as drawn)."""
-    if reset and since < se.explore_change_steps:
-        return se.explore_change
-    if since < se.explore_start_steps:
-        return se.explore_start
-    return np.sqrt(1.0 + (se.explore_info * se.explore_info - 1.0) / np.sqrt(1.0 + since / se.explore_half))
 
 
 @njit(**JIT)
@@ -144,20 +132,7 @@ def exploration(state, b):
     return state.schedule[b].explore
 
 
-@njit(**JIT)
-def observe(k, eta, f, g, eta_next, state, settings):
-    """The per-step entry (:mod:`toolkit.engine.protocol`): :func:`step` for every run of the batch;
-    False (and no step) when a measurement is not finite."""
-    if not all_finite(eta, f, g, eta_next):
-        return False
-    st, se = PaperState(*state), PaperSettings(*settings)
-    ws = workspace(st, se, eta.shape[1], f.shape[1])
-    for b in range(eta.shape[0]):
-        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
-    return True
-
-
-KERNEL = register(CriticKernel("paper", PaperState, PaperSettings, step, workspace, observe, exploration=exploration))
+KERNEL = register(CriticKernel("paper", PaperState, PaperSettings, step, workspace, exploration=exploration))
 
 
 class PaperCritic(CompiledMethod):
@@ -182,7 +157,7 @@ class PaperCritic(CompiledMethod):
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = float("inf"),
                  explore_start: float = 1.0, explore_start_steps: int = 0, explore_info: float = 1.0,
                  explore_half: float = 100.0, explore_change: float = 1.0, explore_change_steps: int = 0):
-        # the exploration schedule of the drift critic (issue 11, item 4); these defaults keep the noise as drawn
+        # the exploration schedule (43) of toolkit.critics.exploration; these defaults keep the noise as drawn
         self.basis = QuadraticBasis(l, m)
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
         settings = PaperSettings(forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
@@ -200,7 +175,7 @@ class PaperCritic(CompiledMethod):
         p = self.basis.size
         K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model psi(0)
         schedule = np.zeros(batch, dtype=SCHEDULE)
-        schedule["explore"] = settings.explore_start if settings.explore_start_steps > 0 else 1.0
+        schedule["explore"] = initial_factor(settings)
         state = PaperState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
             theta=np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy(),  # (37) theta(0) from H0
@@ -211,12 +186,6 @@ class PaperCritic(CompiledMethod):
             guard=new_guard(batch),
             schedule=schedule)
         super().__init__(state, settings, batch)
-
-    def exploration_scale(self) -> np.ndarray | None:
-        """None with the default schedule (the noise as drawn, as before issue 11), else the factor (B,)."""
-        s = self.settings
-        default = (s.explore_start_steps == 0 and s.explore_info == 1.0 and s.explore_change_steps == 0)
-        return None if default else self.state.schedule["explore"]
 
     def diagnostics(self):
         return [dict(report(self.state.guard, b, self.settings.watchdog), covariance_resets=int(self.state.resets[b]))

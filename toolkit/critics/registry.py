@@ -112,7 +112,7 @@ def _drift(sc, truth, batch, params):
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration over every
     # gated case, benchmarks/calibration/drift_gates, for the 15 settings it searched; docs/studies/critic11.md, the
-    # issue's prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
+    # prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
     # exploration schedule, and the run's --noise scales the whole schedule
     MethodSpec("drift", "the recommended critic: LSTD-Q with Q-parameters linear in time over its window, a change "
                "detector and its own exploration schedule: the optimum at almost no exploration cost",
@@ -122,7 +122,7 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
                        "noise": (0.002, 0.1, True)},  # its main settings; the rest keep their calibration
                domains={**_DOMAINS, "forgetting_fast": (0.0, 1.0), "explore_start": (0.0, 1e3),
                         "explore_info": (0.0, 1e3)}, label="LSTD-Q with a drift model and a change detector"),
-    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before drift)",
+    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (frozen Q over its window)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
                domains=_DOMAINS, label="LSTD-Q"),
@@ -150,7 +150,7 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
 model-based methods need no exploration."""
 
 ALIASES = {"critic": "drift"}
-"""``critic`` is the project's recommended model-free critic: ``drift`` (issue 11), which learns the optimum
+"""``critic`` is the project's recommended model-free critic: ``drift``, which learns the optimum
 at almost no exploration cost and passes every weight case of ``occ verify`` with the settings of
 ``benchmarks/calibration/drift_gates`` (README). ``lstdq``, the recommended critic before it, keeps its
 own verify cases: as accurate, at 2-5 times the realised cost (episodic 2.13 against 1.035, paper 10.6 against 1.94)."""

@@ -12,8 +12,8 @@ calls a critic's step from another file would keep running the old step after th
 hash of all the ``.py`` files of those two folders, so a change to any of them recompiles what
 depends on it. It plugs into Numba's cache machinery (``numba.core.caching``: ``CacheImpl._locator_classes``, named
 ``_CacheImpl`` in numba 0.60); where that is not available the import fails with the reason, because the
-per-file stamp of Numba would let the fused driver run a critic's old step after the critic changed (it
-did, silently, with numba 0.68.1, until this was found: tests/test_protocol.py now checks the stamp).
+per-file stamp of Numba would let the fused driver run a critic's old step after the critic changed
+(tests/test_protocol.py checks that the stamp is installed).
 A critic defined outside the package (a test's) keeps the per-file stamp.
 """
 
@@ -64,7 +64,7 @@ def installed() -> bool:
 def _install_locator() -> None:
     if installed():
         return
-    caching, classes = _locator_classes()  # was: a silent fallback, and numba 0.68 has no _CacheImpl
+    caching, classes = _locator_classes()  # raises where Numba has no locator list: no silent fallback
     bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator)
     stamp = _package_stamp()
     for base in bases:  # NUMBA_CACHE_DIR first, as Numba does, then the folder beside the sources

@@ -1,16 +1,17 @@
-"""The fused ensemble driver: all steps of Algorithm 2 for a block of seeds in one compiled call, the
-seeds split across Numba's threads, each seed scored on the fly and reduced to its statistics.
+"""The one loop of Algorithm 2 (:func:`run_one`, all steps of one run in one compiled call) and the
+ensemble driver (:func:`run_block`: the runs of a block split across Numba's threads, each scored on
+the fly and reduced to its statistics).
 
-It runs any method registered with :mod:`toolkit.engine.protocol` (the step is resolved, and
-inlined, from the type of ``state`` when the driver is compiled for it) and calls the same per-run
-functions as the per-step path (:func:`toolkit.engine.loop.loop_one`, the critic's ``step``,
-:func:`toolkit.engine.score.score_one`), so seed s of a block gives the numbers of a run of s alone.
+Both run any method registered with :mod:`toolkit.engine.protocol` (its step is resolved, and
+inlined, from the type of ``state`` when the loop is compiled for it). The traced path
+(:func:`toolkit.engine.stepwise.simulate`) calls :func:`run_one` with a :class:`TraceArrays`, the
+ensemble without, so every branch of a critic's step runs in both and seed s of a block gives the
+numbers of a run of s alone (tests/test_one_loop.py).
 """
 
 from __future__ import annotations
 
 import threading
-import types
 from typing import NamedTuple
 
 import numpy as np
@@ -19,7 +20,7 @@ from numba import njit, prange
 from .config import JIT, PARALLEL
 from .linalg import finite
 from .loop import cost_one, loop_one
-from .protocol import critic_step, critic_workspace, exploration_scale, gain_row
+from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
 from .score import SUMMARY, score_one_inline, score_workspace, summarise_one
 
 __all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_one", "run_block", "driver_for", "run_for",
@@ -207,15 +208,8 @@ def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs):
         run_one(np.int64(b), state, settings, inputs, block, truth, scoring, K_ref, outputs, None)  # (prange's index is unsigned)
 
 
-def _uncached_copy(kernel, **names):
-    """``kernel``'s Python function compiled again, uncached and serial, with ``names`` in its globals."""
-    func = kernel.py_func
-    glob = {**func.__globals__, **names}
-    return njit(error_model="numpy")(types.FunctionType(func.__code__, glob, func.__name__, func.__defaults__))
-
-
-run_one_uncached = _uncached_copy(run_one)
-run_block_uncached = _uncached_copy(run_block, run_one=run_one_uncached)
+run_one_uncached = uncached_copy(run_one)
+run_block_uncached = uncached_copy(run_block, run_one=run_one_uncached)
 """:func:`run_block` for methods registered from outside the package: one thread, compiled once per
 process (about 30 s) and never cached, so that the package's cache index names no module another
 process may lack. (A method moved into the package runs in the cached, threaded driver.)"""

@@ -11,23 +11,20 @@ A compiled method is a :class:`CriticKernel`:
   workspace ``ws``;
 * ``workspace(state, settings, l, m)``: allocates that workspace (once per run in the ensemble,
   once per step call in the per-step path);
-* ``inline``: whether the fused driver inlines ``step`` (faster per step, longer to compile);
-* ``observe``: the per-step entry, ``observe(k, eta, f, g, eta_next, state_tuple, settings_tuple)``
-  for a whole batch, returning False for a non-finite measurement. It takes plain tuples (Numba types
-  a plain tuple of arrays in C, a named one in Python: 2 µs against 4.5 per call) and rebuilds the
-  named ones inside;
+* ``inline``: whether the loop inlines ``step`` (faster per step, longer to compile);
 * ``exploration`` (optional): ``exploration(state, b)``, the factor by which run b's next exploration
   noise (43) is multiplied: the engine draws ``e = sigma xi`` (``sigma`` the run's noise, ``xi``
   standard normal, :mod:`toolkit.engine.noise`) and applies ``exploration(state, b) * e``, so a critic
   decides its own excitation and the run's ``sigma`` scales its schedule. Without one the factor is
-  1.0, exactly (so such a method's traces do not change). The per-step path reads the same factor
-  from :meth:`toolkit.critics.base.Method.exploration_scale`.
+  1.0, exactly (so such a method's traces do not change). A Python loop reads the same factor from
+  :meth:`toolkit.critics.base.CompiledMethod.exploration_scale`.
 
-:func:`register` records a kernel under its ``state`` class. The drivers call
-:func:`critic_step`, :func:`critic_workspace` and :func:`gain_row`, which Numba resolves at compile
-time from the type of ``state`` to the registered functions (``numba.extending.overload``), so the
-fused ensemble (:mod:`toolkit.engine.fused`) runs any registered method without knowing it, and the
-step is inlined there. Adding a method is one module that defines these and calls :func:`register`
+:func:`register` records a kernel under its ``state`` class. The loop of Algorithm 2
+(:func:`toolkit.engine.fused.run_one`) and :func:`observe` call :func:`critic_step`,
+:func:`critic_workspace`, :func:`gain_row` and :func:`exploration_scale`, which Numba resolves at
+compile time from the type of ``state`` to the registered functions (``numba.extending.overload``),
+so they run any registered method without knowing it. :func:`observe` is the one per-step entry of
+every compiled method (a Python loop, such as the robot's, calls it once per step for the batch). Adding a method is one module that defines these and calls :func:`register`
 (one defined outside the package runs in an uncached copy of the driver:
 :func:`toolkit.engine.fused.driver_for`).
 """
@@ -36,13 +33,16 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
+import types
+
 from numba import njit
 from numba.extending import overload
 
-from .config import INLINE
+from .config import INLINE, JIT
+from .linalg import all_finite
 
 __all__ = ["CriticKernel", "register", "kernel_of", "critic_step", "critic_workspace", "gain_row", "exploration_scale",
-           "is_registered"]
+           "is_registered", "observe", "observe_for", "uncached_copy"]
 
 
 class CriticKernel(NamedTuple):
@@ -51,7 +51,6 @@ class CriticKernel(NamedTuple):
     settings: type
     step: Callable
     workspace: Callable
-    observe: Callable | None
     schedule: bool = False
     inline: bool = True
     exploration: Callable | None = None
@@ -159,3 +158,39 @@ def _exploration_scale(state, b):
         return exploration(state, b)
 
     return impl
+
+
+@njit(**JIT)
+def observe(k, eta, f, g, eta_next, state, settings):
+    """One learning step of every run b of a batch on its transition (row b of ``eta`` (B, l), ``f``
+    (B, m), ``g`` (B,), ``eta_next`` (B, l)) at step k: the registered ``step`` of ``state``'s method,
+    in a workspace allocated for the call.
+
+    Returns
+    -------
+    bool
+        False, and no step, when a measurement is not finite.
+    """
+    if not all_finite(eta, f, g, eta_next):
+        return False
+    ws = critic_workspace(state, settings, eta.shape[1], f.shape[1])
+    for b in range(eta.shape[0]):
+        critic_step(b, b, k, eta, f, g[b], eta_next, state, settings, ws)
+    return True
+
+
+def uncached_copy(kernel, **names):
+    """``kernel``'s Python function compiled again, serial and uncached, with ``names`` in its globals:
+    the copy a method registered from outside the package runs in, so that the package's cache index
+    names no module another process may lack."""
+    func = kernel.py_func
+    glob = {**func.__globals__, **names}
+    return njit(error_model="numpy")(types.FunctionType(func.__code__, glob, func.__name__, func.__defaults__))
+
+
+observe_uncached = uncached_copy(observe)
+
+
+def observe_for(state):
+    """:func:`observe` for ``state``'s method: the cached one for the package's own methods."""
+    return observe if type(state).__module__.startswith("toolkit.") else observe_uncached
