@@ -1,5 +1,6 @@
 """A critic added from outside the package, as a user would: the LSTD-Q critic's step under another
-name, with its own state class, one registry entry. (tests/test_protocol.py runs it.)"""
+name, with its own state class, one registry entry (its step, workspace and state; the loop, the
+per-step entry and the Python view come from the engine). (tests/test_protocol.py runs it.)"""
 
 from typing import NamedTuple
 
@@ -8,7 +9,6 @@ from numba import njit
 
 from toolkit.critics import lstdq
 from toolkit.critics.base import CompiledMethod
-from toolkit.engine.linalg import all_finite
 from toolkit.engine.protocol import CriticKernel, register
 
 
@@ -27,19 +27,7 @@ step = njit(error_model="numpy")(lstdq.step.py_func)
 workspace = njit(error_model="numpy")(lstdq.workspace.py_func)
 
 
-@njit(error_model="numpy")
-def observe(k, eta, f, g, eta_next, state, settings):
-    if not all_finite(eta, f, g, eta_next):
-        return False
-    st, se = CopyState(*state), lstdq.LSTDQSettings(*settings)
-    ws = workspace(st, se, eta.shape[1], f.shape[1])
-    for b in range(eta.shape[0]):
-        step(b, b, k, eta, f, g[b], eta_next, st, se, ws)
-    return True
-
-
-KERNEL = register(CriticKernel("lstdq-copy", CopyState, lstdq.LSTDQSettings, step, workspace, observe,
-                               inline=False))
+KERNEL = register(CriticKernel("lstdq-copy", CopyState, lstdq.LSTDQSettings, step, workspace, inline=False))
 
 
 class CopyCritic(CompiledMethod):
