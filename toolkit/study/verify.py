@@ -65,7 +65,7 @@ CASES = {c.name: c for c in (
     Case("lstdq_episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, method="lstdq"),
     # The paper's own algorithm at its tuned defaults (benchmarks/tuning/paper_paper), on the case it was
     # tuned for. Measured over seeds 0-19 (`occ verify --case paper-method_S1-1_R1-0.2`): K1 median 1.48 %,
-    # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 103 unstable
+    # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 61 unstable
     # frozen loops after the warm-up over the 20 seeds (a few seeds' transients), subopt p95 inf (the same
     # steps). The tolerances are about 2x those figures, so that a change that breaks the paper's
     # algorithm fails the gate while its known weaknesses (reported, not hidden) do not.
