@@ -33,7 +33,7 @@ BRANCHES = {
     "drift-change-detected": ("drift", "episodic", dict(steps=3000), {"cd_ratio": 5.0},
                               lambda d: d["changes_detected"] > 0),
     "drift-watchdog": ("drift", "paper", {}, {"watchdog": 0.9}, lambda d: d["watchdog_step"] is not None),
-    "indirect-rejected-update": ("indirect", "paper", {}, {"gain_limit": 3.0}, lambda d: d["rejected_updates"] > 0),
+    "indirect-rejected-update": ("indirect", "paper", {}, {"gain_limit": 1.0}, lambda d: d["rejected_updates"] > 0),
 }
 
 
