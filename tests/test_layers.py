@@ -38,13 +38,10 @@ LAZY = {
     "casadi": "CasADi serves only the independent QP check",
     "scipy": "scipy.linalg takes 0.8 s",
     "numba": "numba takes 1 s",
+    "numpy": "NumPy takes 0.15 s: occ --help and --version import none of it",
     "distributed": "Dask is an optional dependency",
 }
 """The packages an import inside a function may put off, and why (measured on the 2-core machine)."""
-
-ELSEWHERE = {"cli.py", "engine/config.py", "critics/registry.py"}
-ELSEWHERE_REASON = ("imports inside functions not yet hoisted: the engine, the critics and the CLI are reworked on "
-                    "another branch of issue 19 (not strict: drop the file from ELSEWHERE once that lands)")
 
 
 def _module_name(path: Path) -> str:
@@ -57,7 +54,7 @@ MODULES = {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
 
 def _layer(module: str) -> str:
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in ("cli", "__main__"):
+    if len(parts) == 1 or parts[1] in ("cli", "commands", "__main__"):
         return "cli"
     if parts[1] in RANK:
         return parts[1]
@@ -220,7 +217,6 @@ def _inner_imports(relative: str) -> list[str]:
 FILES = sorted(str(p.relative_to(ROOT)) for p in MODULES.values())
 
 
-@pytest.mark.parametrize("relative", [pytest.param(f, marks=pytest.mark.xfail(reason=ELSEWHERE_REASON))
-                                      if f in ELSEWHERE else f for f in FILES])
+@pytest.mark.parametrize("relative", FILES)
 def test_imports_inside_functions_only_put_off_slow_packages(relative):
     assert _inner_imports(relative) == []

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import traceback
+import warnings
 from pathlib import Path
 
 from . import __version__, shutdown
 from .errors import DivergenceError, InputError
+from .robot.cli_args import add_arguments as add_robot_arguments
 
 __all__ = ["main", "EXIT_CODES"]
 
@@ -28,7 +32,7 @@ def _matrix_arg(text: str):
 
 def _number(text: str) -> float:
     """A number on the command line, read by the package's one reader (no ``1_0``, no words)."""
-    from .validation import parse_number
+    from .validation import parse_number  # lazy: NumPy (0.15 s); --help and --version import none of it
 
     try:
         return parse_number("value", text)
@@ -46,7 +50,7 @@ class _MethodNames:
     ``occ --help`` and ``occ --version`` import neither NumPy nor Numba)."""
 
     def _names(self):
-        from .critics.registry import NAMES
+        from .critics.registry import NAMES  # lazy: the critics import Numba (1 s)
 
         return NAMES
 
@@ -55,6 +59,16 @@ class _MethodNames:
 
     def __iter__(self):
         return iter(self._names())
+
+
+class _MethodHelp(str):
+    """The help of ``--method``: every registry name with its label, written when argparse formats the
+    help (``%`` is where it expands a help string), so building the parser imports no method."""
+
+    def __mod__(self, params):
+        from .critics.registry import help_text  # lazy: the critics import Numba (1 s)
+
+        return help_text()
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,9 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", default="paper", choices=SCENARIOS,
                      help="paper: the 50 s of Figs. 2-12 (500 steps); episodic: a full period of (53) with the "
                           "reference re-triggered every 300 steps (26000 steps)")
-    sim.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD",
-                     help="critic (= drift, the recommended critic), lstdq (LSTD-Q), paper (the paper's critic as stated), lqr "
-                          "(the optimum, model known), time-invariant (Section IV-B), indirect (RLS + DARE)")
+    sim.add_argument("--method", default="critic", choices=NAMES, metavar="METHOD", help=_MethodHelp("the method"))
     sim.add_argument("--S1", type=_matrix_arg, default=None, help="tracking weight of (44), a number or a JSON "
                                                                    "matrix (default 1)")
     sim.add_argument("--R1", type=_matrix_arg, default=None, help="force weight of (44) (default 0.2)")
@@ -104,8 +116,6 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="any other parameter of the method (e.g. reg=1e-6, max_gain_step=0.5; not the noise: "
                           "--noise)")
-    from .robot.cli_args import add_arguments as add_robot_arguments  # cheap: no Pinocchio
-
     add_robot_arguments(sim.add_argument_group("robot in the loop (the model: README 'Robot in the loop', toolkit/robot/)"))
     sim.add_argument("--out", required=True, metavar="DIR", help="output directory")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -221,278 +231,13 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _method_params(args) -> dict:
-    """``--forgetting``, ``--rho0``, ``--rho1`` and each ``--param NAME=VALUE`` (a JSON value)."""
-    params = {}
-    for name in ("forgetting", "rho0", "rho1"):
-        value = getattr(args, name, None)
-        if value is not None:
-            params[name] = value
-    for item in args.param:
-        if "=" not in item:
-            raise InputError(f"--param: expected NAME=VALUE, got {item!r}")
-        name, text = item.split("=", 1)
-        if name.strip() == "noise":
-            raise InputError("--param noise: the exploration noise (43) is a setting of the run: use --noise")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}") from None
-        if isinstance(value, (str, dict)) or value is None:
-            raise InputError(f"--param {name}: expected a number, true/false or a JSON matrix, got {text!r}")
-        params[name.strip()] = value
-    return params
 
 
-def _simulate(args) -> int:
-    from .critics import registry
-    from .model.scenarios import build_scenario
-    from .progress import Progress
-    from .study.output import ResultSet, summary, write_inner_log, write_summary, write_trace
-    from .study.run import run
-    from .validation import check_nonnegative_int
+def _command(name: str):
+    """The function that runs the subcommand ``name`` (:mod:`toolkit.commands`)."""
+    from . import commands  # lazy: the commands import NumPy and Numba (1 s); --help and --version need neither
 
-    method = registry.resolve(args.method)
-    check_nonnegative_int("--seed", args.seed)
-    robot, options, x0, p0 = None, None, args.x0, args.p0
-    if args.robot is not None:
-        from .robot.cli_args import from_args
-
-        robot, options, x0, p0 = from_args(args)
-    scenario = build_scenario(args.scenario, steps=args.steps, env_file=args.env_file, S1=args.S1, R1=args.R1,
-                              warmup=args.warmup, x0=x0, p0=p0, U=args.U, G=args.G,
-                              sample_time=args.sample_time, retrigger=args.retrigger)
-    if options is not None:
-        options.validated(scenario.spec.sample_time, robot)  # bad robot options fail before any work
-    params = _method_params(args)
-    if method not in ("lstdq", "paper", "indirect") and ({"rho0", "rho1"} & set(params)):
-        raise InputError(f"--rho0/--rho1: not parameters of the method {method!r}")
-    out = Path(args.out)
-    result_set = ResultSet(out, "summary.json", "simulate")
-    about = {"method": method, "scenario": scenario.spec.name, "seed": args.seed, "steps": scenario.steps}
-    tmp = result_set.begin(about)
-    try:
-        bar = Progress(2 * scenario.steps, label=f"{method} on {scenario.spec.name}" +
-                       (f" with {robot.name}" if robot else ""), enabled=not args.no_progress)
-        try:
-            result = run(scenario, method, seeds=(args.seed,), params=params, noise=args.noise, progress=bar,
-                         robot=robot, robot_options=options)
-        finally:
-            bar.close()
-        data = summary(result, scenario)
-        write_trace(tmp / "trace.csv", result, scenario)
-        if options is not None and options.inner_log:
-            write_inner_log(tmp / "inner.csv", result)
-        write_summary(tmp / "summary.json", data)
-        result_set.commit()
-    except DivergenceError as exc:
-        result_set.fail("diverged", **about, diverged_step=exc.step, state_size=exc.state_size, reason=exc.reason)
-        raise
-    except InputError as exc:
-        result_set.fail("failed", **about, reason=str(exc))
-        raise
-    except BaseException as exc:  # an internal error or an interrupt (Ctrl-C, SIGTERM): never the old set
-        result_set.fail("interrupted" if isinstance(exc, (KeyboardInterrupt, SystemExit)) else "failed", **about,
-                        reason=f"{type(exc).__name__}: {exc}")
-        raise
-    finally:
-        result_set.discard()
-    keys = ("K1_relerr_median", "K1_relerr_p95", "settle_step", "frozen_subopt_p95", "unstable_steps", "cost",
-            "cost_opt", "cost_ratio", "wall_s") + (("tracking_rms_m", "tracking_max_m", "torque_peak_Nm") if robot else ())
-    print(f"{method} on {scenario.spec.name}, seed {args.seed}: " +
-          ", ".join(f"{k}={_fmt(data[k])}" for k in keys))
-    cert = data["certificate"]
-    print(f"certificate of the applied gains: {'certified' if cert['certified'] else 'NOT certified'}, "
-          f"|Phi(k, j)| <= {_fmt(cert['constant'])} * {_fmt(cert['rate'])}^(k-j); frozen check: "
-          f"{cert['frozen_unstable_steps']} unstable steps")
-    print(f"wrote {out / 'trace.csv'} and {out / 'summary.json'}")
-    return 0
-
-
-def _compare(args) -> int:
-    from .critics import registry
-    from .study.compare import compare, markdown_table
-    from .validation import check_nonnegative_int
-
-    seeds = range(check_nonnegative_int("--seeds", args.seeds, minimum=1))
-    methods = None if args.method is None else [registry.resolve(m) for m in args.method]
-    for scenario in args.scenario or list(SCENARIOS):
-        print(f"\n{scenario} scenario, seeds 0-{len(seeds) - 1}, S1 = 1, R1 = 0.2, each method's defaults\n")
-        print(markdown_table(compare(scenario, seeds, methods)), flush=True)
-    return 0
-
-
-def _reproduce(args) -> int:
-    from .study.reproduce import reproduce
-
-    report = reproduce(args.out, show_progress=not args.no_progress)
-    for c in report["checks"]:
-        print(f"{'PASS' if c['passed'] else 'FAIL' if c.get('gating', True) else 'FAIL (reported, not gating)'}: "
-              f"{c['check']}")
-    print(f"wrote {len(report['figures'])} figures, report.md and report.json to {args.out} "
-          f"in {report['wall_s']:.1f} s")
-    return 0 if all(c["passed"] or not c.get("gating", True) for c in report["checks"]) else 1
-
-
-def _verify(args) -> int:
-    from dataclasses import replace
-
-    from .study.verify import CASES, load_cases, table, verify
-
-    cases = load_cases(args.case_file) if args.case_file else dict(CASES)
-    names = args.case or ["all"]
-    if "all" in names:
-        chosen = list(cases.values())
-    else:
-        unknown = [n for n in names if n not in cases]
-        if unknown:
-            raise InputError(f"--case: unknown cases {unknown}; expected all or some of {sorted(cases)}")
-        chosen = [cases[n] for n in names]
-    from .validation import check_nonnegative_int
-
-    params = _method_params(args)
-    seeds = None if args.seeds is None else check_nonnegative_int("--seeds", args.seeds, minimum=1)
-    chosen = [replace(c, method=args.method or c.method, seeds=c.seeds if seeds is None else seeds,
-                      params={**c.params, **params}) for c in chosen]
-    rows = verify(chosen)
-    print(table(rows))
-    failed = [r["case"] for r in rows if not r["passed"]]
-    print(f"{len(rows) - len(failed)} of {len(rows)} cases within tolerance" + (f"; failed: {failed}" if failed else ""))
-    return 1 if failed else 0
-
-
-def _sweep(args) -> int:
-    from .study.output import prepare_out_dir
-    from .study.sweep import connect, run_sweep
-    from .study.sweep_config import load_config
-    from .validation import check_nonnegative_int, check_positive
-
-    config = load_config(args.config)  # every cell checked before any work
-    workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
-    check_positive("--scheduler-timeout", args.scheduler_timeout)
-    client = connect(args.scheduler, timeout=args.scheduler_timeout) if args.scheduler is not None else None
-    out = prepare_out_dir(args.out)
-    try:
-        info = run_sweep(config, out, workers=workers, show_progress=not args.no_progress,
-                         figures=not args.no_figures, client=client)
-    finally:
-        if client is not None:
-            client.close()
-    print(f"{info['cells']} cells x {info['seeds']} seeds: {info['rows']} rows ({info['rows_reused']} reused, "
-          f"{info['chunks_run']} chunks run on {info['where']}) in {info['wall_s']:.1f} s")
-    for note in info["notes"]:
-        print(f"occ: note: {note}", file=sys.stderr)
-    print(f"wrote {out / 'metrics.csv'}, {out / 'sweep.json'} and {len(info['figures'])} figures in {out / 'figures'}")
-    if info["diverged"]:
-        first = info["diverged"][0]
-        print(f"occ: {len(info['diverged'])} seeds diverged (their state became non-finite or exceeded 1e100; "
-              f"metrics empty, diverged_step gives the step), e.g. cell {first['cell']} seed {first['seed']} at step "
-              f"{first['step']}", file=sys.stderr)
-    return 0
-
-
-def _seed_list(text: str) -> list[int]:
-    from .study.tune import BYTES_PER_SEED
-    from .validation import check_memory
-
-    try:
-        if "-" in text:
-            a, b = (int(v) for v in text.split("-", 1))
-            if b < a:
-                raise ValueError
-        else:
-            seeds = [int(v) for v in text.split(",")]
-    except ValueError:
-        raise InputError(f"--seeds: expected A-B (A <= B) or a,b,c of integers, got {text!r}") from None
-    if "-" not in text:
-        return seeds
-    check_memory("--seeds", f"{text} ({b - a + 1} seeds)", (b - a + 1) * BYTES_PER_SEED)
-    return list(range(a, b + 1))
-
-
-def _tune(args) -> int:
-    from .progress import Progress
-    from .study.tune import make_config, parse_range, tune
-    from .validation import check_nonnegative_int
-
-    ranges = dict(parse_range(r) for r in args.range)
-    config = make_config(args.method, args.scenario, trials=args.trials, seeds=_seed_list(args.seeds), seed=args.seed,
-                         batch=args.batch, ranges=ranges, steps=args.steps)
-    workers = None if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
-    bar = Progress(config.trials, label=f"tune {config.name}", enabled=not args.no_progress)
-    try:
-        rec = tune(config, args.out, workers=workers, scheduler=args.scheduler, max_cost_ratio=args.max_cost_ratio,
-                   progress=bar)
-    finally:
-        bar.close()
-    best = rec["best"]
-    print(f"{config.name}: {rec['trials_complete']} trials ({rec['evaluated_now']} run now) in {rec['wall_s']:.1f} s; "
-          f"Pareto front {rec['pareto_size']} trials")
-    if best is None:
-        print("occ: no Pareto trial meets --max-cost-ratio", file=sys.stderr)
-        return 1
-    print(f"best trial {best['number']}: K1 objective {best['values'][0]:.4g}, cost ratio {best['values'][1]:.4g}, "
-          "params " + ", ".join(f"{k}={v:.4g}" for k, v in best["params"].items()))
-    print(f"wrote {args.out}/trials.csv, pareto.csv, best.json, pareto.png (study: {args.out}/study.db)")
-    return 0
-
-
-def _bench(args) -> int:
-    from .critics.registry import NAMES
-    from .study import bench
-    from .validation import check_nonnegative_int
-
-    steps = None if args.steps is None else check_nonnegative_int("--steps", args.steps, minimum=1)
-    if args.which == "core":
-        bench.bench_core()
-    elif args.which == "robot":
-        bench.bench_robot(robot=args.robot)
-    elif args.which == "ensemble":
-        batch = None if args.batch is None else check_nonnegative_int("--batch", args.batch, minimum=1)
-        if args.method and len(args.method) > 1:
-            raise InputError(f"--method: ensemble measures one method, got {args.method}")
-        method = args.method[0] if args.method else "critic"
-        if method not in NAMES:
-            raise InputError(f"--method: expected one of {list(NAMES)}, got {method!r}")
-        bench.bench_ensemble(batch=batch, steps=steps or 26000, method=method)
-    elif args.which == "generalise":
-        from .study.generalise import command
-
-        command(args)
-    elif args.which == "dimension":
-        bench.bench_dimension(steps=steps)
-    else:
-        bench.bench_longrun(steps=steps or 1_000_000)
-    return 0
-
-
-def _certify(args) -> int:
-    """``occ certify``: print the certificate (and write ``DIR/certificate.json``); 0 certified, 1 not."""
-    from .study.certify import certify_files  # lazy, as every command's: NumPy and Numba take 1 s
-    from .study.output import _json_safe, prepare_out_dir, write_summary
-    from .validation import check_nonnegative_int
-
-    window = None if args.window is None else check_nonnegative_int("--window", args.window, minimum=1)
-    period = None if args.period is None else check_nonnegative_int("--period", args.period, minimum=1)
-    cert = certify_files(args.env_file, args.gains, U=args.U, G=args.G, window=window, period=period)
-    print(f"{cert.steps} steps, n = {cert.n}: {cert.summary_line()}")
-    if cert.monodromy is not None:
-        m = cert.monodromy
-        print(f"monodromy over {m.period} steps: spectral radius {m.spectral_radius:.6g} (rate {m.rate:.6g} per step)"
-              + ("" if m.periodic else "; the schedule does not repeat with this period: first period only"))
-    if args.out is not None:
-        out = prepare_out_dir(args.out)
-        write_summary(out / "certificate.json", _json_safe(cert.as_dict()))
-        print(f"wrote {out / 'certificate.json'}")
-    return 0 if cert.certified else 1
-
-
-def _fmt(v):
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce, "verify": _verify,
-            "sweep": _sweep, "tune": _tune, "bench": _bench, "certify": _certify}
+    return commands.COMMANDS[name]
 
 
 def main(argv=None) -> int:
@@ -515,8 +260,6 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
-    import warnings
-
     with warnings.catch_warnings(record=True) as caught:  # shown after the run, not before a clean refusal
         warnings.simplefilter("default")
         code = _dispatch(args)
@@ -528,7 +271,7 @@ def _run(args) -> int:
 
 def _dispatch(args) -> int:
     try:
-        return COMMANDS[args.command](args)
+        return _command(args.command)(args)
     except InputError as exc:
         print(f"occ: error: {exc}", file=sys.stderr)
         return 2
@@ -536,19 +279,14 @@ def _dispatch(args) -> int:
         print(f"occ: {exc}", file=sys.stderr)
         return 3
     except BrokenPipeError:  # the reader went away (occ ... | head): stop quietly, as a SIGPIPE would
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush must not fail again
         return 141
     except Exception as exc:  # noqa: BLE001 - the user sees a message, not a traceback
-        from .study.sweep import ChunkError
+        from .study.sweep import ChunkError  # lazy: the sweep imports NumPy and Numba; loaded by now when raised
 
         if isinstance(exc, ChunkError):
             print(f"occ: {exc}; the finished chunks are saved: run the same command again to resume", file=sys.stderr)
             return 1
-        import os
-        import traceback
-
         if os.environ.get("OCC_TRACEBACK"):
             traceback.print_exc()
         where = traceback.extract_tb(exc.__traceback__)[-1]

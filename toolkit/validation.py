@@ -25,6 +25,8 @@ __all__ = [
     "check_method_params",
     "available_memory",
     "check_memory",
+    "check_range",
+    "check_flag",
 ]
 
 
@@ -247,3 +249,23 @@ def check_memory(name: str, value, nbytes: float) -> None:
     if not nbytes <= free:
         raise InputError(f"{name}: {value} needs about {nbytes / 2**30:.3g} GiB of memory, more than the "
                          f"{free / 2**30:.3g} GiB available; expected a smaller value")
+
+
+def check_range(name, value, low, high, integer=False):
+    """``low <= value <= high`` (an integer where ``integer``), or an InputError naming the setting."""
+    if integer:
+        v = check_nonnegative_int(name, value, minimum=low)
+        if v > high:
+            raise InputError(f"{name}: expected an integer in [{low}, {high}], got {value!r}")
+        return v
+    v = check_nonnegative(name, value) if low >= 0 else float(value)
+    if not (low <= v <= high):
+        raise InputError(f"{name}: expected a number in [{low:g}, {high:g}], got {value!r}")
+    return v
+
+
+def check_flag(name, value):
+    """A boolean setting: true/false or 1/0, or an InputError naming it."""
+    if value in (0, 1, True, False) and not isinstance(value, float):
+        return bool(value)
+    raise InputError(f"{name}: expected true/false (or 1/0), got {value!r}")

@@ -11,14 +11,16 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..validation import check_nonnegative_int
+from ..truth.riccati import frozen_dare, q_matrix
+from ..validation import check_nonnegative_int, check_positive
 from .base import Method
 from .baselines import IndirectMethod, LQRMethod, TimeInvariantMethod
 from .drift import DriftCritic
 from .lstdq import LSTDQCritic
 from .paper import PaperCritic
 
-__all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "resolve", "spec", "defaults", "check_params", "make"]
+__all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "RECOMMENDED", "PROPOSED", "OPTIMUM", "FROZEN", "names", "help_text",
+           "resolve", "spec", "defaults", "check_params", "make"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,10 @@ class MethodSpec:
     ``defaults`` are its parameters; ``default_noise`` is the standard deviation of (43) its runs use
     when the run does not set one (the noise is a setting of the run, never of the method). ``search``
     is the tuning protocol's search space (``occ tune``: every free parameter, the noise included, as
-    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside)."""
+    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside).
+    ``kind`` is ``"critic"`` (model-free, learns a Q-function), ``"identification"`` (learns a model of
+    the environment) or ``"model"`` (the model known: learns nothing); ``label`` is the few words
+    ``occ --help`` shows beside the name."""
 
     name: str
     summary: str
@@ -39,6 +44,8 @@ class MethodSpec:
     matrix_params: tuple = field(default=())
     search: dict = field(default_factory=dict)
     domains: dict = field(default_factory=dict)
+    kind: str = "critic"
+    label: str = ""
 
     @property
     def parameters(self) -> set:
@@ -46,9 +53,11 @@ class MethodSpec:
 
 
 def _signature_defaults(cls) -> dict:
-    skip = {"self", "l", "m", "n", "batch", "H0", "U", "S", "R", "K_opt", "A0", "B0", "steps"}
+    """A method's parameters: the keyword-only arguments of its constructor (those before the ``*`` are the
+    problem's dimensions and matrices, which the build supplies), each with its default; a matrix parameter
+    (default None, such as ``H0``) is not among them: see ``MethodSpec.matrix_params``."""
     return {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
-            if k not in skip and p.default is not inspect.Parameter.empty}
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and p.default is not None}
 
 
 def _critic(cls):
@@ -61,8 +70,6 @@ def _initial_h(params: dict, sc) -> dict:
     params = dict(params)
     scale = params.pop("h0_scale", 1.0)
     if params.get("H0") is None and scale != 1.0:
-        from ..validation import check_positive
-
         params["H0"] = check_positive("h0_scale", scale) * np.eye(sc.problem.l + sc.problem.m)
     return params
 
@@ -82,8 +89,6 @@ seeds 1000-1009, the rule of :mod:`toolkit.study.tune`), to four digits. ``gain_
 def nominal_h0(problem, step: int):
     """The paper's §IV-A prior: ``H`` (17)-(19) of the frozen-time DARE of the environment at ``step``
     (a nominal environment the user knows). Model-based, so never the default of a model-free critic."""
-    from ..truth.riccati import frozen_dare, q_matrix
-
     k = check_nonnegative_int("prior_step", step)
     if k >= problem.A.shape[0]:
         raise InputError(f"prior_step: expected a step of the run (below {problem.A.shape[0]}), got {step!r}")
@@ -104,7 +109,7 @@ def _drift(sc, truth, batch, params):
 METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # drift: each default's provenance is written beside it in DriftCritic.__init__ (the calibration over every
     # gated case, benchmarks/calibration/drift_gates, for the 15 settings it searched; docs/studies/critic11.md, the
-    # issue's prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
+    # prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
     # exploration schedule, and the run's --noise scales the whole schedule
     MethodSpec("drift", "the recommended critic: LSTD-Q with Q-parameters linear in time over its window, a change "
                "detector and its own exploration schedule: the optimum at almost no exploration cost",
@@ -113,39 +118,63 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
                        "explore_start": (1.0, 8.0, False), "explore_info": (1.0, 4.0, False),
                        "noise": (0.002, 0.1, True)},  # its main settings; the rest keep their calibration
                domains={**_DOMAINS, "forgetting_fast": (0.0, 1.0), "explore_start": (0.0, 1e3),
-                        "explore_info": (0.0, 1e3)}),
-    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (the recommended critic before drift)",
+                        "explore_info": (0.0, 1e3)}, label="LSTD-Q with a drift model and a change detector"),
+    MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (frozen Q over its window)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},
-               domains=_DOMAINS),
+               domains=_DOMAINS, label="LSTD-Q"),
     MethodSpec("paper", "the paper's critic: EWRLS (39)-(41) with the reset (42), exploration (43), gain (52)",
                _critic(PaperCritic), {**_signature_defaults(PaperCritic), **PAPER_TUNED}, PAPER_TUNED_NOISE, True,
                ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "rho0": (1.0, 1e4, True), "rho1": (1e-6, 1e-1, True),
                        "noise": (0.01, 1.0, True), "h0_scale": (1e-2, 1e2, True)},
-               domains=_DOMAINS),
+               domains=_DOMAINS, label="the paper's critic as stated"),
     MethodSpec("lqr", "the time-varying optimum, model known: backward Riccati (9) gains",
-               lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False),
+               lambda sc, truth, batch, params: LQRMethod(truth.K_opt, batch=batch), {}, 0.0, False, kind="model",
+               label="the optimum, model known"),
     MethodSpec("time-invariant", "gains from the DARE of the initial environment, fixed (Section IV-B)",
                lambda sc, truth, batch, params: TimeInvariantMethod(sc.problem.A[0], sc.problem.B[0], sc.problem.S,
                                                                     sc.problem.R, sc.steps, batch=batch),
-               {}, 0.0, False),
+               {}, 0.0, False, kind="model", label="Section IV-B"),
     MethodSpec("indirect", "recursive least squares of [Ae Be] with forgetting, and the DARE gain of the estimate",
                lambda sc, truth, batch, params: IndirectMethod(sc.problem.n, sc.problem.m, sc.ref.U, sc.problem.S,
                                                                sc.problem.R, batch=batch, **params),
                _signature_defaults(IndirectMethod), 0.1, True,
-               search={"forgetting": (0.5, 0.9999, False), "noise": (0.005, 1.0, True)}, domains=_DOMAINS),
+               search={"forgetting": (0.5, 0.9999, False), "noise": (0.005, 1.0, True)}, domains=_DOMAINS,
+               kind="identification", label="RLS + DARE"),
 )}
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
 
 ALIASES = {"critic": "drift"}
-"""``critic`` is the project's recommended model-free critic: ``drift`` (issue 11), which learns the optimum
+"""``critic`` is the project's recommended model-free critic: ``drift``, which learns the optimum
 at almost no exploration cost and passes every weight case of ``occ verify`` with the settings of
 ``benchmarks/calibration/drift_gates`` (README). ``lstdq``, the recommended critic before it, keeps its
 own verify cases: as accurate, at 2-5 times the realised cost (episodic 2.13 against 1.035, paper 10.6 against 1.94)."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
+"""Every name a command accepts (the CLI's choices): the methods, then the aliases."""
+
+RECOMMENDED = "critic"
+"""The name under which the toolkit recommends its model-free critic (an alias of :data:`ALIASES`)."""
+PROPOSED = "paper"
+"""The paper's own method: "proposed" in Figs. 2-10 and the method whose tuned noise every comparison uses."""
+OPTIMUM = "lqr"
+"""The ground truth every learner is scored against: the time-varying optimum (9)."""
+FROZEN = "time-invariant"
+"""The paper's comparison of Section IV-B: the DARE gain of the initial environment, kept for the run."""
+
+
+def names(kind: str | None = None) -> tuple:
+    """The methods (not the aliases), in the order of :data:`METHODS`; of one ``kind`` where given."""
+    return tuple(n for n, s in METHODS.items() if kind is None or s.kind == kind)
+
+
+def help_text() -> str:
+    """``name (label)`` for every name, for the CLI's help: the aliases say what they stand for."""
+    parts = [f"{a} (= {r}, the recommended critic)" for a, r in ALIASES.items()]
+    parts += [f"{n} ({s.label})" if s.label else n for n, s in METHODS.items()]
+    return ", ".join(parts)
 
 
 def resolve(name: str) -> str:

@@ -1,19 +1,14 @@
-"""Compile flags of every Numba kernel of the package, and the cache stamp they share.
-
-``JIT``: cached to disk (next to the sources), NumPy's error model (a division by zero gives
-``inf``/``nan`` as in NumPy and skips Python's per-division zero check). ``INLINE``: the same,
-inlined at the Numba IR level where a driver calls it in its inner loop (the array arguments of a
-call cost reference counting; inlined, Numba drops it). ``PARALLEL``: a driver whose ``prange``
-loop Numba splits across its threads.
+"""The cache stamp shared by the compiled kernels of ``engine/``, ``critics/`` and ``robot/``; their
+compile flags (``JIT``, ``INLINE``, ``PARALLEL``) are :mod:`toolkit.jit`'s, re-exported here.
 
 The cache stamp. Numba keys a cached function on *its own* source file only, so a kernel that
 calls a critic's step from another file would keep running the old step after that file changed.
-:class:`_PackageCacheLocator` gives every kernel under ``engine/`` and ``critics/`` one stamp: the
-hash of all the ``.py`` files of those two folders, so a change to any of them recompiles what
+:class:`_PackageCacheLocator` gives every kernel under ``engine/``, ``critics/`` and ``robot/`` one stamp:
+the hash of all the ``.py`` files of those folders and of the flags, so a change to any of them recompiles what
 depends on it. It plugs into Numba's cache machinery (``numba.core.caching``: ``CacheImpl._locator_classes``, named
 ``_CacheImpl`` in numba 0.60); where that is not available the import fails with the reason, because the
-per-file stamp of Numba would let the fused driver run a critic's old step after the critic changed (it
-did, silently, with numba 0.68.1, until this was found: tests/test_protocol.py now checks the stamp).
+per-file stamp of Numba would let the fused driver run a critic's old step after the critic changed
+(tests/test_protocol.py checks that the stamp is installed).
 A critic defined outside the package (a test's) keeps the per-file stamp.
 """
 
@@ -22,17 +17,20 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numba
+from numba.core import caching
+
+from ..jit import INLINE, JIT, PARALLEL
+
 __all__ = ["JIT", "INLINE", "PARALLEL"]
 
-JIT = dict(cache=True, error_model="numpy")
-INLINE = dict(error_model="numpy", inline="always")
-PARALLEL = dict(cache=True, error_model="numpy", parallel=True)
-
-_KERNEL_DIRS = tuple(Path(__file__).resolve().parents[1] / d for d in ("engine", "critics"))
+_PACKAGE = Path(__file__).resolve().parents[1]
+_KERNEL_DIRS = tuple(_PACKAGE / d for d in ("engine", "critics", "robot"))  # robot/'s kernels call engine.linalg
+_FLAGS = _PACKAGE / "jit.py"  # the compile flags: a change recompiles every kernel
 
 
 def _package_stamp() -> bytes:
-    digest = hashlib.sha256()
+    digest = hashlib.sha256(_FLAGS.read_bytes())
     for folder in _KERNEL_DIRS:
         for file in sorted(folder.glob("*.py")):
             digest.update(file.name.encode())
@@ -42,9 +40,6 @@ def _package_stamp() -> bytes:
 
 def _locator_classes():
     """Numba's list of cache locator classes (``CacheImpl._locator_classes``; ``_CacheImpl`` in 0.60)."""
-    import numba
-    from numba.core import caching
-
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     classes = getattr(impl, "_locator_classes", None)
     if not isinstance(classes, list):
@@ -64,7 +59,7 @@ def installed() -> bool:
 def _install_locator() -> None:
     if installed():
         return
-    caching, classes = _locator_classes()  # was: a silent fallback, and numba 0.68 has no _CacheImpl
+    caching, classes = _locator_classes()  # raises where Numba has no locator list: no silent fallback
     bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator)
     stamp = _package_stamp()
     for base in bases:  # NUMBA_CACHE_DIR first, as Numba does, then the folder beside the sources

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..model.tasks import TaskFamily, draw_tasks
@@ -29,7 +30,7 @@ class Case:
     S1: float = 1.0
     R1: float = 0.2
     seeds: int = 20
-    method: str = "critic"
+    method: str = registry.RECOMMENDED
     params: dict = field(default_factory=dict)
     tolerances: dict = field(default_factory=dict)
     family_seed: int | None = None  # scenario "family": tasks of toolkit.model.tasks.TaskFamily(), seeds per task
@@ -88,7 +89,7 @@ CASES = {c.name: c for c in (
     Case("lstdq_episodic_S1-1_R1-0.2", "episodic", 1.0, 0.2, method="lstdq"),
     # The paper's own algorithm at its tuned defaults (benchmarks/tuning/paper_paper), on the case it was
     # tuned for. Measured over seeds 0-19 (`occ verify --case paper-method_S1-1_R1-0.2`): K1 median 1.48 %,
-    # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 103 unstable
+    # worst p95 386 % (the transient from K = 0 lasts past the warm-up: median settle step 192), 61 unstable
     # frozen loops after the warm-up over the 20 seeds (a few seeds' transients), subopt p95 inf (the same
     # steps). The tolerances are about 2x those figures, so that a change that breaks the paper's
     # algorithm fails the gate while its known weaknesses (reported, not hidden) do not.
@@ -156,7 +157,7 @@ def verify_case(case: Case) -> dict:
     seeds = range(check_nonnegative_int(f"case {case.name}: seeds", case.seeds, minimum=1))
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
     res = run(sc, case.method, seeds=seeds, params=dict(case.params), traces=False)
-    cost_opt = run(sc, "lqr", seeds=(0,), noise=0.0, traces=False).metrics[0]["cost"]  # noise-free: any seed
+    cost_opt = run(sc, registry.OPTIMUM, seeds=(0,), noise=0.0, traces=False).metrics[0]["cost"]  # noise-free: any seed
     stats = case_statistics(res, cost_opt)
     tol = case.tolerance()
     checks = within_tolerance(stats, tol)
