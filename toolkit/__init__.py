@@ -11,6 +11,7 @@ from .version import __version__
 
 # name -> module (relative to this package) that defines it; the API reference documents each at its module
 _WHERE = {
+    "__version__": "version",
     # §II, §III-C, §IV: the problem
     "Environment": "model.environment",
     "paper_profile": "model.environment",
@@ -77,7 +78,7 @@ _WHERE = {
     "DivergenceError": "errors",
 }
 
-__all__ = ["__version__", *_WHERE]
+__all__ = list(_WHERE)
 
 
 def __getattr__(name):
