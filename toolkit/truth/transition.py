@@ -120,14 +120,7 @@ def sym_eig_extremes(S, work):
 @njit(**JIT)
 def log_norm2(M, gram, work):
     """``log |M|_2`` (spectral norm) through the largest eigenvalue of ``M'M`` (``-inf`` for M = 0)."""
-    n = M.shape[0]
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for r in range(n):
-                acc += M[r, i] * M[r, j]
-            gram[i, j] = acc
-    lo, hi = sym_eig_extremes(gram, work)
+    hi = _gram_max(M, gram, work)
     if hi <= 0.0:
         return -np.inf
     return 0.5 * np.log(hi)
