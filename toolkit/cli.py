@@ -271,7 +271,9 @@ def _run(args) -> int:
 
 def _dispatch(args) -> int:
     try:
-        return _command(args.command)(args)
+        command = _command(args.command)
+        shutdown.arm()
+        return command(args)
     except InputError as exc:
         print(f"occ: error: {exc}", file=sys.stderr)
         return 2

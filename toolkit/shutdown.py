@@ -1,9 +1,10 @@
 """One shutdown path for ``occ`` and every process it starts.
 
-* In the command's process, :func:`install` (the first thing ``occ`` does) makes SIGTERM and SIGHUP end
-  the run as Ctrl-C does: a :class:`KeyboardInterrupt` whose ``finally`` blocks remove temporary files
-  and mark the result as interrupted; the CLI prints one line and exits 130. A second signal while
-  that cleanup runs is ignored, so the cleanup finishes.
+* In the command's process, :func:`install` (the first thing ``occ`` does) makes SIGTERM, SIGHUP and
+  Ctrl-C end ``occ`` with one line and exit 130: at once while it parses and imports (nothing is written
+  yet), and once :func:`arm`-ed (the command starts) as a :class:`KeyboardInterrupt` whose ``finally``
+  blocks remove temporary files and mark the result as interrupted. A second signal while that cleanup
+  runs is ignored, so the cleanup finishes.
 * In each local worker process (sweeps' chunks, tuning's trials), :func:`worker_start` is the pool's
   initializer: the worker ends when its parent ends, even by SIGKILL (which runs no code in the parent),
   and ignores Ctrl-C (the parent, in the same process group, handles it and stops the pool).
@@ -20,24 +21,32 @@ import sys
 import threading
 import time
 
-__all__ = ["install", "restore", "worker_start"]
+__all__ = ["install", "arm", "restore", "worker_start"]
 
-_SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
-_state = {"stopping": False}
+_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name))
+_state = {"stopping": False, "armed": False}
 
 
 def _terminate(signum, frame):
     if _state["stopping"]:  # the cleanup of the first signal is running: let it finish
         return
     _state["stopping"] = True
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+    name = signal.Signals(signum).name
+    if not _state["armed"]:
+        # Nothing is written before the command starts, so there is nothing to clean up: end at once. (A
+        # KeyboardInterrupt raised inside the import of a compiled module, NumPy's, leaves that module
+        # half-initialised: imported again, it fails with "cannot load module more than once".)
+        os.write(2, f"occ: interrupted (signal {name})\n".encode())
+        os._exit(130)
+    raise KeyboardInterrupt(f"signal {name}")
 
 
 def install() -> dict:
-    """Make SIGTERM and SIGHUP raise :class:`KeyboardInterrupt` in the main thread; return the previous
-    handlers (for :func:`restore`). Outside the main thread (a test calling ``main`` from a thread) nothing
-    is changed."""
-    _state["stopping"] = False
+    """Make SIGTERM, SIGHUP and SIGINT (Ctrl-C) end ``occ`` with exit 130 and one line: at once until
+    :func:`arm`, then as a :class:`KeyboardInterrupt` whose ``finally`` blocks clean up. Returns the
+    previous handlers (for :func:`restore`). Outside the main thread (a test calling ``main`` from a
+    thread) nothing is changed."""
+    _state.update(stopping=False, armed=False)
     previous = {}
     for sig in _SIGNALS:
         try:
@@ -45,6 +54,12 @@ def install() -> dict:
         except ValueError:  # not the main thread
             pass
     return previous
+
+
+def arm() -> None:
+    """From here on (the command's modules are imported, it may start writing) a signal raises
+    :class:`KeyboardInterrupt`, so the command removes its temporary files and marks its result."""
+    _state["armed"] = True
 
 
 def restore(previous: dict) -> None:
