@@ -44,7 +44,7 @@ FAMILY_COST_RATIO = 1.2
 TASK_GATES = {"K1_median": TOLERANCES["K1_median"], "K1_p95": TOLERANCES["K1_p95"], "unstable": TOLERANCES["unstable"],
               "diverged": TOLERANCES["diverged"], "cost_ratio": FAMILY_COST_RATIO}
 """The gates of one task: :data:`toolkit.study.checks.TOLERANCES`'s gain and stability gates (not its
-settle step and frozen suboptimality: a task's own transient is not judged), and the cost gate., and the cost gate."""
+settle step and frozen suboptimality: a task's own transient is not judged), and the cost gate."""
 
 TUNING_FAMILY_SEEDS = range(0, 100)
 """The family seeds a calibration or tuning may use; every other family seed is for judging only."""

@@ -63,11 +63,11 @@ and so do the other weights. The cost ratios are the targets set for the critic:
 against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
 
 FAMILY_CRITIC = {
-    "fail_fraction": 0.5,  # issue 20 target <= 5 %, NOT met: drift fails 9 of these 20 tasks (45 %); one task of
-                           # slack (10 of 20) for a task on a gate's edge on another CPU, so any real loss fails
-    "cost_ratio": 1.05,  # issue 20 target (median over tasks); drift measures 1.030
+    "fail_fraction": 0.5,  # the family's target is <= 5 %, not met: drift fails 9 of these 20 tasks (45 %); one task
+                           # of slack (10 of 20) for a task on a gate's edge on another CPU, so any real loss fails
+    "cost_ratio": 1.05,  # the family's target (median over tasks); drift measures 1.030
     "K1_median": 0.01,  # the task gate (median over tasks of each task's K1 median); drift measures 0.70 %
-    "unstable_task_worst": 20,  # issue 20 target (no task unstable for more than 20 steps); drift's worst task 17
+    "unstable_task_worst": 20,  # the family's target (no task unstable for more than 20 steps); drift's worst 17
 }
 """The family case of the recommended critic: 20 tasks of :class:`toolkit.model.tasks.TaskFamily` on the
 family seed 101 (a judging seed, :data:`toolkit.study.generalise.TUNING_FAMILY_SEEDS`), one noise seed
