@@ -11,7 +11,6 @@ from .version import __version__
 
 # name -> module (relative to this package) that defines it; the API reference documents each at its module
 _WHERE = {
-    "__version__": "version",
     # §II, §III-C, §IV: the problem
     "Environment": "model.environment",
     "paper_profile": "model.environment",

@@ -21,7 +21,7 @@ ablation that shows what each ingredient buys, and what failed). The equations, 
 * policy improvement (22)/(52) ``K = H_ff^-1 H_f_eta`` at ``theta(k+1) = theta0 + delta theta1`` (the
   gain is applied at step k+1) through the shared guard (:mod:`toolkit.critics.guard`), the columns of
   K2 held while ``p`` is unexcited;
-* exploration (43): the critic returns the factor of its next noise (:func:`exploration`), the run's
+* exploration (43): the critic returns the factor of its next noise (``exploration``), the run's
   sigma times ``sqrt(1 + (explore_info^2 - 1) / sqrt(1 + n / explore_half))`` with n the samples since the
   start or the last detected change (Simchowitz & Foster 2020: sigma^2 ~ 1/sqrt(n); the run's sigma is
   the floor, because the environment drifts), ``explore_start`` for the first steps and

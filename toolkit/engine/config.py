@@ -1,5 +1,5 @@
 """The cache stamp shared by the compiled kernels of ``engine/``, ``critics/`` and ``robot/``; their
-compile flags (``JIT``, ``INLINE``, ``PARALLEL``) are :mod:`toolkit.jit`'s, re-exported here.
+compile flags (``JIT``, ``INLINE``, ``PARALLEL``) are ``toolkit.jit``'s, re-exported here.
 
 The cache stamp. Numba keys a cached function on *its own* source file only, so a kernel that
 calls a critic's step from another file would keep running the old step after that file changed.

@@ -309,7 +309,7 @@ def _passive_floor(task: Task) -> float:
 
 
 def draw_tasks(family: TaskFamily, family_seed: int, count: int, start: int = 0) -> list[Task]:
-    """Tasks ``start .. start + count - 1`` of the family ``family_seed``."""
+    """The tasks numbered ``start`` to ``start + count - 1`` of the family ``family_seed``."""
     count = check_nonnegative_int("count", count, minimum=1)
     start = check_nonnegative_int("start", start)
     return [draw_task(family, family_seed, i) for i in range(start, start + count)]

@@ -82,7 +82,7 @@ def cost_ratio_cdf(outcomes: dict, path: Path, gate: float) -> Path:
 class RegretCurves(NamedTuple):
     """Per method label, the regret ``R(t) = sum_{k<=t} c_k - c*_k`` of each seed, shape (seeds, N):
     ``c_k`` the stage cost (44) of the method's run, ``c*_k`` that of the noise-free time-varying LQR
-    (9) from the same initial state (``cost_opt`` of :func:`toolkit.study.run.optimum_cost`, step by step)."""
+    (9) from the same initial state (``cost_opt`` of ``toolkit.study.run.optimum_cost``, step by step)."""
 
     regret: dict
     seeds: int

@@ -44,7 +44,7 @@ rest of the run, ``c2`` is reported as ``inf`` and nothing is certified."""
 def _backward(A, q, P_N, lam_min, lam_max, P_out):
     """``P(k) = A(k)' P(k+1) A(k) + q I`` from ``P(N) = P_N``; the eigenvalue extremes of
     every P(k) into ``lam_min``, ``lam_max`` (N + 1); P itself into ``P_out`` when it has N + 1 rows.
-    Returns the step at which ``lambda_max`` passed :data:`OVERFLOW` (-1: never)."""
+    Returns the step at which ``lambda_max`` passed ``OVERFLOW`` (-1: never)."""
     N, n = A.shape[0], A.shape[1]
     P = P_N.copy()
     T = np.empty((n, n))
@@ -110,7 +110,7 @@ class LyapunovCertificate:
     ``constant = sqrt(c2 / c1)`` and ``rate = sqrt(1 - q / c2)`` (per step, of the state's norm).
 
     ``decay_steps``: the fewest steps after which the bound is below 1 (every state shrinks);
-    ``worst_step``: the k of ``c2``; ``overflow_step``: where the recursion passed :data:`OVERFLOW`
+    ``worst_step``: the k of ``c2``; ``overflow_step``: where the recursion passed ``OVERFLOW``
     (then ``c2 = inf``), else None; ``certified``: ``decay_steps <= max_window``.
     """
 

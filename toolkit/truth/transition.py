@@ -302,7 +302,7 @@ def default_window(steps: int) -> int:
 def transition_growth(A, max_window: int | None = None, peak_length: int = 32) -> TransitionGrowth:
     """The window growth of the schedule ``A`` (N, n, n): see :class:`TransitionGrowth`.
 
-    ``max_window`` (default :func:`default_window`) is rounded down to a power of two; ``peak_length``
+    ``max_window`` (default ``default_window(N)``) is rounded down to a power of two; ``peak_length``
     windows are searched exhaustively for the peak (``O(N peak_length)``), longer ones bounded.
     """
     A = check_schedule(A)
