@@ -63,7 +63,9 @@ def test_a_diverged_rerun_does_not_leave_the_earlier_set(tmp_path, capsys):
     assert main(["simulate", "--env-file", str(env), "--out", str(out), "--no-progress"]) == 3
     assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["summary.json"]
     data = _summary(out)
-    assert data["status"] == "diverged" and data["diverged_step"] == 16 and data["method"] == "drift"
+    # x(k) is about 0.4 * 1e10^k (the critic starts from K = 0): the first position beyond the bound 1e100
+    # is that of step 11, where every path stops (tests/test_one_loop.py)
+    assert data["status"] == "diverged" and data["diverged_step"] == 11 and data["method"] == "drift"
 
 
 def test_a_plain_run_after_inner_log_drops_the_old_inner_csv(tmp_path):

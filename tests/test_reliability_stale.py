@@ -38,9 +38,9 @@ def test_a_changed_default_reruns_the_chunks(tmp_path, capsys, monkeypatch):
 def test_a_changed_code_reruns_the_chunks(tmp_path, capsys, monkeypatch):
     """Was: the package version (0.1.0 for 86 commits) was the only identity of the code."""
     assert _run(tmp_path, capsys)[0] == 0
-    from toolkit.study import identity
+    from toolkit.study import sweep_config
 
-    monkeypatch.setattr(identity, "code_identity", lambda: "0" * 64)
+    monkeypatch.setattr(sweep_config, "code_identity", lambda: "0" * 64)  # where the chunks' inputs are made
     code, out = _run(tmp_path, capsys)
     assert code == 0 and "(0 reused" in out.out, out.out
     cells = json.loads((tmp_path / "o" / "sweep.json").read_text())["cells"]
@@ -71,6 +71,7 @@ def test_sweep_json_is_not_running_after_a_full_disk(tmp_path, capsys, monkeypat
         return real(path, text)
 
     monkeypatch.setattr(output, "atomic_write_text", full)
+    monkeypatch.setattr(sweep_module, "atomic_write_text", full)  # the sweep's own reference to it
     code, _ = _run(tmp_path, capsys)
     assert code == 1
     status = tmp_path / "o" / "sweep.json"
