@@ -5,6 +5,7 @@ import json
 import pytest
 
 from toolkit.cli import main
+from toolkit.study.ownership import MARKER
 
 
 @pytest.mark.slow  # every case of occ verify, 20 seeds each
@@ -69,7 +70,8 @@ def test_reproduce_writes_every_figure_and_the_report(tmp_path):
                 "episodic_exploration_cost.png",
                 "report.md", "report.json"):
         assert fig in names
-    assert not [n for n in names if n.startswith(".")]  # no temporary left behind
+    assert not [n for n in names if n.startswith(".") and n != MARKER]  # no temporary left behind (the marker
+    # of ownership, toolkit.study.ownership, is the result set's own)
     report = json.loads((out / "report.json").read_text())
     assert all(c["passed"] for c in report["checks"] if c.get("gating", True)), \
         [c for c in report["checks"] if not c["passed"]]
