@@ -1,7 +1,6 @@
 """The closed loop of Algorithm 2, written once for one run: the impedance law (50) with the
 exploration (43), the environment (1), the augmented state (45)/(48), the utility (51), and the
-tracking cost (44). Both drivers call these: the per-step path (:mod:`toolkit.engine.stepwise`)
-through :func:`closed_loop_step`, the fused ensemble (:mod:`toolkit.engine.fused`) directly.
+tracking cost (44). The compiled loop of Algorithm 2 (:func:`toolkit.engine.fused.run_one`) calls these.
 
 These functions index their arrays (``x[r, i]``, ``K[b, i, j]``) instead of taking views (``x[r]``):
 a view is a new reference, and its reference counting costs more than the arithmetic at these sizes.
@@ -14,7 +13,7 @@ from numba import njit
 
 from .config import INLINE, JIT
 
-__all__ = ["loop_one", "cost_one", "closed_loop_step", "tracking_cost"]
+__all__ = ["loop_one", "cost_one", "tracking_cost"]
 
 
 @njit(**INLINE)
@@ -70,24 +69,6 @@ def cost_one(x, xr, xd, k, f, r, S1, R1):
         for j in range(m):
             s += f[r, i] * R1[i, j] * f[r, j]  # (44)
     return s
-
-
-@njit(**JIT)
-def closed_loop_step(k, x, P, UP, K, e_k, Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g):
-    """One step of (50) and (1) for every run b of the batch (:func:`loop_one`); writes step k of the
-    trace arrays. ``P``, ``UP`` (N, q), ``Ae``, ``Be`` (N, ...) are indexed at k; ``K`` may have batch size 1."""
-    B, n = x.shape
-    m = e_k.shape[1]
-    l = eta.shape[1]
-    for b in range(B):
-        kb = b if K.shape[0] > 1 else 0
-        g[b] = loop_one(x, b, P, UP, k, K, kb, e_k, b, Ae, Be, k, S, R, eta, f, eta_next, b)
-        for i in range(n):
-            X[k, b, i] = x[b, i]
-        for i in range(m):
-            F[k, b, i] = f[b, i]
-            for j in range(l):
-                Ks[k, b, i, j] = K[kb, i, j]
 
 
 @njit(**JIT)

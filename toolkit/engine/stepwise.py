@@ -1,6 +1,10 @@
-"""The per-step driver of Algorithm 2: the loop that joins an environment (1), the reference (46) and a
-method, for a batch of runs, one compiled closed-loop step (:func:`toolkit.engine.loop.closed_loop_step`)
-and one method step per time step, keeping the trace."""
+"""The per-step driver of Algorithm 2, keeping the trace: the loop that joins a plant (the environment (1),
+or the robot in the loop), the reference (46) and a method, for a batch of runs.
+
+A compiled method on the environment (1) runs the ensemble's compiled loop
+(:func:`toolkit.engine.fused.run_one`) with trace arrays; any other pair runs :func:`run_plant`, the same
+steps from Python around the plant's :meth:`~toolkit.engine.plant.Plant.step`, calling the method's one
+compiled step (:func:`toolkit.engine.protocol.observe`) where it has one."""
 
 from __future__ import annotations
 
@@ -14,11 +18,11 @@ from ..model.environment import Environment
 from ..model.reference import Reference
 from ..progress import Progress
 from .fused import Block, LoopInputs, TraceArrays, new_outputs, run_for
-from .loop import closed_loop_step
+from .plant import IdealPlant, Plant
 from .noise import NoiseStream
 from .protocol import is_registered
 
-__all__ = ["Trace", "simulate", "simulate_chunks"]
+__all__ = ["Trace", "simulate", "run_plant", "simulate_chunks"]
 
 
 @dataclass(frozen=True)
@@ -64,37 +68,69 @@ def simulate(problem: AugmentedProblem, env: Environment, ref: Reference, method
         reported at the first offending step).
     """
     N, B, m = noise.shape
-    n, l = env.n, problem.l
-    S, R = problem.S, problem.R
+    n = env.n
     p, valid = ref.states(N, start=start, p_start=p_start)
     if is_registered(getattr(method, "state", None)):
         return _simulate_compiled(problem, env, ref, method, x0, noise, divergence_bound, progress, start, p, valid)
-    Up = p[:N] @ ref.U.T  # the successor U p(k) of (46), also across a re-trigger
-    X = np.empty((N, B, n))
-    F = np.empty((N, B, m))
-    Ks = np.empty((N, B, m, l))
     x0 = np.asarray(x0, dtype=float)
     x = np.ascontiguousarray(x0 if x0.ndim == 2 else np.broadcast_to(x0.reshape(n), (B, n)))  # (B, n) continues a run
+    return run_plant(IdealPlant(env), method, problem.S, problem.R, ref, p, valid, x, noise, start=start,
+                     bound=divergence_bound, progress=progress)
+
+
+def run_plant(plant: Plant, method, S: np.ndarray, R: np.ndarray, ref: Reference, p: np.ndarray,
+              valid: np.ndarray, x0: np.ndarray, noise: np.ndarray, *, start: int = 0, bound: float = 1e100,
+              progress: Progress | None = None, check_every: int = 256) -> Trace:
+    """Algorithm 2 on any plant (:mod:`toolkit.engine.plant`), stepped from Python: the one loop of the
+    ideal environment's per-step path (for a method that is not compiled) and of the robot in the loop.
+
+    Each step k: the method's gain ``K(k)`` and exploration factor; the command (50)/(43)
+    ``f* = -K eta + e`` with ``eta = [x; p]`` (45); the plant's step, which returns the force ``f(k)``
+    the learner measures and the position ``x(k+1)``; the utility (51) ``g = eta' S eta + f' R f`` of
+    the measured transition; the method observes it where ``valid[k]`` (not across a re-trigger of
+    the reference). ``p`` (N+1, q) the reference's states from step ``start``, ``x0`` (B, n).
+
+    Raises
+    ------
+    DivergenceError
+        Where the position becomes non-finite or exceeds ``bound`` (checked every ``check_every``
+        steps, reported at the first offending step), or a measurement is not finite.
+    """
+    N, B, m = noise.shape
+    n = plant.n
+    l = S.shape[0]
+    Up = p[:N] @ ref.U.T  # the successor U p(k) of (46), also across a re-trigger
+    X, F, Ks = np.empty((N, B, n)), np.empty((N, B, m)), np.empty((N, B, m, l))
     eta, eta_next = np.empty((B, l)), np.empty((B, l))
-    f, g = np.empty((B, m)), np.empty(B)
-    Ae, Be = np.ascontiguousarray(env.Ae, dtype=float), np.ascontiguousarray(env.Be, dtype=float)
-    step = closed_loop_step
-    check_every = 256
+    f_star, g = np.empty((B, m)), np.empty(B)
     applied = noise if method.exploration_scale() is None else np.empty_like(noise)
+    S_rows, R_rows = S.tolist(), R.tolist()
+    x = plant.start(x0)
     for k in range(N):
         K = method.gain(k)
         scale = method.exploration_scale()
         if scale is not None:  # the method decides its excitation: (43) times its factor
             applied[k] = scale[:, None] * noise[k]
-        step(k, x, p, Up, K, applied[k], Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g)
-        observe(method, start + k, eta, f, g, eta_next, bool(valid[k]))
-        x = eta_next[:, :n].copy()
+        for b in range(B):
+            kb = b if K.shape[0] > 1 else 0
+            eta[b, :n] = x[b]  # (45) eta = [x; p]
+            eta[b, n:] = p[k]
+            f_star[b] = impedance_command(K[kb].tolist(), eta[b].tolist(), applied[k, b].tolist())  # (50)
+            Ks[k, b] = K[kb]
+        X[k] = x
+        f, x = plant.step(k, f_star)
+        F[k] = f
+        for b in range(B):
+            eta_next[b, :n] = x[b]
+            eta_next[b, n:] = Up[k]  # (46) p(k+1) = U p(k)
+            g[b] = utility(eta[b].tolist(), f[b].tolist(), S_rows, R_rows)  # (51), from the measurements
+        observe(method, start + k, eta, f, g, eta_next, bool(valid[k]))  # a non-finite measurement: diverged
         if (k + 1) % check_every == 0 or k == N - 1:
-            _check_divergence(X, k, check_every, divergence_bound, start)
+            _check_divergence(X, k, check_every, bound, start)
             if progress is not None:
                 progress.advance(min(check_every, (k % check_every) + 1))
     xd = p[:N] @ ref.G.T
-    return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=applied, x_last=x, p_last=p[N])
+    return Trace(x=X, p=p[:N], xd=xd, f=F, K=Ks, e=applied, x_last=np.array(x), p_last=p[N])
 
 
 def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, start, p, valid) -> Trace:
@@ -145,6 +181,30 @@ def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, s
         tr = simulate(problem, env, ref, method, x, e, start=start, p_start=p_start)
         x, p_start = tr.x_last, tr.p_last
         yield start, env, problem, tr
+
+
+def impedance_command(K: list, eta: list, e: list) -> list:
+    """(50) with (43): ``f* = -K eta + e`` of one run (``K`` m rows of l, Python floats), summed in the order
+    of the compiled loop (:func:`toolkit.engine.loop.loop_one`), so that both loops round alike."""
+    out = []
+    for i, row in enumerate(K):
+        s = e[i]
+        for j, kij in enumerate(row):
+            s -= kij * eta[j]
+        out.append(s)
+    return out
+
+
+def utility(eta: list, f: list, S: list, R: list) -> float:
+    """(51) ``g = eta' S eta + f' R f`` of one run, summed in the order of the compiled loop."""
+    s = 0.0
+    for i, row in enumerate(S):
+        for j, sij in enumerate(row):
+            s += eta[i] * sij * eta[j]
+    for i, row in enumerate(R):
+        for j, rij in enumerate(row):
+            s += f[i] * rij * f[j]
+    return s
 
 
 def observe(method, k: int, eta, f, g, eta_next, valid: bool) -> None:

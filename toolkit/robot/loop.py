@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..engine.stepwise import Trace, observe
+from ..engine.stepwise import run_plant
 from ..errors import InputError
 from ..progress import Progress
 from ..validation import check_nonnegative, check_positive
@@ -28,7 +28,7 @@ from .model import Robot
 from .panda import TaskSpaceArm
 from .planar import PlanarArm
 
-__all__ = ["INNER_LOOPS", "RobotOptions", "RobotTrace", "simulate_robot"]
+__all__ = ["INNER_LOOPS", "RobotOptions", "RobotTrace", "ArmPlant", "simulate_robot"]
 
 INNER_LOOPS = ("computed-torque", "adaptive")
 """``--inner-loop``: computed torque on the controller's (possibly wrong) model, or the adaptive
@@ -213,6 +213,37 @@ class _Sensors:
         return f + self.fno * self.rng.standard_normal() if self.fno > 0 else f
 
 
+class ArmPlant:
+    """The robot in the loop as the plant of Algorithm 2 (:class:`toolkit.engine.plant.Plant`), one run:
+    the command ``f*(k)`` is the admittance's force reference over step k (moving from ``f*(k-1)`` along
+    the raised cosine ``ramp``, ``contact.force_ramp``); the arm's inner loop runs the step; the learner
+    measures the end-effector position from the encoders and the force sensor's mean over the step. It
+    keeps the robot's side of the run at the outer rate: ``Qs``, ``DQs``, ``TAUs``, ``XEE``, ``XR``."""
+
+    n = 1
+    m = 1
+
+    def __init__(self, arm, ramp: np.ndarray, N: int, robot: Robot):
+        self.arm, self.ramp = arm, ramp.tolist()  # Python floats: NumPy scalars are slower
+        nv, d = robot.nv, len(robot.axis_names)
+        self.Qs, self.DQs, self.TAUs = np.empty((N, nv)), np.empty((N, nv)), np.zeros((N, nv))
+        self.XEE, self.XR = np.empty((N, d)), np.empty(N)
+        self.f_prev = 0.0
+
+    def start(self, x0: np.ndarray) -> np.ndarray:
+        self.arm.start(float(x0[0, 0]))
+        self.f_prev = self.arm.f_meas  # the force at rest: the first ramp starts from it
+        return np.array([[self.arm.measured_position()]])
+
+    def step(self, k: int, f_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        arm, command = self.arm, float(f_star[0, 0])
+        self.Qs[k], self.DQs[k], self.XEE[k], self.XR[k] = arm.snapshot()
+        f_mean = arm.outer_step(k, self.f_prev, command, self.ramp)
+        self.TAUs[k] = arm.tau0
+        self.f_prev = command
+        return np.array([[f_mean]]), np.array([[arm.measured_position()]])
+
+
 def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise: np.ndarray,
                    progress: Progress | None = None):
     """Run ``method`` (a :class:`toolkit.critics.base.Method`) with ``robot`` in the loop; returns
@@ -228,7 +259,6 @@ def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise:
         where the arm's state or torque becomes non-finite.
     """
     N, B, m = noise.shape
-    applied = noise if method.exploration_scale() is None else np.array(noise)  # the noise the run applies
     if B != 1:
         raise InputError(f"robot: the robot loop runs one seed at a time, got a batch of {B}")
     spec, env, ref, pb = scenario.spec, scenario.env, scenario.ref, scenario.problem
@@ -236,61 +266,24 @@ def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise:
     options, n_inner = options.for_robot(robot).validated(T, robot)
     dt = 1.0 / options.inner_rate_hz
     contact = spring_damper(env, T)
-    nv = robot.nv
-    stats = _Stats(nv, options.inner_log, robot.axis_names)
-    sensors = _Sensors(options, nv)
+    stats = _Stats(robot.nv, options.inner_log, robot.axis_names)
+    sensors = _Sensors(options, robot.nv)
     if robot.joint_space_control:
         arm = PlanarArm(robot, options, n_inner, dt, contact, stats, sensors)
     else:
         arm = TaskSpaceArm(robot, options, n_inner, dt, contact, stats, sensors)
-    ramp = force_ramp(n_inner, dt, options.force_ramp_s).tolist()  # Python floats: NumPy scalars are slower
-    S, R = pb.S, pb.R
-    l = pb.l
+    plant = ArmPlant(arm, force_ramp(n_inner, dt, options.force_ramp_s), N, robot)
     p, valid = ref.states(N)
-    Up = p[:N] @ ref.U.T
-
-    s0 = float(np.asarray(scenario.x0).ravel()[0])
-    arm.start(s0)
-    X, F = np.empty((N, 1, 1)), np.empty((N, 1, 1))
-    Ks = np.empty((N, 1, m, l))
-    d = len(robot.axis_names)
-    Qs, DQs, TAUs, XEE, XR = np.empty((N, nv)), np.empty((N, nv)), np.zeros((N, nv)), np.empty((N, d)), np.empty(N)
-    eta, eta_next = np.empty((1, l)), np.empty((1, l))
-    f_out, g_out = np.empty((1, m)), np.empty(1)
-    s_meas = arm.measured_position()
-    f_prev = arm.f_meas  # the force at rest: the first ramp starts from it
-    for k in range(N):
-        X[k, 0, 0] = s_meas
-        eta[0, 0] = s_meas
-        eta[0, 1:] = p[k]
-        K = method.gain(k)
-        Ks[k, 0] = K[0]
-        scale = method.exploration_scale()
-        if scale is not None:  # the method decides its excitation: (43) times its factor
-            applied[k] = scale[:, None] * noise[k]
-        f_star = float(applied[k, 0, 0] - K[0, 0] @ eta[0])  # (50)/(43): the force the robot should feel
-        Qs[k], DQs[k], XEE[k], XR[k] = arm.snapshot()
-        f_mean = arm.outer_step(k, f_prev, f_star, ramp)
-        TAUs[k] = arm.tau0
-        f_prev = f_star
-        s_meas = arm.measured_position()
-        F[k, 0, 0] = f_mean
-        f_out[0, 0] = f_mean
-        eta_next[0, 0] = s_meas
-        eta_next[0, 1:] = Up[k]
-        g_out[0] = eta[0] @ S @ eta[0] + f_out[0] @ R @ f_out[0]  # (51), from measurements
-        observe(method, k, eta, f_out, g_out, eta_next, bool(valid[k]))  # a non-finite measurement: diverged
-        if progress is not None:
-            progress.advance(1)
-    trace = Trace(x=X, p=p[:N], xd=p[:N] @ ref.G.T, f=F, K=Ks, e=applied)
+    x0 = np.asarray(scenario.x0, dtype=float).reshape(1, -1)[:, :1]
+    trace = run_plant(plant, method, pb.S, pb.R, ref, p, valid, x0, noise, progress=progress, check_every=1)
     limits = np.asarray(robot.effort_limit, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = float(np.max(stats.tau_peak / limits)) if np.all(limits > 0) else None
-    rtrace = RobotTrace(q=Qs, dq=DQs, tau=TAUs, x_ee=XEE, tracking_rms_m=math.sqrt(stats.sq_err / stats.count),
+    rtrace = RobotTrace(q=plant.Qs, dq=plant.DQs, tau=plant.TAUs, x_ee=plant.XEE, tracking_rms_m=math.sqrt(stats.sq_err / stats.count),
                         tracking_max_m=math.sqrt(stats.max_err), torque_peak_Nm=float(stats.tau_peak.max()),
                         torque_limited_steps=stats.limited,
                         inner={k2: np.asarray(v2) for k2, v2 in stats.log.items()},
                         torque_peak_per_joint_Nm=stats.tau_peak.copy(), effort_limit_Nm=limits,
                         torque_peak_ratio=ratio, inner_loop=options.inner_loop, joint_names=robot.joint_names,
-                        x_r=XR, offset=tuple(options.offset), **arm.finish())
+                        x_r=plant.XR, offset=tuple(options.offset), **arm.finish())
     return trace, rtrace
