@@ -286,3 +286,58 @@ def test_verify_and_sweep_rows_carry_the_certificate(tmp_path, capsys):
     for r in rows:
         assert r["certified"] == "True" and r["certificate_agrees"] == "True" and 0 < r["certificate_rate"] < 1
         assert r["frozen_unstable_steps_all"] == 0
+
+
+# --- the per-step Lyapunov bound: a transient the single-rate bound cannot reach -----------------
+
+def transient_schedule(steps=500, start=130, length=60, base=0.97, up=1.03):
+    """``a(k) = base`` but ``up`` for ``length`` steps from ``start``: a learning transient (the paper's
+    method, seed 10, on ``paper``: 60 frozen-unstable steps from step 133, radius up to 1.05) that
+    grows the state by ``up^length`` before the loop contracts again."""
+    a = np.full(steps, base)
+    a[start:start + length] = up
+    return a[:, None, None]
+
+
+def test_transient_the_single_rate_bound_misses_is_certified_and_agrees():
+    A = transient_schedule()
+    c = certify_schedule(A)
+    ly = c.lyapunov
+    # the single-rate bound sqrt(c2/c1) (1 - q/c2)^(T/2) is still above 1 at the window: c2 = 1141 needs
+    # thousands of steps, the run has 500 and the window is 128
+    assert ly.uniform_constant * ly.uniform_rate ** ly.max_window > 1.0
+    assert c.transition.contracts and c.certified and c.agrees
+    assert ly.window == c.transition.window and ly.contraction == pytest.approx(c.transition.contraction, rel=1e-9)
+    # n = 1: the per-step bound is exact, so the stated constant is the largest |Phi(k, j)| rate^-(k-j)
+    pairs = transitions(A)
+    worst = max(v / ly.rate ** (k - j) for (j, k), v in pairs.items())
+    assert ly.constant == pytest.approx(max(worst, 1.0), rel=1e-9)
+    for (j, k), v in pairs.items():
+        assert v <= ly.bound(k - j) * (1 + 1e-10)
+
+
+def test_per_step_bound_dominates_every_transition(rng):
+    """``B(j, k) = sqrt(lambda_max(P(j)) / lambda_min(P(k)) prod (1 - q / lambda_max(P(i))))`` from the
+    recursion's own P, against every brute-force ``|Phi(k, j)|`` of a random 3 x 3 schedule and a
+    non-normal 2 x 2 transient."""
+    from toolkit.truth.lyapunov import step_bounds
+
+    for A in (0.45 * rng.standard_normal((80, 3, 3)),
+              np.array([[[x, 0.1], [0.0, 0.9 * x]] for x in transient_schedule(120, 30, 20, 0.94)[:, 0, 0]])):
+        for q in (1.0, 0.3):
+            eig = np.linalg.eigvalsh(lyapunov_sequence(A, q))
+            a, d, S = step_bounds(eig[:, 0], eig[:, -1], q)
+            for (j, k), v in transitions(A).items():
+                assert v <= np.exp(a[j] - d[k] + S[k] - S[j]) * (1 + 1e-10)
+            ly = lyapunov_certificate(A, q=q)
+            if ly.certified:
+                assert ly.rate < 1.0 and transition_growth(A).contracts
+
+
+def test_non_normal_transient_the_bound_reaches_later_than_the_exact_windows():
+    """For n > 1 the per-step bound takes each step's worst direction, so it can need a longer window than
+    the exact products: a stated disagreement, never a wrong certificate."""
+    A = np.array([[[x, 0.1], [0.0, 0.9 * x]] for x in transient_schedule(base=0.95)[:, 0, 0]])
+    c = certify_schedule(A)
+    assert c.transition.contracts and not c.certified and not c.agrees
+    assert certify_schedule(A, max_window=256).certified

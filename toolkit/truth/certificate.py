@@ -42,13 +42,15 @@ __all__ = ["Certificate", "certify_schedule", "certify_gains"]
 class Certificate:
     """The certificate of one closed-loop schedule.
 
-    ``certified``: the time-varying Lyapunov certificate proves ``|Phi(k, j)| <= constant rate^(k-j)``
-    for every pair and its bound falls below 1 within the window (``lyapunov.max_window``): a proof with
-    a stated constant and rate, which implies that every window of some length contracts
-    (``transition.contracts``, exact, with its own bound ``transition_constant``, ``transition_rate``).
-    The converse can fail: windows that contract only over long stretches, with a huge transient growth
-    between (a constant of 1e69), are not certified; ``agrees``: the two verdicts are the same; ``frozen_unstable_steps``
-    and ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
+    ``certified``: the time-varying Lyapunov certificate (:mod:`toolkit.truth.lyapunov`) proves
+    ``|Phi(k, j)| <= constant rate^(k-j)`` for every pair of the run with ``rate < 1``: every window of
+    its length (``lyapunov.window``, at most the window ``lyapunov.max_window``) contracts by a bound
+    computed from ``P(k)`` alone. The exact window contraction (``transition.contracts``, from the
+    products of the closed-loop matrices, with its own bound ``transition_constant``,
+    ``transition_rate``) is the check it is compared with: the proof bounds every window, so
+    ``certified`` implies ``transition.contracts``; ``agrees``: the two verdicts are the same (for
+    n = 1 the Lyapunov bound is exact, so they differ only by rounding). ``frozen_unstable_steps`` and
+    ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
     ``reference_radius``: ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
     """
 
@@ -93,6 +95,8 @@ class Certificate:
             "worst_window": {"start": t.worst_start, "length": t.window, "contraction": t.contraction},
             "max_window": t.max_window,
             "decay_steps": ly.decay_steps,
+            "lyapunov_window": {"start": ly.worst_start, "length": ly.window, "contraction": ly.contraction},
+            "uniform_constant": ly.uniform_constant, "uniform_rate": ly.uniform_rate,
             "c1": ly.c1, "c2": ly.c2, "c2_step": ly.worst_step, "overflow_step": ly.overflow_step,
             "transition_contracts": t.contracts,
             "transition_constant": t.constant,
@@ -120,8 +124,9 @@ class Certificate:
         exact = (f"every {t.window}-step window contracts, |Phi| <= {t.contraction:.4g} (from step {t.worst_start}), "
                  f"|Phi(k, j)| <= {t.constant:.4g} * {t.rate:.6g}^(k-j)") if t.contracts else \
             f"no window up to {t.max_window} steps contracts (|Phi| = {t.contraction:.4g} from step {t.worst_start})"
-        return (f"{verdict}: |Phi(k, j)| <= {ly.constant:.4g} * {ly.rate:.6g}^(k-j) (Lyapunov, c1 = {ly.c1:.4g}, "
-                f"c2 = {ly.c2:.4g}, below 1 after {ly.decay_steps:g} steps, window {ly.max_window}); exact: {exact}; "
+        return (f"{verdict}: |Phi(k, j)| <= {ly.constant:.4g} * {ly.rate:.6g}^(k-j) (Lyapunov, every {ly.window}-step "
+                f"window's bound <= {ly.contraction:.4g} from step {ly.worst_start}, window {ly.max_window}; "
+                f"c1 = {ly.c1:.4g}, c2 = {ly.c2:.4g}); exact: {exact}; "
                 f"peak |Phi| over windows up to {t.peak_length} steps {t.peak:.4g}; slow variation "
                 f"{'holds' if self.slow.holds else 'does not hold'} (delta = {self.slow.delta:.3g}); frozen check: "
                 f"{self.frozen_unstable_steps} unstable steps, max radius {self.frozen_max_radius:.4g}")

@@ -4,22 +4,46 @@
 
     P(k) = A(k)^T P(k+1) A(k) + Q, \\quad P(N) = P_N, \\qquad c_1 I \\preceq P(k) \\preceq c_2 I
 
-Along the loop ``V(k) = z' P(k) z`` falls by ``z' Q z >= q |z|^2`` each step, so
-``V(k+1) <= (1 - q / c2) V(k)`` and
+Along the loop ``V(k) = z' P(k) z`` falls by exactly ``z' Q z = q |z|^2`` each step (``Q = q I``), and
+``|z|^2 >= V(k) / lambda_max(P(k))``, so every step contracts V by its own factor
 
 .. math::
 
-    |\\Phi(k, j)| \\le \\sqrt{c_2 / c_1} \\, (1 - q / c_2)^{(k-j)/2}
+    V(k+1) \\le \\left(1 - \\frac{q}{\\lambda_{max}(P(k))}\\right) V(k), \\qquad
+    |\\Phi(k, j)| \\le B(j, k) = \\sqrt{\\frac{\\lambda_{max}(P(j))}{\\lambda_{min}(P(k))}
+    \\prod_{i=j}^{k-1} \\left(1 - \\frac{q}{\\lambda_{max}(P(i))}\\right)}
 
-(the discrete-time Lyapunov criterion for uniform exponential stability, Rugh, *Linear System
-Theory*, 2nd ed. 1996, the chapter on discrete-time Lyapunov stability criteria, with ``Q = q I``). ``P(k) = sum_i Phi(i, k)' Q Phi(i, k)`` is the least solution of the per-step LMIs
+for every pair ``j <= k <= N`` (``|z(k)|^2 <= V(k) / lambda_min(P(k))``, ``V(j) <= lambda_max(P(j)) |z(j)|^2``:
+the discrete-time Lyapunov criterion for uniform exponential stability, Rugh, *Linear System Theory*,
+2nd ed. 1996, the chapter on discrete-time Lyapunov stability criteria, with the decrease taken step by
+step rather than at its worst). Bounding every factor by ``1 - q/c2`` gives the single-rate bound
+``sqrt(c2/c1) (1 - q/c2)^((k-j)/2)`` (``uniform_constant``, ``uniform_rate``), which is true but needs
+about ``c2 ln(c2/c1)`` steps to fall below 1: a stretch where ``P`` is large (a transient that grows
+the state before it contracts) sets the rate of the whole run. The per-step bound keeps each step's
+own factor; for n = 1 it is exact (``1 - q/P(k) = a(k)^2 P(k+1)/P(k)``: the product telescopes to
+``prod |a(i)|``).
+
+The certificate reads ``B`` over windows, as :mod:`toolkit.truth.transition` reads ``|Phi|``: with
+``theta = max_j B(j, j+L) < 1`` for a window length L (the shortest of 1, 2, 4, ... up to ``max_window``)
+and ``rate = theta^(1/L)``,
+
+.. math::
+
+    |\\Phi(k, j)| \\le B(j, k) \\le c \\, r^{k-j}, \\qquad r = \\theta^{1/L}, \\quad
+    c = \\max_{j \\le k} B(j, k) \\, r^{-(k-j)} \\le M / \\theta
+
+(``B(j, k) <= B(j, m) B(m, k)``, since ``lambda_max(P(m)) >= lambda_min(P(m))``, so a long window is
+full windows, each at most theta, times a shorter one, at most M). ``log B(j, k) = a(j) - d(k) + S(k)
+- S(j)`` with prefix sums S, so theta costs O(N) per window length and c is one running maximum, O(N).
+
+``P(k) = sum_i Phi(i, k)' Q Phi(i, k)`` is the least solution of the per-step LMIs
 ``A(k)' P(k+1) A(k) - P(k) <= -Q`` with ``P(N) >= P_N``, so ``c2`` here is the smallest a Lyapunov
 certificate of this form can have (the tests check it against cvxpy).
 
 The terminal ``P_N`` is the frozen Lyapunov solution of the last closed loop when it is Schur stable
-(the run continued with its last gain held), else ``Q``. On a finite run every bound is finite; the
-certificate is worth something when it contracts within a window much shorter than the run, and
-``certified`` asks that the bound fall below 1 within ``max_window`` steps.
+(the run continued with its last gain held), else ``Q``; the bound holds for any ``P_N >= q I``. Every
+figure is of the finite run; ``certified`` asks that every window of some length up to ``max_window``
+contract by the bound, so the run holds at least two such windows.
 """
 
 from __future__ import annotations
@@ -33,7 +57,7 @@ from ..jit import JIT
 from ..validation import check_nonnegative_int, check_positive
 from .transition import check_schedule, default_window, sym_eig_extremes
 
-__all__ = ["LyapunovCertificate", "lyapunov_certificate", "lyapunov_sequence", "terminal_weight"]
+__all__ = ["LyapunovCertificate", "lyapunov_certificate", "lyapunov_sequence", "terminal_weight", "step_bounds"]
 
 OVERFLOW = 1e200
 """``lambda_max(P(k))`` beyond this ends the recursion: the loop grows by more than 1e100 over the
@@ -106,12 +130,18 @@ def lyapunov_sequence(A, q: float = 1.0, P_N=None) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LyapunovCertificate:
-    """``c1 I <= P(k) <= c2 I`` over the run, hence ``|Phi(k, j)| <= constant rate^(k-j)`` with
-    ``constant = sqrt(c2 / c1)`` and ``rate = sqrt(1 - q / c2)`` (per step, of the state's norm).
+    """The per-step Lyapunov bound ``B(j, k) >= |Phi(k, j)|`` read over windows (module docstring).
 
-    ``decay_steps``: the fewest steps after which the bound is below 1 (every state shrinks);
-    ``worst_step``: the k of ``c2``; ``overflow_step``: where the recursion passed ``OVERFLOW``
-    (then ``c2 = inf``), else None; ``certified``: ``decay_steps <= max_window``.
+    ``window``: the shortest window length L = 1, 2, 4, ... (at most ``max_window``) whose every window's
+    bound is below 1, else the longest tried; ``contraction``: ``theta = max_j B(j, j+L)`` and
+    ``worst_start`` its j; ``constant``, ``rate``: the stated bound ``|Phi(k, j)| <= constant rate^(k-j)``
+    for every pair of the run, with ``rate = theta^(1/L)`` and ``constant = max_{j<=k} B(j, k)
+    rate^-(k-j)`` (at most ``M / theta``, M the largest bound of a window shorter than L);
+    ``certified``: ``theta < 1`` (then the rate is below 1). ``c1``, ``c2``: ``c1 I <= P(k) <= c2 I``
+    over the run, ``worst_step`` the k of c2; ``uniform_constant``, ``uniform_rate``: the single-rate
+    bound ``sqrt(c2/c1) (1 - q/c2)^((k-j)/2)`` they give, looser, and true as well;
+    ``overflow_step``: where the recursion passed ``OVERFLOW`` (then nothing is bounded: the constant
+    and rate are inf), else None.
     """
 
     c1: float
@@ -120,29 +150,73 @@ class LyapunovCertificate:
     worst_step: int
     overflow_step: int | None
     max_window: int
+    window: int
+    contraction: float
+    worst_start: int
+    constant: float
+    rate: float
 
     @property
-    def constant(self) -> float:
+    def certified(self) -> bool:
+        return bool(self.overflow_step is None and self.contraction < 1.0)
+
+    @property
+    def uniform_constant(self) -> float:
         return float(np.sqrt(self.c2 / self.c1))
 
     @property
-    def rate(self) -> float:
+    def uniform_rate(self) -> float:
         return float(np.sqrt(1.0 - self.q / self.c2))
 
     @property
     def decay_steps(self) -> float:
-        if not np.isfinite(self.c2):
+        """The fewest steps T after which the stated bound ``constant rate^T`` is below 1 (inf when the
+        rate is not below 1)."""
+        if not (np.isfinite(self.constant) and self.rate < 1.0):
             return float("inf")
-        # sqrt(c2/c1) (1 - q/c2)^(T/2) < 1  <=>  T > log(c2/c1) / -log(1 - q/c2)
-        return float(np.floor(np.log(self.c2 / self.c1) / -np.log1p(-self.q / self.c2)) + 1)
-
-    @property
-    def certified(self) -> bool:
-        return bool(self.decay_steps <= self.max_window)
+        return float(np.floor(np.log(self.constant) / -np.log(self.rate)) + 1) if self.rate > 0 else 1.0
 
     def bound(self, steps) -> np.ndarray:
         """The certified bound on ``|Phi(j + steps, j)|``."""
-        return self.constant * self.rate ** np.asarray(steps, dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self.constant * self.rate ** np.asarray(steps, dtype=float)
+
+
+LOG_DECREMENT_FLOOR = -300.0
+"""The per-step log decrement ``(1/2) log(1 - q/lambda_max(P(k)))`` is taken at least this: it is
+``-inf`` only when ``P(k) = q I`` (``A(k) = 0``), and a larger figure keeps the bound an upper bound."""
+
+
+def step_bounds(lam_min: np.ndarray, lam_max: np.ndarray, q: float):
+    """The terms of ``log B(j, k) = a(j) - d(k) + S(k) - S(j)``: ``a = (1/2) log lambda_max(P)``,
+    ``d = (1/2) log lambda_min(P)`` (at least ``(1/2) log q``: ``P(k) >= q I``) and the prefix sums
+    ``S(k) = sum_{i<k} (1/2) log(1 - q / lambda_max(P(i)))`` (N + 1 each)."""
+    hi = np.maximum(lam_max, q)
+    ell = np.maximum(0.5 * np.log1p(-q / hi[:-1]), LOG_DECREMENT_FLOOR)
+    S = np.concatenate([[0.0], np.cumsum(ell)])
+    return 0.5 * np.log(hi), 0.5 * np.log(np.maximum(lam_min, q)), S
+
+
+def _windows(a, d, S, W: int):
+    """The shortest L = 1, 2, 4, ..., W with ``max_j log B(j, j+L) < 0`` (else W): L, that max, its j."""
+    N = S.shape[0] - 1
+    L = 1
+    while True:
+        j = np.arange(N - L + 1)
+        b = a[j] - d[j + L] + S[j + L] - S[j]
+        worst = int(np.argmax(b))
+        if b[worst] < 0.0 or 2 * L > W:
+            return L, float(b[worst]), worst
+        L *= 2
+
+
+def _log_constant(a, d, S, log_rate: float) -> float:
+    """``max_{j<=k} log B(j, k) - (k - j) log_rate`` in O(N): ``[a(j) - S(j) + j log_rate]`` (its running
+    max over j <= k) minus ``[d(k) - S(k) + k log_rate]``."""
+    k = np.arange(S.shape[0], dtype=float)
+    u = a - S + k * log_rate
+    v = d - S + k * log_rate
+    return float(np.max(np.maximum.accumulate(u) - v))
 
 
 def lyapunov_certificate(A, q: float = 1.0, max_window: int | None = None) -> LyapunovCertificate:
@@ -158,8 +232,16 @@ def lyapunov_certificate(A, q: float = 1.0, max_window: int | None = None) -> Ly
     # P(k) >= q I holds exactly (P(N) >= q I, and each step adds q I to a PSD term); a computed eigenvalue
     # below q is rounding, which is large beside a huge lambda_max (a growing loop)
     if over >= 0:
-        return LyapunovCertificate(c1=max(float(np.min(lam_min[over:])), q), c2=float("inf"), q=q, worst_step=over,
-                                   overflow_step=over, max_window=W)
+        inf = float("inf")
+        return LyapunovCertificate(c1=max(float(np.min(lam_min[over:])), q), c2=inf, q=q, worst_step=over,
+                                   overflow_step=over, max_window=W, window=W, contraction=inf, worst_start=over,
+                                   constant=inf, rate=inf)
     worst = int(np.argmax(lam_max))
+    a, d, S = step_bounds(lam_min, lam_max, q)
+    L, log_theta, start = _windows(a, d, S, W)
+    log_rate = log_theta / L
+    with np.errstate(over="ignore"):
+        constant, theta, rate = (float(np.exp(v)) for v in (_log_constant(a, d, S, log_rate), log_theta, log_rate))
     return LyapunovCertificate(c1=max(float(np.min(lam_min)), q), c2=float(lam_max[worst]), q=q, worst_step=worst,
-                               overflow_step=None, max_window=W)
+                               overflow_step=None, max_window=W, window=L, contraction=theta, worst_start=start,
+                               constant=constant, rate=rate)
