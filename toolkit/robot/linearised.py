@@ -35,6 +35,7 @@ from numba import njit
 from ..engine.config import JIT
 from ..errors import InputError
 from ..truth.certificate import Certificate, certify_schedule
+from ..truth.products import product_into
 from ..validation import _real_array, check_finite
 from .contact import force_ramp, loop_input, loop_matrix, spring_damper
 
@@ -68,14 +69,7 @@ def _lift(A_in, b, h, K1, L, head, tail):
                 M[a, 5] = h[i] * b[a]
             M[4, 4] = 1.0
             M[5, 5] = 1.0
-            ss = 0.0
-            for a in range(6):
-                for c in range(6):
-                    acc = 0.0
-                    for r in range(6):
-                        acc += M[a, r] * cur[r, c]
-                    nxt[a, c] = acc
-                    ss += acc * acc
+            ss = product_into(M, cur, nxt)
             cur[:, :] = nxt
             head[k] = max(head[k], np.sqrt(ss))
         L[k] = cur
@@ -89,14 +83,7 @@ def _lift(A_in, b, h, K1, L, head, tail):
                     M[a, c] = A_in[k, a, c]
                 M[a, 4] = (1.0 - h[i]) * b[a]
                 M[a, 5] = h[i] * b[a]
-            ss = 0.0
-            for a in range(6):
-                for c in range(6):
-                    acc = 0.0
-                    for r in range(6):
-                        acc += cur[a, r] * M[r, c]
-                    nxt[a, c] = acc
-                    ss += acc * acc
+            ss = product_into(cur, M, nxt)
             cur[:, :] = nxt
             tail[k] = max(tail[k], np.sqrt(ss))
 

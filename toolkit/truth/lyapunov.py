@@ -55,6 +55,7 @@ from numba import njit
 
 from ..jit import JIT
 from ..validation import check_nonnegative_int, check_positive
+from .products import product_into
 from .transition import check_schedule, default_window, sym_eig_extremes
 
 __all__ = ["LyapunovCertificate", "lyapunov_certificate", "lyapunov_sequence", "terminal_weight", "step_bounds"]
@@ -79,20 +80,11 @@ def _backward(A, q, P_N, lam_min, lam_max, P_out):
     if keep:
         P_out[N] = P
     for k in range(N - 1, -1, -1):
-        Ak = A[k]
-        for i in range(n):  # T = P(k+1) A(k)
-            for j in range(n):
-                acc = 0.0
-                for r in range(n):
-                    acc += P[i, r] * Ak[r, j]
-                T[i, j] = acc
-        for i in range(n):  # P(k) = A(k)' T + q I, symmetrised
-            for j in range(i, n):
-                acc = 0.0
-                for r in range(n):
-                    acc += Ak[r, i] * T[r, j]
-                nxt[i, j] = acc
-                nxt[j, i] = acc
+        product_into(P, A[k], T)  # T = P(k+1) A(k)
+        product_into(A[k].T, T, nxt)  # P(k) = A(k)' T + q I, symmetrised
+        for i in range(n):
+            for j in range(i + 1, n):
+                nxt[i, j] = nxt[j, i] = 0.5 * (nxt[i, j] + nxt[j, i])
             nxt[i, i] += q
         P[:, :] = nxt
         lam_min[k], lam_max[k] = sym_eig_extremes(P, work)

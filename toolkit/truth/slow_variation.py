@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..jit import JIT
+from .products import product_into
 from .transition import check_schedule, log_norm2, spectral_radii, sym_eig_extremes
 
 __all__ = ["SlowVariation", "slow_variation", "frozen_lyapunov"]
@@ -50,29 +51,12 @@ def frozen_lyapunov(A, stable, P):
             for j in range(n):
                 Pk[i, j] = 1.0 if i == j else 0.0
         for it in range(64):
-            for i in range(n):  # T = P Ak
-                for j in range(n):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += Pk[i, r] * Ak[r, j]
-                    T[i, j] = acc
-            for i in range(n):  # P <- P + Ak' P Ak
-                for j in range(n):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += Ak[r, i] * T[r, j]
-                    nxt[i, j] = Pk[i, j] + acc
+            product_into(Pk, Ak, T)  # T = P Ak
+            product_into(Ak.T, T, nxt)  # P <- P + Ak' P Ak, symmetrised
             for i in range(n):
                 for j in range(n):
-                    Pk[i, j] = 0.5 * (nxt[i, j] + nxt[j, i])
-            ss = 0.0
-            for i in range(n):  # Ak <- Ak Ak
-                for j in range(n):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += Ak[i, r] * Ak[r, j]
-                    T[i, j] = acc
-                    ss += acc * acc
+                    Pk[i, j] += 0.5 * (nxt[i, j] + nxt[j, i])
+            ss = product_into(Ak, Ak, T)  # Ak <- Ak Ak
             Ak[:, :] = T
             if ss < 1e-18:
                 break

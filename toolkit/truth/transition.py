@@ -28,6 +28,7 @@ from numba import njit
 from ..jit import JIT
 from ..errors import InputError
 from ..validation import _real_array, check_finite, check_nonnegative_int
+from .products import product_into
 
 __all__ = ["closed_loop_schedule", "check_schedule", "TransitionGrowth", "transition_growth", "Monodromy",
            "monodromy", "sym_eig_extremes", "log_norm2", "spectral_radii"]
@@ -130,14 +131,7 @@ def log_norm2(M, gram, work):
 def _scaled_product(X, Y, out):
     """``out = X Y / |X Y|_F``; returns ``log |X Y|_F`` (``-inf`` and out = 0 when the product is 0)."""
     n = X.shape[0]
-    ss = 0.0
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for r in range(n):
-                acc += X[i, r] * Y[r, j]
-            out[i, j] = acc
-            ss += acc * acc
+    ss = product_into(X, Y, out)
     if ss == 0.0:
         return -np.inf
     f = np.sqrt(ss)
@@ -175,13 +169,7 @@ def _double(W, logs, L, W2, logs2, lognorm2):
 @njit(**JIT)
 def _gram_max(M, gram, work):
     """``lambda_max(M'M) = |M|_2^2``."""
-    n = M.shape[0]
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for r in range(n):
-                acc += M[r, i] * M[r, j]
-            gram[i, j] = acc
+    product_into(M.T, M, gram)
     return sym_eig_extremes(gram, work)[1]
 
 
@@ -203,13 +191,7 @@ def _peak(A, length):
         scale = 0.0  # log of the factor taken out of cur
         local = 0.0  # the largest |cur|_2^2 since the last rescaling
         for i in range(min(length, N - j)):
-            Ak = A[j + i]
-            for a in range(n):
-                for b in range(n):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += Ak[a, r] * cur[r, b]
-                    nxt[a, b] = acc
+            product_into(A[j + i], cur, nxt)
             cur[:, :] = nxt
             g = _gram_max(cur, gram, work)
             if g > local:
