@@ -50,9 +50,10 @@ def test_planar_arm_loop_certified_and_a_too_light_admittance_is_not(short_episo
     sc = short_episodic
     robot = load_robot("planar2")
     K = cached_ground_truth(sc.problem).K_opt
-    # the Lyapunov bound falls below 1 after ~c2 ln(c2/c1) = 352 outer steps here (c2 = 80.6), more than the
-    # default window of a 600-step run (256): over this short run only the exact window contraction
-    # (16 steps) shows the loop contracting; the whole profile is certified with the default (the slow test)
+    # the 6-state loop's per-step Lyapunov bound takes each step's worst direction: its 256-step windows
+    # (the default window of a 600-step run) are still bounded by 1.12 only, its 512-step ones by 0.14,
+    # while the exact products contract over 16 steps; the whole profile is certified with the default
+    # window (the slow test)
     short = certify_robot_loop(sc, robot, K)
     assert not short.certified and short.outer.transition.contracts and not short.outer.agrees
     cert = certify_robot_loop(sc, robot, K, max_window=512)

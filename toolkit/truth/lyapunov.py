@@ -127,8 +127,10 @@ class LyapunovCertificate:
     ``window``: the shortest window length L = 1, 2, 4, ... (at most ``max_window``) whose every window's
     bound is below 1, else the longest tried; ``contraction``: ``theta = max_j B(j, j+L)`` and
     ``worst_start`` its j; ``constant``, ``rate``: the stated bound ``|Phi(k, j)| <= constant rate^(k-j)``
-    for every pair of the run, with ``rate = theta^(1/L)`` and ``constant = max_{j<=k} B(j, k)
-    rate^-(k-j)`` (at most ``M / theta``, M the largest bound of a window shorter than L);
+    for every pair of the run, ``constant = max_{j<=k} B(j, k) rate^-(k-j)`` exactly, with the rate of
+    the windows' ``theta_L^(1/L)`` (L = 1, 2, 4, ... up to ``max_window``; ``theta^(1/L)`` gives a
+    constant at most ``M / theta``, M the largest bound of a window shorter than L) and the single-rate
+    ``uniform_rate`` whose bound falls below 1 soonest;
     ``certified``: ``theta < 1`` (then the rate is below 1). ``c1``, ``c2``: ``c1 I <= P(k) <= c2 I``
     over the run, ``worst_step`` the k of c2; ``uniform_constant``, ``uniform_rate``: the single-rate
     bound ``sqrt(c2/c1) (1 - q/c2)^((k-j)/2)`` they give, looser, and true as well;
@@ -189,17 +191,17 @@ def step_bounds(lam_min: np.ndarray, lam_max: np.ndarray, q: float):
     return 0.5 * np.log(hi), 0.5 * np.log(np.maximum(lam_min, q)), S
 
 
-def _windows(a, d, S, W: int):
-    """The shortest L = 1, 2, 4, ..., W with ``max_j log B(j, j+L) < 0`` (else W): L, that max, its j."""
+def _windows(a, d, S, W: int) -> list:
+    """``(L, max_j log B(j, j+L), its j)`` for every L = 1, 2, 4, ..., W."""
     N = S.shape[0] - 1
-    L = 1
-    while True:
+    out, L = [], 1
+    while L <= W:
         j = np.arange(N - L + 1)
         b = a[j] - d[j + L] + S[j + L] - S[j]
         worst = int(np.argmax(b))
-        if b[worst] < 0.0 or 2 * L > W:
-            return L, float(b[worst]), worst
+        out.append((L, float(b[worst]), worst))
         L *= 2
+    return out
 
 
 def _log_constant(a, d, S, log_rate: float) -> float:
@@ -230,10 +232,22 @@ def lyapunov_certificate(A, q: float = 1.0, max_window: int | None = None) -> Ly
                                    constant=inf, rate=inf)
     worst = int(np.argmax(lam_max))
     a, d, S = step_bounds(lam_min, lam_max, q)
-    L, log_theta, start = _windows(a, d, S, W)
-    log_rate = log_theta / L
+    levels = _windows(a, d, S, W)
+    # the verdict: the shortest window whose every bound contracts (else the longest)
+    L, log_theta, start = next((lv for lv in levels if lv[1] < 0.0), levels[-1])
+    # the stated rate: any r gives a true bound with its own exact constant c(r); of the windows' rates
+    # theta_L^(1/L) and the single-rate bound's sqrt(1 - q/c2) (at which c(r) <= sqrt(c2/c1)), the one
+    # whose bound falls below 1 soonest (log c / -log r steps), the smaller rate on a tie
+    log_rates = [lt / Lv for Lv, lt, _ in levels] + [max(0.5 * np.log1p(-q / lam_max[worst]), LOG_DECREMENT_FLOOR)]
+    best = None
+    for lr in log_rates:
+        lc = _log_constant(a, d, S, lr)
+        key = (lc / -lr if lr < 0.0 else np.inf, lr)
+        if best is None or key < best[0]:
+            best = (key, lc, lr)
+    _, log_c, log_rate = best
     with np.errstate(over="ignore"):
-        constant, theta, rate = (float(np.exp(v)) for v in (_log_constant(a, d, S, log_rate), log_theta, log_rate))
+        constant, theta, rate = (float(np.exp(v)) for v in (log_c, log_theta, log_rate))
     return LyapunovCertificate(c1=max(float(np.min(lam_min)), q), c2=float(lam_max[worst]), q=q, worst_step=worst,
                                overflow_step=None, max_window=W, window=L, contraction=theta, worst_start=start,
                                constant=constant, rate=rate)
