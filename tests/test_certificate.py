@@ -332,6 +332,9 @@ def test_per_step_bound_dominates_every_transition(rng):
             ly = lyapunov_certificate(A, q=q)
             if ly.certified:
                 assert ly.rate < 1.0 and transition_growth(A).contracts
+            # the stated bound falls below 1 no later than the single-rate bound sqrt(c2/c1) (1 - q/c2)^(T/2)
+            single = np.floor(np.log(ly.c2 / ly.c1) / -np.log1p(-q / ly.c2)) + 1
+            assert ly.decay_steps <= single
 
 
 def test_non_normal_transient_the_bound_reaches_later_than_the_exact_windows():
