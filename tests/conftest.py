@@ -8,6 +8,18 @@ import pytest
 from toolkit.model.scenarios import build_scenario
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_drivers(request):
+    """For a session of more than 50 tests (the suite, the fast lane): every method's drivers compiled
+    (or loaded from the cache) first, one process per core, so that a fresh clone's cold compile runs
+    two at a time instead of one test after another (``occ compile``). ``OCC_TEST_PRECOMPILE=0`` skips
+    it; a session of a few tests compiles on first use."""
+    if request.session.testscollected > 50 and os.environ.get("OCC_TEST_PRECOMPILE", "1") != "0":
+        from toolkit.study.precompile import precompile
+
+        precompile(workers=os.cpu_count() or 1)
+
+
 @pytest.fixture(scope="session")
 def paper_scenario():
     return build_scenario("paper")

@@ -200,6 +200,14 @@ def _parser() -> argparse.ArgumentParser:
     cert.add_argument("--period", type=int, default=None, help="the schedule's period: report the monodromy matrix")
     cert.add_argument("--out", default=None, metavar="DIR", help="also write DIR/certificate.json")
 
+    comp = _sub(sub, "compile", "compile the drivers of the methods ahead, in parallel (once per installation)",
+                "Compile (or load from Numba's cache) every compiled driver of the methods, the methods split across "
+                "worker processes: a first run then starts warm. occ reproduce does this first. Prints one line per "
+                "method with its time (a compile: tens of seconds; a load from the cache: about one).")
+    comp.add_argument("--method", action="append", default=None, choices=NAMES, metavar="METHOD",
+                      help="only these methods (repeatable; default: all)")
+    comp.add_argument("--workers", type=int, default=None, help="processes at once (default: the number of cores)")
+
     bench = _sub(sub, "bench", "benchmarks that print JSON lines: core | longrun | robot | ensemble | dimension; "
                  "generalise: a method over a family of tasks",
                  "Benchmarks that print their figures (µs per step, steps per second, real-time factor, memory) "

@@ -5,6 +5,7 @@ take 1 s)."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -19,6 +20,7 @@ from .study import bench
 from .study.certify import certify_files
 from .study.compare import compare, markdown_table
 from .study.generalise import command as generalise
+from .study.precompile import precompile
 from .study.output import ResultSet, _json_safe, prepare_out_dir, summary, write_inner_log, write_summary, write_trace
 from .study.reproduce import reproduce
 from .study.run import run
@@ -254,9 +256,17 @@ def _certify(args) -> int:
     return 0 if cert.certified else 1
 
 
+def _compile(args) -> int:
+    """``occ compile``: every driver of the methods, ``--workers`` processes at once (default: the cores)."""
+    workers = (os.cpu_count() or 1) if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
+    precompile(args.method, workers=workers)
+    return 0
+
+
 def _fmt(v):
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "reproduce": _reproduce, "verify": _verify,
-            "sweep": _sweep, "tune": _tune, "bench": _bench, "certify": _certify}
+            "sweep": _sweep, "tune": _tune, "bench": _bench, "certify": _certify,
+            "compile": _compile}

@@ -9,6 +9,7 @@ Everything is written into a temporary directory beside ``DIR`` and swapped in w
 from __future__ import annotations
 
 import json
+import os
 import time
 from importlib.resources import files
 
@@ -22,6 +23,7 @@ from ..robot.loop import RobotOptions
 from ..truth.ground_truth import cached_ground_truth
 from ..truth.stability import spectral_radius
 from . import certify, checks, figures
+from .precompile import precompile
 from .metrics import across_seeds
 from .output import ResultSet, _json_safe
 from .pareto import dominated, nondominated
@@ -113,6 +115,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     result_set = ResultSet(out, "report.json", "reproduce")
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
+    precompile(workers=os.cpu_count() or 1, stream=None if show_progress else False)  # the drivers, cores at once
     tasks = len(WEIGHT_CASES) * 2 + 2 + len(EPISODIC) + 2 + 2
     bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
     rows, files = [], []

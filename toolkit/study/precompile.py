@@ -1,0 +1,104 @@
+"""Compile ahead: every compiled driver of the package's methods, in parallel across cores, once.
+
+Numba compiles a driver the first time it runs for a method and caches it next to the sources; a later
+process loads it from the cache in about a second. :func:`precompile` runs, for each method, the two
+calls that compile all it needs (the ensemble's :func:`toolkit.engine.fused.run_block` with its scoring
+and ``lqr`` reference, and the traced loop :func:`toolkit.engine.fused.run_one` with the reference's),
+on a short scenario, the methods split across ``workers`` processes (a compile is single-threaded, so
+two workers halve the wait on two cores). ``occ compile`` and ``occ reproduce`` call it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+
+from ..critics import registry
+from ..errors import InputError
+from ..model.scenarios import build_scenario
+from .run import run
+
+__all__ = ["Compiled", "precompile", "warm_method"]
+
+WARM_STEPS = 40
+"""Steps of the short run that compiles a method's drivers (any length compiles the same code)."""
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """One method made ready: ``wall_s`` the seconds it took (a compile: tens of seconds; a load from
+    the cache: about one)."""
+
+    method: str
+    wall_s: float
+
+
+def warm_method(name: str) -> Compiled:
+    """Compile (or load from the cache) every driver ``name`` runs: the ensemble and the traced path on
+    a :data:`WARM_STEPS`-step ``paper`` scenario, and the episodic profile's re-triggered reference."""
+    start = time.perf_counter()
+    for scenario in ("paper", "episodic"):
+        sc = build_scenario(scenario, steps=WARM_STEPS)
+        run(sc, name, seeds=(0,), traces=False)
+        run(sc, name, seeds=(0,), traces=True)
+    return Compiled(name, time.perf_counter() - start)
+
+
+def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
+    """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
+    once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
+
+    Parameters
+    ----------
+    methods : iterable of str, optional
+        Method names of :mod:`toolkit.critics.registry` (aliases allowed); default all.
+    workers : int
+        Processes compiling at once (1: in this process).
+    stream : file, None or False
+        Where the progress lines go (None: stderr; False: nowhere).
+
+    Returns
+    -------
+    list of Compiled
+        One per method, in the order they became ready.
+
+    Examples
+    --------
+    >>> from toolkit.study.precompile import precompile
+    >>> [c.method for c in precompile(["lqr"], workers=1, stream=False)]
+    ['lqr']
+
+    Raises
+    ------
+    InputError
+        An unknown method name, or ``workers`` below 1.
+    """
+    names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
+    if not isinstance(workers, int) or workers < 1:
+        raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
+    out = sys.stderr if stream is None else stream
+    start = time.perf_counter()
+    done: list[Compiled] = []
+
+    def report(item: Compiled) -> None:
+        done.append(item)
+        if out is not False:
+            print(f"compile: {item.method} ready in {item.wall_s:.1f} s ({len(done)}/{len(names)}, "
+                  f"{time.perf_counter() - start:.1f} s elapsed)", file=out, flush=True)
+
+    if out is not False:
+        print(f"compile: the drivers of {', '.join(names)} ({min(workers, len(names))} at once; once per "
+              "installation, cached after)", file=out, flush=True)
+    if workers == 1 or len(names) == 1:
+        for name in names:
+            report(warm_method(name))
+        return done
+    with ProcessPoolExecutor(max_workers=min(workers, len(names)),
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(warm_method, name) for name in names]
+        for fut in as_completed(futures):
+            report(fut.result())
+    return done
