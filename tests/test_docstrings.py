@@ -68,8 +68,13 @@ def _own_source(obj):
     """The code whose raises the docstring answers for: a function's body, a class's constructor."""
     if not inspect.isclass(obj):
         return inspect.getsource(obj)
-    parts = [inspect.getsource(obj.__dict__[f]) for f in ("__init__", "__post_init__", "__new__")
-             if f in obj.__dict__ and inspect.isfunction(obj.__dict__[f])]
+    parts = []
+    for f in ("__init__", "__post_init__", "__new__"):
+        if f in obj.__dict__ and inspect.isfunction(obj.__dict__[f]):
+            try:
+                parts.append(inspect.getsource(obj.__dict__[f]))
+            except OSError:   # a dataclass's generated __init__ has no source (its checks are in __post_init__)
+                pass
     return "\n".join(parts)
 
 
