@@ -20,10 +20,45 @@ __all__ = ["Environment", "paper_profile", "abrupt_profile", "constant_environme
 
 @dataclass(frozen=True)
 class Environment:
-    """``Ae`` of shape (N, n, n) and ``Be`` of shape (N, n, m): the matrices of (1) at steps 0..N-1.
+    """The unknown environment (1): ``x(k+1) = Ae(k) x(k) + Be(k) f(k)`` at steps 0..N-1.
 
-    Invariant: both finite, with the same number of steps N >= 1. The arrays are the environment's own
-    (copies of what was given, read-only); the caller's arrays are neither kept nor changed.
+    Invariant: both matrices finite, with the same number of steps N >= 1. The arrays are the
+    environment's own (copies of what was given, read-only); the caller's arrays are neither kept nor
+    changed.
+
+    Parameters
+    ----------
+    Ae : (N, n, n) or (N,) array_like
+        The state matrices of (1), one per step (a 1-D array: a scalar environment, n = 1).
+    Be : (N, n, m) or (N,) array_like
+        The input matrices of (1), one per step.
+    name : str, optional
+        A label of the environment (``"custom"``).
+
+    Attributes
+    ----------
+    Ae : (N, n, n) ndarray
+        Read-only copy of ``Ae``.
+    Be : (N, n, m) ndarray
+        Read-only copy of ``Be``.
+    name : str
+        The label.
+
+    Raises
+    ------
+    InputError
+        If a shape does not match, the steps differ, there is no step or an entry is not finite.
+
+    References
+    ----------
+    The environment model (1) of the paper (Wang, Li, Ge, Lee, Section II).
+
+    Examples
+    --------
+    >>> from toolkit import Environment
+    >>> env = Environment([0.9, 0.8], [-0.1, -0.2])
+    >>> env.Ae.shape, env.Be.shape, env.steps
+    ((2, 1, 1), (2, 1, 1), 2)
     """
 
     Ae: np.ndarray
@@ -71,12 +106,40 @@ class Environment:
 
 
 def paper_profile(steps: int, start: int = 0) -> Environment:
-    """The simulation values (53), steps ``start .. start+steps-1``::
+    """The simulation values (53) of the paper, steps ``start .. start+steps-1``::
 
         Ae(k) = 1 - 0.004 / (0.1 [sin(5e-4 k) + 1.1])
         Be(k) = -0.01 / (0.1 [sin(5e-4 k) + 1.1])
 
     The response to force is strongest at ``sin = -1`` (k ~ 9425): ``Ae = 0.6``, ``Be = -1.0``.
+
+    Parameters
+    ----------
+    steps : int
+        Number of steps N (at least 1).
+    start : int, optional
+        The first step k (0).
+
+    Returns
+    -------
+    Environment
+        The scalar environment (n = m = 1) named ``"paper"``.
+
+    Raises
+    ------
+    InputError
+        If ``steps`` is not an integer of at least 1.
+
+    References
+    ----------
+    The simulation profile (53) of the paper (Section IV).
+
+    Examples
+    --------
+    >>> from toolkit import paper_profile
+    >>> env = paper_profile(10000)
+    >>> round(float(env.Ae[9425, 0, 0]), 3), round(float(env.Be[9425, 0, 0]), 3)
+    (0.6, -1.0)
     """
     steps = check_nonnegative_int("steps", steps, minimum=1)
     k = np.arange(start, start + steps, dtype=float)
@@ -98,6 +161,35 @@ def abrupt_profile(steps: int = 6000, changes=ABRUPT_CHANGES) -> Environment:
     4000: the optimal K1 jumps by about 17 % at each change, K2 by about 9 %. ``envs/abrupt.csv`` is
     this profile written with :func:`repr` of each value (run it as
     ``occ simulate --scenario episodic --env-file envs/abrupt.csv``: 6000 steps, re-trigger every 300).
+
+    Parameters
+    ----------
+    steps : int, optional
+        Number of steps N (6000).
+    changes : sequence of (int, float), optional
+        The ``(start, factor)`` pairs of the damping, in order of ``start``
+        (:data:`ABRUPT_CHANGES`); each factor positive.
+
+    Returns
+    -------
+    Environment
+        The scalar environment named ``"abrupt"``.
+
+    Raises
+    ------
+    InputError
+        If ``steps`` is not an integer of at least 1 or a factor is not positive.
+
+    References
+    ----------
+    The simulation profile (53) of the paper (Section IV), with the damping scaled by ``c(k)``.
+
+    Examples
+    --------
+    >>> from toolkit import abrupt_profile, paper_profile
+    >>> env, smooth = abrupt_profile(), paper_profile(6000)
+    >>> bool(env.Be[1999, 0, 0] == smooth.Be[1999, 0, 0]), bool(env.Be[2000, 0, 0] == 4 * smooth.Be[2000, 0, 0])
+    (True, True)
     """
     steps = check_nonnegative_int("steps", steps, minimum=1)
     k = np.arange(steps, dtype=float)
@@ -109,7 +201,34 @@ def abrupt_profile(steps: int = 6000, changes=ABRUPT_CHANGES) -> Environment:
 
 
 def constant_environment(Ae, Be, steps: int) -> Environment:
-    """A time-invariant environment: the same ``Ae``, ``Be`` at every step."""
+    """A time-invariant environment: the same ``Ae``, ``Be`` at every step.
+
+    Parameters
+    ----------
+    Ae : (n, n) array_like or float
+        The state matrix of (1).
+    Be : (n, m) array_like or float
+        The input matrix of (1) (a vector of n entries: m = 1).
+    steps : int
+        Number of steps N (at least 1).
+
+    Returns
+    -------
+    Environment
+        The environment named ``"constant"``.
+
+    Raises
+    ------
+    InputError
+        If ``steps`` is not an integer of at least 1, or the matrices do not fit (1).
+
+    Examples
+    --------
+    >>> from toolkit import constant_environment
+    >>> env = constant_environment([[0.9, 0.1], [0.0, 0.8]], [-0.1, -0.2], steps=5)
+    >>> env.Ae.shape, env.Be.shape
+    ((5, 2, 2), (5, 2, 1))
+    """
     steps = check_nonnegative_int("steps", steps, minimum=1)
     Ae = np.atleast_2d(np.asarray(Ae, dtype=float))
     Be = np.asarray(Be, dtype=float)
@@ -119,7 +238,34 @@ def constant_environment(Ae, Be, steps: int) -> Environment:
 
 
 def from_callables(Ae: Callable[[int], object], Be: Callable[[int], object], steps: int) -> Environment:
-    """``Ae(k)`` and ``Be(k)`` given as functions of the step k (scalars or matrices)."""
+    """An environment whose ``Ae(k)`` and ``Be(k)`` are functions of the step k (scalars or matrices).
+
+    Parameters
+    ----------
+    Ae : callable
+        ``Ae(k)``: the state matrix of (1) at step k, a scalar or an (n, n) array.
+    Be : callable
+        ``Be(k)``: the input matrix at step k, a scalar or an (n, m) array.
+    steps : int
+        Number of steps N (at least 1).
+
+    Returns
+    -------
+    Environment
+        The environment named ``"callable"``.
+
+    Raises
+    ------
+    InputError
+        If ``steps`` is not an integer of at least 1, or a value is not finite or does not fit (1).
+
+    Examples
+    --------
+    >>> from toolkit import from_callables
+    >>> env = from_callables(lambda k: 1 - 0.01 * k, lambda k: -0.1, steps=3)
+    >>> env.Ae[:, 0, 0]
+    array([1.  , 0.99, 0.98])
+    """
     steps = check_nonnegative_int("steps", steps, minimum=1)
     A = np.array([np.atleast_2d(np.asarray(Ae(k), dtype=float)) for k in range(steps)])
     B = [np.asarray(Be(k), dtype=float) for k in range(steps)]
@@ -128,10 +274,35 @@ def from_callables(Ae: Callable[[int], object], Be: Callable[[int], object], ste
 
 
 def from_csv(path: str | Path) -> Environment:
-    """Read an environment file: one row per step.
+    r"""Read an environment file: one row per step.
 
     Scalar environments use the columns ``Ae,Be``; matrix ones ``Ae_i_j`` (n x n) and ``Be_i_j``
     (n x m), indices from 1. Extra columns are ignored. The number of rows sets the number of steps.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    Environment
+        The environment, named after the path.
+
+    Raises
+    ------
+    InputError
+        If the file cannot be read, a column is missing or repeated, a cell is not a finite number,
+        or there is no row; the message names the file, the row and the column.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from toolkit import from_csv
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "env.csv"
+    >>> _ = path.write_text("Ae,Be\n0.9,-0.1\n0.8,-0.2\n")
+    >>> from_csv(path).Be[:, 0, 0]
+    array([-0.1, -0.2])
     """
     path = Path(path)
     name = f"env-file {path}"
