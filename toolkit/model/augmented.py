@@ -20,7 +20,37 @@ WEIGHT_LIMIT = 1e100
 
 @dataclass(frozen=True)
 class Weights:
-    """``S1 = S1' >= 0`` weighs the tracking error and ``R1 = R1' > 0`` the force, in (44)."""
+    """The weights of the cost (44): ``S1 = S1' >= 0`` on the tracking error, ``R1 = R1' > 0`` on the force.
+
+    Parameters
+    ----------
+    S1 : (n, n) array_like or float
+        Weight of the tracking error ``x - xd``; symmetric positive semi-definite.
+    R1 : (m, m) array_like or float
+        Weight of the force ``f``; symmetric positive definite.
+
+    Attributes
+    ----------
+    S1, R1 : ndarray
+        The validated 2-D copies.
+
+    Raises
+    ------
+    InputError
+        If a matrix is not symmetric, ``S1`` not positive semi-definite, ``R1`` not positive definite,
+        or an entry exceeds :data:`WEIGHT_LIMIT`.
+
+    References
+    ----------
+    The cost function (44) of the paper (Section III-C).
+
+    Examples
+    --------
+    >>> from toolkit import Weights
+    >>> w = Weights(S1=1.0, R1=0.2)
+    >>> w.S1, w.R1
+    (array([[1.]]), array([[0.2]]))
+    """
 
     S1: np.ndarray
     R1: np.ndarray
@@ -38,9 +68,46 @@ class Weights:
 
 @dataclass(frozen=True)
 class AugmentedProblem:
-    """The time-varying LQ problem (48)-(49): ``A`` (N, l, l), ``B`` (N, l, m), ``S`` (l, l), ``R`` (m, m).
+    """The time-varying LQ problem (48)-(49) in the augmented state ``eta = [x; p]``.
 
-    ``n`` is the dimension of x, so ``eta[:n] = x`` and ``eta[n:] = p``.
+    ``n`` is the dimension of x, so ``eta[:n] = x`` and ``eta[n:] = p``; ``l = n + q``.
+
+    Parameters
+    ----------
+    A : (N, l, l) array_like
+        The augmented state matrices of (48).
+    B : (N, l, m) array_like
+        The augmented input matrices of (48).
+    S : (l, l) array_like
+        The state weight of (49).
+    R : (m, m) array_like
+        The input weight of (49).
+    n : int
+        The dimension of x.
+
+    Attributes
+    ----------
+    A, B, S, R : ndarray
+        The problem's own copies.
+    n : int
+        The dimension of x.
+
+    Raises
+    ------
+    InputError
+        If the shapes do not match or ``n`` is not a positive integer.
+
+    References
+    ----------
+    The augmented system (48) and its cost (49) of the paper (Section III-C).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import AugmentedProblem
+    >>> problem = AugmentedProblem(A=np.full((4, 1, 1), 0.9), B=np.ones((4, 1, 1)), S=[[1.0]], R=[[0.1]], n=1)
+    >>> problem.steps, problem.l, problem.m
+    (4, 1, 1)
     """
 
     A: np.ndarray
@@ -77,7 +144,45 @@ class AugmentedProblem:
 
 
 def augment(env: Environment, ref: Reference, weights: Weights) -> AugmentedProblem:
-    """Build (47): ``A = diag(Ae, U)``, ``B = [Be; 0]``, ``S = [[S1, -S1 G], [-G'S1, G'S1 G]]``, ``R = R1``."""
+    """Build the augmented problem (47) of an environment, a reference and the weights.
+
+    ``A = diag(Ae, U)``, ``B = [Be; 0]``, ``S = [[S1, -S1 G], [-G'S1, G'S1 G]]``, ``R = R1``: the
+    tracking cost ``(x - G p)' S1 (x - G p)`` of (44) written in ``eta = [x; p]``.
+
+    Parameters
+    ----------
+    env : Environment
+        The environment (1), with N steps.
+    ref : Reference
+        The reference generator (46).
+    weights : Weights
+        The weights of (44).
+
+    Returns
+    -------
+    AugmentedProblem
+        The problem (48)-(49) over the N steps.
+
+    Raises
+    ------
+    InputError
+        If the shapes of ``S1``, ``R1`` or ``G`` do not match the environment's x and f.
+
+    References
+    ----------
+    The augmentation (47) of the paper (Section III-C).
+
+    Examples
+    --------
+    >>> from toolkit import Reference, Weights, augment, paper_profile
+    >>> problem = augment(paper_profile(5), Reference(U=0.99, G=1.0, p0=0.4), Weights(S1=1.0, R1=0.2))
+    >>> problem.S
+    array([[ 1., -1.],
+           [-1.,  1.]])
+    >>> problem.A[0].round(4)
+    array([[0.9636, 0.    ],
+           [0.    , 0.99  ]])
+    """
     n, m, q = env.n, env.m, ref.q
     if weights.S1.shape != (n, n):
         raise InputError(f"S1: expected shape ({n}, {n}) to match the environment's x, got {weights.S1.shape}")

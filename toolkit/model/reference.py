@@ -14,11 +14,48 @@ __all__ = ["Reference"]
 
 @dataclass(frozen=True)
 class Reference:
-    """``U`` (q x q), ``G`` (n x q), the initial state ``p0`` (q), and an optional re-trigger period.
+    """The reference generator (46): ``p(k+1) = U p(k)``, ``xd(k) = G p(k)``, optionally re-triggered.
 
     With ``retrigger = T`` the state is set back to ``p0`` at steps T, 2T, ...; the transitions
     into those steps are not transitions of (46) and no temporal-difference update may use them.
-    Invariant: ``(U, G)`` observable, as (46) requires.
+    Invariant: ``(U, G)`` observable, as (46) requires, and ``U`` Schur stable (``f`` does not act on
+    ``p``, so the cost (49) is finite only when ``p`` decays).
+
+    Parameters
+    ----------
+    U : (q, q) array_like or float
+        The generator's matrix.
+    G : (n, q) array_like or float
+        The output map from ``p`` to the desired position ``xd``.
+    p0 : (q,) array_like or float
+        The initial state ``p(0)``.
+    retrigger : int or None, optional
+        The re-trigger period T (None: never).
+
+    Attributes
+    ----------
+    U, G, p0 : ndarray
+        The validated copies (2-D, 2-D, 1-D).
+    retrigger : int or None
+        The period.
+
+    Raises
+    ------
+    InputError
+        If ``U`` is not square or not Schur stable, the shapes do not match, ``(U, G)`` is not
+        observable, or ``retrigger`` is not a positive integer.
+
+    References
+    ----------
+    The reference generator (46) of the paper (Section III-C).
+
+    Examples
+    --------
+    >>> from toolkit import Reference
+    >>> ref = Reference(U=0.99, G=1.0, p0=0.4, retrigger=3)
+    >>> p, valid = ref.states(4)
+    >>> p[:, 0].round(4), valid
+    (array([0.4  , 0.396, 0.392, 0.4  , 0.396]), array([ True,  True, False,  True]))
     """
 
     U: np.ndarray
