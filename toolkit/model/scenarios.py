@@ -19,10 +19,34 @@ __all__ = ["ScenarioSpec", "Scenario", "SCENARIOS", "build_scenario"]
 class ScenarioSpec:
     """Everything a run needs besides the method. Choices the paper leaves open are fields here.
 
-    * ``sample_time`` 0.1 s: 500 steps are the 50 s of Fig. 8 (the paper gives no sample time).
-    * ``p0`` 0.4: with ``G = 1`` the reference starts where the arm starts, ``x(0) = 0.4`` m.
-    * ``retrigger``: ``episodic`` sets ``p`` back to ``p0`` every 300 steps so that K2 stays excited.
-    * ``warmup``: steps excluded from the gain-error and suboptimality statistics (at most half the run).
+    Parameters
+    ----------
+    name : str
+        The scenario's name (a key of :data:`SCENARIOS`).
+    steps : int
+        Number of steps N.
+    U, G : float or array_like, optional
+        The reference generator (46): ``U`` 0.99, ``G`` 1 (Section IV).
+    x0 : float or array_like, optional
+        The initial position ``x(0)``, 0.4 m.
+    p0 : float or array_like, optional
+        The reference's initial state, 0.4: with ``G = 1`` the reference starts where the arm starts.
+    S1, R1 : float or array_like, optional
+        The weights of (44): 1 and 0.2 (the first case of Section IV).
+    sample_time : float, optional
+        0.1 s: 500 steps are the 50 s of Fig. 8 (the paper gives no sample time).
+    retrigger : int or None, optional
+        ``episodic`` sets ``p`` back to ``p0`` every 300 steps so that K2 stays excited (None: never).
+    warmup : int, optional
+        Steps excluded from the gain-error and suboptimality statistics (at most half the run), 50.
+    env_file : str or None, optional
+        A CSV environment (:func:`toolkit.model.environment.from_csv`) in place of (53).
+
+    Examples
+    --------
+    >>> from toolkit.model.scenarios import SCENARIOS
+    >>> SCENARIOS["episodic"].steps, SCENARIOS["episodic"].retrigger
+    (26000, 300)
     """
 
     name: str
@@ -47,6 +71,30 @@ SCENARIOS = {
 
 @dataclass(frozen=True)
 class Scenario:
+    """A built scenario: its spec and the environment, reference, weights and problem made from it.
+
+    Attributes
+    ----------
+    spec : ScenarioSpec
+        The settings it was built from.
+    env : Environment
+        The environment (1).
+    ref : Reference
+        The reference generator (46).
+    weights : Weights
+        The weights of (44).
+    problem : AugmentedProblem
+        The augmented problem (47)-(49).
+    x0 : ndarray
+        The initial position ``x(0)``.
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario
+    >>> scenario = build_scenario("paper", steps=50)
+    >>> scenario.steps, scenario.problem.l
+    (50, 2)
+    """
     spec: ScenarioSpec
     env: Environment
     ref: Reference
@@ -62,12 +110,42 @@ class Scenario:
 def build_scenario(name: str, *, steps: int | None = None, env_file: str | None = None, S1=None, R1=None,
                    x0=None, p0=None, U=None, G=None, sample_time: float | None = None, retrigger: int | None = None,
                    warmup: int | None = None) -> Scenario:
-    """The named scenario (:data:`SCENARIOS`) with any of its :class:`ScenarioSpec` fields replaced;
-    ``None`` keeps the scenario's value.
+    """The named scenario (:data:`SCENARIOS`) with any of its :class:`ScenarioSpec` fields replaced.
 
-    With ``env_file`` (a CSV, :func:`toolkit.model.environment.from_csv`) the file's rows replace the
-    environment and set the number of steps; the scenario keeps the rest (reference, re-triggering,
-    initial state). ``S1``, ``R1``, ``x0``, ``p0``, ``U``, ``G`` take numbers or nested lists (matrices).
+    ``None`` keeps the scenario's value. With ``env_file`` the file's rows replace the environment and
+    set the number of steps; the scenario keeps the rest (reference, re-triggering, initial state). A
+    warm-up longer than half the run is cut to half.
+
+    Parameters
+    ----------
+    name : str
+        ``"paper"`` (500 steps of (53)) or ``"episodic"`` (26000 steps, re-triggered every 300).
+    steps : int, optional
+        Number of steps (not with ``env_file``, whose rows set it).
+    env_file : str, optional
+        A CSV environment (:func:`toolkit.model.environment.from_csv`).
+    S1, R1, x0, p0, U, G : float or nested list, optional
+        The fields of :class:`ScenarioSpec` (numbers, or nested lists for matrices).
+    sample_time, retrigger, warmup : optional
+        The fields of :class:`ScenarioSpec`.
+
+    Returns
+    -------
+    Scenario
+        The environment, reference, weights and augmented problem (47)-(49).
+
+    Raises
+    ------
+    InputError
+        If the name is unknown, a value is malformed, the weights or the environment make the gain
+        errors 0/0 (``S1 = 0``, ``Be(k) = 0``, ``Ae(k) = 0``), or the run would not fit in memory.
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario
+    >>> scenario = build_scenario("paper", steps=50, R1=0.01)
+    >>> scenario.steps, float(scenario.weights.R1[0, 0]), scenario.spec.warmup
+    (50, 0.01, 25)
     """
     if name not in SCENARIOS:
         raise InputError(f"scenario: expected one of {sorted(SCENARIOS)}, got {name!r}")
