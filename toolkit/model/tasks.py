@@ -63,21 +63,50 @@ _LOG = ("period", "step_factor", "ramp_factor", "stiffness", "force_gain", "S1",
 class TaskFamily:
     """The distribution of tasks; every range is ``(low, high)``, drawn as the module docstring says.
 
-    * ``steps`` 6000, ``retrigger`` 300, ``warmup`` 500: the run, the re-trigger period of p and the
-      steps left out of the statistics (as ``episodic``).
-    * ``two_axis_fraction`` 0.25: the probability of a task with n = 2 coupled axes (else n = 1).
-    * ``damping_mean`` 0.11: ``d_0`` ((53)'s mean damping).
-    * ``period`` 1250-31000 steps (log-uniform; (53): 12 566), ``amplitude`` 0.1-0.95 ((53): 0.909),
-      phase uniform in [0, 2 pi).
-    * ``drift`` -0.7..0.7: ``delta``, the log of the mean's factor over the run (up to x2 either way).
-    * ``step_probability`` 0.5, ``step_factor`` 0.3-3 (log-uniform), ``step_at`` 0.2-0.8 of the run.
-    * ``ramp_probability`` 0.25, ``ramp_factor`` 0.5-2 (log-uniform), ``ramp_length`` 200-2000 steps
-      (at most the run), starting uniformly where it ends within the run.
-    * ``stiffness``, ``force_gain`` 0.5-2 (log-uniform, per axis): ``s``, ``g``.
-    * ``coupling`` -0.5..0.5 and ``force_coupling`` -0.3..0.3: ``rho`` of ``C_s`` and ``C_f`` (n = 2).
-    * ``S1`` 0.5-2, ``R1`` 0.01-1 (log-uniform): the weights of (44).
-    * ``p0`` 0.2-0.6 per axis: the reference's start, and the arm's.
-    * ``ae_floor`` 0.2, ``max_draws`` 200: the rejection rule of the module docstring.
+    Parameters
+    ----------
+    steps, retrigger, warmup : int, optional
+        6000, 300, 500: the run, the re-trigger period of p and the steps left out of the statistics
+        (as ``episodic``); the warm-up at most half the run.
+    two_axis_fraction : float, optional
+        0.25: the probability of a task with n = 2 coupled axes (else n = 1).
+    damping_mean : float, optional
+        0.11: ``d_0`` ((53)'s mean damping).
+    period : (float, float), optional
+        1250-31000 steps (log-uniform; (53): 12 566); the phase is uniform in [0, 2 pi).
+    amplitude : (float, float), optional
+        0.1-0.95 ((53): 0.909).
+    drift : (float, float), optional
+        -0.7..0.7: ``delta``, the log of the mean's factor over the run (up to x2 either way).
+    step_probability, step_factor, step_at : optional
+        0.5, 0.3-3 (log-uniform), 0.2-0.8 of the run: the abrupt step of the damping.
+    ramp_probability, ramp_factor, ramp_length : optional
+        0.25, 0.5-2 (log-uniform), 200-2000 steps (at most the run), starting uniformly where it ends
+        within the run.
+    stiffness, force_gain : (float, float), optional
+        0.5-2 (log-uniform, per axis): ``s``, ``g``.
+    coupling, force_coupling : (float, float), optional
+        -0.5..0.5 and -0.3..0.3: ``rho`` of ``C_s`` and ``C_f`` (n = 2).
+    S1, R1 : (float, float), optional
+        0.5-2, 0.01-1 (log-uniform): the weights of (44).
+    p0 : (float, float), optional
+        0.2-0.6 per axis: the reference's start, and the arm's.
+    ae_floor : float, optional
+        0.2: the smallest eigenvalue of a frozen ``Ae(k)`` (the rejection rule of the module docstring).
+    max_draws : int, optional
+        200: the draws tried before the rejection rule gives up.
+
+    Raises
+    ------
+    InputError
+        If a setting is out of its range (the message names it and the range).
+
+    Examples
+    --------
+    >>> from toolkit import TaskFamily
+    >>> family = TaskFamily(steps=1000, warmup=100)
+    >>> family.steps, family.R1
+    (1000, (0.01, 1.0))
     """
 
     steps: int = 6000
@@ -309,7 +338,39 @@ def _passive_floor(task: Task) -> float:
 
 
 def draw_tasks(family: TaskFamily, family_seed: int, count: int, start: int = 0) -> list[Task]:
-    """The tasks numbered ``start`` to ``start + count - 1`` of the family ``family_seed``."""
+    """The tasks numbered ``start`` to ``start + count - 1`` of the family ``family_seed``.
+
+    Task i depends only on ``(family, family_seed, i)``, so any slice of a family can be drawn alone.
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The distribution.
+    family_seed : int
+        The seed of the family.
+    count : int
+        Number of tasks (at least 1).
+    start : int, optional
+        Index of the first task (0).
+
+    Returns
+    -------
+    list of Task
+        The drawn coefficients of each task, enough to rebuild its environment and scenario.
+
+    Raises
+    ------
+    InputError
+        If ``count`` or ``start`` is not a non-negative integer (``count`` at least 1).
+
+    Examples
+    --------
+    >>> from toolkit import TaskFamily, draw_tasks
+    >>> family = TaskFamily(steps=100, warmup=10)
+    >>> tasks = draw_tasks(family, family_seed=7, count=3)
+    >>> [t.index for t in tasks], draw_tasks(family, 7, 1, start=2)[0] == tasks[2]
+    ([0, 1, 2], True)
+    """
     count = check_nonnegative_int("count", count, minimum=1)
     start = check_nonnegative_int("start", start)
     return [draw_task(family, family_seed, i) for i in range(start, start + count)]
