@@ -39,10 +39,30 @@ def _T(M: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RiccatiSolution:
-    """``P`` (N+1, l, l), ``H`` (N, l+m, l+m) and ``K`` (N, m, l) of a recursion over N steps.
+    """The solution of a Riccati recursion over N steps: values, Q-matrices and gains.
 
     ``K[k] = Huu(k)^{-1} Hu_eta(k)`` is the gain applied at step k (``f = -K eta``), and
     ``P[k] = [I; -K]' H [I; -K]`` (18).
+
+    Attributes
+    ----------
+    P : (N+1, l, l) ndarray
+        The value matrices ``P(0..N)``.
+    H : (N, l+m, l+m) ndarray
+        The Q-function matrices (14)-(15) of steps 0..N-1.
+    K : (N, m, l) ndarray
+        The gains (16), ``K = -L``.
+
+    References
+    ----------
+    The value from the Q-matrix (18) of the paper (Section III-A).
+
+    Examples
+    --------
+    >>> from toolkit import backward_riccati, build_scenario
+    >>> solution = backward_riccati(build_scenario("paper", steps=50).problem)
+    >>> solution.P.shape, solution.H.shape, solution.K.shape
+    ((51, 2, 2), (50, 3, 3), (50, 1, 2))
     """
 
     P: np.ndarray
@@ -52,17 +72,64 @@ class RiccatiSolution:
 
 @dataclass(frozen=True)
 class DareSolution:
-    """Stabilising solutions ``P`` (..., l, l) of the frozen-time DARE and their gains ``K`` (..., m, l)."""
+    """Stabilising solutions of the frozen-time DARE and their gains.
+
+    Attributes
+    ----------
+    P : (..., l, l) ndarray
+        The stabilising solutions (NaN where none exists and the solver was not strict).
+    K : (..., m, l) ndarray
+        Their gains ``K = (R + B'PB)^{-1} B'PA``.
+
+    Examples
+    --------
+    >>> from toolkit import frozen_dare
+    >>> solution = frozen_dare([[1.0]], [[1.0]], [[1.0]], [[1.0]])
+    >>> round(float(solution.P[0, 0]), 6), round(float(solution.K[0, 0]), 6)
+    (1.618034, 0.618034)
+    """
 
     P: np.ndarray
     K: np.ndarray
 
 
 def q_matrix(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray, P_next: np.ndarray) -> np.ndarray:
-    """The Q-function matrix (14)-(15) for the value ``P_next`` of the next step.
+    r"""The Q-function matrix (14)-(15) for the value ``P_next`` of the next step.
 
     .. math::
-        H = \\begin{bmatrix} A^T P A + S & A^T P B \\\\ B^T P A & B^T P B + R \\end{bmatrix}
+        H = \begin{bmatrix} A^T P A + S & A^T P B \\ B^T P A & B^T P B + R \end{bmatrix}
+
+    Batched over the leading axes (one step per entry).
+
+    Parameters
+    ----------
+    A : (..., l, l) array_like
+        The state matrices.
+    B : (..., l, m) array_like
+        The input matrices.
+    S : (l, l) array_like
+        The state weight.
+    R : (m, m) array_like
+        The input weight.
+    P_next : (..., l, l) array_like
+        The value matrix ``P(k+1)`` of the next step.
+
+    Returns
+    -------
+    (..., l+m, l+m) ndarray
+        The symmetric Q-matrix ``H(k)``.
+
+    References
+    ----------
+    The Q-function (13) and its matrix (14)-(15) of the paper (Section III-A).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import q_matrix
+    >>> q_matrix(np.eye(1), np.eye(1), np.eye(1), np.eye(1), 2 * np.eye(1))
+    array([[3., 2.],
+           [2., 3.]])
     """
     PA = P_next @ A
     PB = P_next @ B
@@ -75,7 +142,32 @@ def q_matrix(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray, P_next:
 
 
 def gain_from_q(H: np.ndarray, l: int) -> np.ndarray:
-    """(16): ``K = Huu^{-1} Hu_eta`` from a Q-matrix whose first ``l`` rows belong to the state."""
+    """The gain (16) ``K = Huu^{-1} Hu_eta`` from a Q-matrix whose first ``l`` rows belong to the state.
+
+    Parameters
+    ----------
+    H : (..., l+m, l+m) array_like
+        Q-matrices (14)-(15), ``Huu`` positive definite.
+    l : int
+        The dimension of the state.
+
+    Returns
+    -------
+    (..., m, l) ndarray
+        The gains ``K = -L``: the policy ``u = -K xi`` minimises the Q-function (19).
+
+    References
+    ----------
+    The optimal policy (16) of the paper (Section III-A); the critic's impedance law (52) is the same
+    map applied to the estimate of H.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import gain_from_q
+    >>> gain_from_q(np.array([[3.0, 2.0], [2.0, 4.0]]), l=1)
+    array([[0.5]])
+    """
     return np.linalg.solve(H[..., l:, l:], H[..., l:, :l])
 
 
@@ -98,14 +190,47 @@ def value_from_q(H: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = None) -> RiccatiSolution:
-    """The backward recursion (9) over the problem's N steps.
+    """The backward recursion (9) over the problem's N steps: the time-varying optimum.
 
     .. math::
         P(k) = A^T P(k+1) A + S - A^T P(k+1) B [R + B^T P(k+1) B]^{-1} B^T P(k+1) A
 
-    The terminal value ``P(N)`` defaults to the stabilising DARE solution of the frozen system of
-    step N-1 (the ``P(infinity)`` of Remark 2 for an environment frozen after the horizon).
     The update is evaluated in the equivalent symmetric form ``S + K'RK + (A-BK)' P (A-BK)``.
+
+    Parameters
+    ----------
+    problem : AugmentedProblem
+        The problem (48)-(49).
+    P_terminal : (l, l) array_like, optional
+        The terminal value ``P(N)``. Default: the stabilising DARE solution of the frozen system of
+        step N-1 (the ``P(infinity)`` of Remark 2 for an environment frozen after the horizon).
+
+    Returns
+    -------
+    RiccatiSolution
+        ``P(0..N)``, the Q-matrices (14)-(15) and the optimal gains (16).
+
+    Raises
+    ------
+    InputError
+        If ``P_terminal`` is not (l, l), or (by default) the last frozen system has no stabilising
+        DARE solution.
+
+    References
+    ----------
+    The backward Riccati recursion (9), with (14)-(16), of the paper (Section III-A).
+
+    Examples
+    --------
+    A frozen environment: the recursion stays at the DARE solution it starts from.
+
+    >>> import numpy as np
+    >>> from toolkit import backward_riccati, constant_environment, augment, Reference, Weights, frozen_dare
+    >>> problem = augment(constant_environment(0.9, -0.1, steps=20), Reference(0.99, 1.0, 0.4), Weights(1.0, 0.2))
+    >>> solution = backward_riccati(problem)
+    >>> dare = frozen_dare(problem.A[0], problem.B[0], problem.S, problem.R)
+    >>> bool(np.allclose(solution.P[0], dare.P)), bool(np.allclose(solution.K, dare.K))
+    (True, True)
     """
     A, B, S, R = problem.A, problem.B, problem.S, problem.R
     N, l = problem.steps, problem.l
@@ -138,6 +263,31 @@ def forward_riccati(problem: AugmentedProblem) -> RiccatiSolution:
     and ``K(k) = [R + B'(k) P(k+1) B(k)]^{-1} B'(k) P(k+1) A(k)`` (8, with K = -L). For a time-invariant
     system this is value iteration and converges to the DARE solution (Remark 2); for a
     time-varying one it lags behind the backward recursion (9), which is the optimum.
+
+    Parameters
+    ----------
+    problem : AugmentedProblem
+        The problem (48)-(49).
+
+    Returns
+    -------
+    RiccatiSolution
+        ``P(0..N)`` and the gains (8) from ``P(k+1)``.
+
+    References
+    ----------
+    The forward recursion (7) and its gain (8) of the paper (Section III-A), Remark 2.
+
+    Examples
+    --------
+    Value iteration on a frozen system converges to the DARE solution:
+
+    >>> import numpy as np
+    >>> from toolkit import forward_riccati, constant_environment, augment, Reference, Weights, frozen_dare
+    >>> problem = augment(constant_environment(0.9, -0.1, steps=3000), Reference(0.99, 1.0, 0.4), Weights(1.0, 0.2))
+    >>> P = forward_riccati(problem).P
+    >>> bool(np.allclose(P[-1], frozen_dare(problem.A[0], problem.B[0], problem.S, problem.R).P))
+    True
     """
     A, B, S, R = problem.A, problem.B, problem.S, problem.R
     N, l = problem.steps, problem.l
@@ -165,17 +315,65 @@ def frozen_dare(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray,
 
     Batched over the leading axes of ``A`` and ``B`` (one DARE per step in a few dozen vectorised
     matrix products, where python-control's ``dare`` costs about 0.4 ms a call; the tests check the
-    two agree). Doubling (Chu, Fan, Lin 2005)::
+    two agree).
 
-        A' = A (I + G H)^{-1} A,  G' = G + A (I + G H)^{-1} G A^T,  H' = H + A^T H (I + G H)^{-1} A
+    Parameters
+    ----------
+    A : (..., l, l) array_like
+        The frozen state matrices.
+    B : (..., l, m) array_like
+        The frozen input matrices.
+    S : (l, l) array_like
+        The state weight, symmetric positive semi-definite.
+    R : (m, m) array_like
+        The input weight, symmetric positive definite.
+    tol : float, optional
+        Relative change of ``P`` between doublings at which an entry has converged (1e-13).
+    max_iter : int, optional
+        The most doublings (100; each squares the contraction).
+    strict : bool, optional
+        Raise where a system has no stabilising solution (True), or return NaN there (False).
 
-    from ``G = B R^{-1} B^T``, ``H = S``; ``H`` converges quadratically to ``P``.
+    Returns
+    -------
+    DareSolution
+        ``P`` (..., l, l) and the gains ``K = (R + B'PB)^{-1} B'PA`` (..., m, l).
 
     Raises
     ------
     InputError
         If ``strict`` and a frozen system has no stabilising solution (not stabilisable or not
         detectable). With ``strict=False`` those entries of ``P`` and ``K`` are NaN instead.
+
+    Notes
+    -----
+    Doubling (Chu, Fan, Lin 2005)::
+
+        A' = A (I + G H)^{-1} A,  G' = G + A (I + G H)^{-1} G A^T,  H' = H + A^T H (I + G H)^{-1} A
+
+    from ``G = B R^{-1} B^T``, ``H = S``; ``H`` converges quadratically to ``P``.
+
+    References
+    ----------
+    The frozen-time limit ``P(infinity)`` of (7) and (9), Remark 2 of the paper.
+
+    Examples
+    --------
+    The scalar DARE ``p = p - p^2 / (1 + p) + 1`` has the closed form ``p = (1 + sqrt(5)) / 2``; the
+    residual of the equation vanishes for every step of a batch:
+
+    >>> import numpy as np
+    >>> from toolkit import frozen_dare, build_scenario
+    >>> p = float(frozen_dare([[1.0]], [[1.0]], [[1.0]], [[1.0]]).P[0, 0])
+    >>> bool(abs(p - (1 + np.sqrt(5)) / 2) < 1e-12)
+    True
+    >>> problem = build_scenario("paper", steps=50).problem
+    >>> A, B, S, R = problem.A, problem.B, problem.S, problem.R
+    >>> P = frozen_dare(A, B, S, R).P
+    >>> At, Bt = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
+    >>> residual = At @ P @ A - At @ P @ B @ np.linalg.solve(R + Bt @ P @ B, Bt @ P @ A) + S - P
+    >>> bool(np.max(np.abs(residual)) < 1e-10)
+    True
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
