@@ -17,11 +17,32 @@ __all__ = ["GroundTruth", "ground_truth", "cached_ground_truth"]
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """``backward``: the time-varying optimum (9) over the horizon (``K_opt`` of the trace);
-    ``frozen``: the frozen-time DARE at every step; ``frozen_cost``: ``J(K_dare(k))`` on step k's frozen
-    system, the denominator of the frozen-time suboptimality; ``forward``: the forward recursion (7)
-    from ``P(0) = 0``, the LQR the paper names (its gains lag the optimum (9) where the environment
-    moves: the K1 error is also reported against it and against the frozen DARE)."""
+    """The model-based ground truth of a problem: the optimum a learned gain is judged against.
+
+    Attributes
+    ----------
+    backward : RiccatiSolution
+        The time-varying optimum (9) over the horizon (``K_opt`` of the trace).
+    frozen : DareSolution
+        The frozen-time DARE at every step.
+    frozen_cost : (N,) ndarray
+        ``J(K_dare(k))`` on step k's frozen system, the denominator of the frozen-time suboptimality.
+    forward : RiccatiSolution
+        The forward recursion (7) from ``P(0) = 0``, the LQR the paper names (its gains lag the
+        optimum (9) where the environment moves: the K1 error is also reported against it and
+        against the frozen DARE).
+
+    References
+    ----------
+    The forward recursion (7) and the backward recursion (9) of the paper (Section III-A).
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario, ground_truth
+    >>> truth = ground_truth(build_scenario("paper", steps=50).problem)
+    >>> truth.K_opt.shape, truth.frozen_cost.shape
+    ((50, 1, 2), (50,))
+    """
 
     backward: RiccatiSolution
     frozen: DareSolution
@@ -34,6 +55,42 @@ class GroundTruth:
 
 
 def ground_truth(problem: AugmentedProblem) -> GroundTruth:
+    """The ground truth of ``problem``: the backward (9) and forward (7) recursions and the frozen DARE.
+
+    The backward recursion ends at the frozen DARE solution of the last step (an environment frozen
+    after the horizon).
+
+    Parameters
+    ----------
+    problem : AugmentedProblem
+        The problem (48)-(49).
+
+    Returns
+    -------
+    GroundTruth
+        The optimum (9), the frozen DARE and its cost at every step, the forward recursion (7).
+
+    Raises
+    ------
+    InputError
+        If a frozen system has no stabilising DARE solution.
+
+    References
+    ----------
+    The forward recursion (7) and the backward recursion (9) of the paper (Section III-A).
+
+    Examples
+    --------
+    In the middle of a long horizon the optimum (9) and the frozen DARE almost agree, since (53)
+    changes slowly:
+
+    >>> import numpy as np
+    >>> from toolkit import build_scenario, ground_truth
+    >>> truth = ground_truth(build_scenario("paper", steps=200).problem)
+    >>> K, K_dare = truth.K_opt[100, 0, 0], truth.frozen.K[100, 0, 0]
+    >>> bool(abs(K - K_dare) < 0.01 * abs(K_dare))
+    True
+    """
     frozen = frozen_dare(problem.A, problem.B, problem.S, problem.R)
     backward = backward_riccati(problem, P_terminal=frozen.P[-1])
     cost = gain_cost(problem.A, problem.B, problem.S, problem.R, frozen.K)

@@ -22,7 +22,24 @@ __all__ = ["LQTrajectory", "riccati_rollout", "solve_tracking_qp"]
 
 @dataclass(frozen=True)
 class LQTrajectory:
-    """``eta`` (N+1, l), ``f`` (N, m) and the total ``cost`` of a finite-horizon solution."""
+    """A finite-horizon solution of the LQ problem (48)-(49): states, inputs and cost.
+
+    Attributes
+    ----------
+    eta : (N+1, l) ndarray
+        The states ``eta(0..N)``.
+    f : (N, m) ndarray
+        The inputs ``f(0..N-1)``.
+    cost : float
+        ``sum eta'S eta + f'R f`` over the N steps plus the terminal term ``eta(N)' P(N) eta(N)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import LQTrajectory
+    >>> LQTrajectory(eta=np.zeros((3, 2)), f=np.zeros((2, 1)), cost=0.0).eta.shape
+    (3, 2)
+    """
 
     eta: np.ndarray
     f: np.ndarray
@@ -30,7 +47,33 @@ class LQTrajectory:
 
 
 def riccati_rollout(problem: AugmentedProblem, riccati: RiccatiSolution, eta0: np.ndarray) -> LQTrajectory:
-    """The closed loop ``f = -K(k) eta`` of a Riccati solution, with its cost (terminal term ``P(N)``)."""
+    """The closed loop ``f = -K(k) eta`` of a Riccati solution, with its cost (terminal term ``P(N)``).
+
+    Parameters
+    ----------
+    problem : AugmentedProblem
+        The problem (48)-(49).
+    riccati : RiccatiSolution
+        The gains ``K`` and the terminal value ``P(N)``.
+    eta0 : (l,) array_like
+        The initial state.
+
+    Returns
+    -------
+    LQTrajectory
+        The closed-loop states, inputs and cost. For the backward recursion (9) the cost is
+        ``eta0' P(0) eta0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import backward_riccati, build_scenario, riccati_rollout
+    >>> problem = build_scenario("paper", steps=50).problem
+    >>> riccati = backward_riccati(problem)
+    >>> eta0 = np.array([0.4, 0.4])
+    >>> bool(np.isclose(riccati_rollout(problem, riccati, eta0).cost, eta0 @ riccati.P[0] @ eta0))
+    True
+    """
     N, l = problem.steps, problem.l
     eta = np.empty((N + 1, l))
     f = np.empty((N, problem.m))
@@ -46,9 +89,41 @@ def riccati_rollout(problem: AugmentedProblem, riccati: RiccatiSolution, eta0: n
 
 def solve_tracking_qp(problem: AugmentedProblem, eta0: np.ndarray, P_terminal: np.ndarray,
                       solver: str = "ipopt", tol: float = 1e-12) -> LQTrajectory:
-    """Solve the LQ problem above as one sparse QP with CasADi (``ipopt`` by default; ``osqp``/``qrqp`` also work).
+    """Solve the LQ problem (48)-(49) as one sparse QP with CasADi: the independent check of (9).
 
-    Decision vector ``w = [eta(0..N), f(0..N-1)]``; the dynamics and ``eta(0)`` are equality constraints.
+    Decision vector ``w = [eta(0..N), f(0..N-1)]``; the dynamics and ``eta(0)`` are equality
+    constraints; the cost has the terminal term ``eta(N)' P_terminal eta(N)``.
+
+    Parameters
+    ----------
+    problem : AugmentedProblem
+        The problem (48)-(49).
+    eta0 : (l,) array_like
+        The initial state.
+    P_terminal : (l, l) array_like
+        The terminal weight.
+    solver : str, optional
+        ``"ipopt"`` (default), ``"osqp"`` or ``"qrqp"``.
+    tol : float, optional
+        The solver's tolerance (1e-12).
+
+    Returns
+    -------
+    LQTrajectory
+        The optimal states, inputs and cost.
+
+    Examples
+    --------
+    The QP and the backward recursion (9) find the same optimum:
+
+    >>> import numpy as np
+    >>> from toolkit import backward_riccati, build_scenario, riccati_rollout, solve_tracking_qp
+    >>> problem = build_scenario("paper", steps=20).problem
+    >>> riccati = backward_riccati(problem)
+    >>> eta0 = np.array([0.4, 0.4])
+    >>> qp = solve_tracking_qp(problem, eta0, riccati.P[-1])
+    >>> bool(np.isclose(qp.cost, riccati_rollout(problem, riccati, eta0).cost, rtol=1e-8))
+    True
     """
     import casadi as ca  # lazy: CasADi (0.3 s to import) serves only this independent check
 

@@ -20,7 +20,25 @@ def closed_loop(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def spectral_radius(M: np.ndarray) -> np.ndarray:
-    """Largest eigenvalue modulus of each square matrix in ``M`` (..., l, l)."""
+    """Largest eigenvalue modulus of each square matrix in ``M``.
+
+    Parameters
+    ----------
+    M : (..., l, l) array_like
+        Square matrices.
+
+    Returns
+    -------
+    (...) ndarray
+        ``max |eig(M)|`` of each; a closed loop ``A - BK`` is Schur stable where it is below 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import spectral_radius
+    >>> spectral_radius(np.array([[[0.5, 1.0], [0.0, -0.8]], [[0.0, 1.0], [-1.0, 0.0]]]))
+    array([0.8, 1. ])
+    """
     return np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
 
 
@@ -31,6 +49,37 @@ def gain_cost(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray, K: np.
     from an identity initial covariance. Solved for every step at once through the Kronecker form
     ``(I - Acl' (x) Acl') vec(P) = vec(S + K'RK)``; :func:`gain_cost_control` is the python-control
     (``dlyap``) version the tests compare it with.
+
+    Parameters
+    ----------
+    A : (N, l, l) array_like
+        The frozen state matrices.
+    B : (N, l, m) array_like
+        The frozen input matrices.
+    S : (l, l) array_like
+        The state weight.
+    R : (m, m) array_like
+        The input weight.
+    K : (N, m, l) array_like
+        The gains, ``f = -K eta``.
+
+    Returns
+    -------
+    (N,) ndarray
+        ``J(K(k))`` on step k's frozen system (``inf`` where unstable).
+
+    Examples
+    --------
+    The DARE gain has the least cost, the trace of the DARE solution:
+
+    >>> import numpy as np
+    >>> from toolkit import build_scenario, frozen_dare, gain_cost
+    >>> p = build_scenario("paper", steps=5).problem
+    >>> dare = frozen_dare(p.A, p.B, p.S, p.R)
+    >>> bool(np.allclose(gain_cost(p.A, p.B, p.S, p.R, dare.K), np.trace(dare.P, axis1=1, axis2=2)))
+    True
+    >>> bool(np.all(gain_cost(p.A, p.B, p.S, p.R, 1.1 * dare.K) > gain_cost(p.A, p.B, p.S, p.R, dare.K)))
+    True
     """
     Acl = closed_loop(A, B, K)
     lead = Acl.shape[:-2]
