@@ -44,9 +44,43 @@ DEFAULT_BLOCK = 128
 
 @dataclass(frozen=True)
 class RunResult:
-    """One method on one scenario for ``seeds``: per seed the metrics (the keys of
-    :data:`toolkit.study.metrics.METRIC_KEYS` and more) and the method's diagnostics; with traces, the
-    trace, the ``lqr`` reference trace and the per-step scores of each seed."""
+    """One method on one scenario for ``seeds``: the metrics and diagnostics of each seed.
+
+    Attributes
+    ----------
+    method : str
+        The method's name in :data:`toolkit.critics.registry.METHODS`.
+    seeds : tuple of int
+        The seeds, one run each.
+    noise_sigma : float
+        The standard deviation of the exploration noise (43).
+    params : dict
+        The method's parameters (its defaults with what the call replaced).
+    truth : GroundTruth
+        The scenario's ground truth the metrics are scored against.
+    metrics : list of dict
+        Per seed the metrics (the keys of :data:`toolkit.study.metrics.METRIC_KEYS` and more); a seed
+        that diverged has ``diverged_step`` set.
+    diagnostics : list of dict
+        Per seed the method's own counts (resets, fallbacks, ...).
+    wall_s : float
+        The wall time of the call, seconds.
+    trace, lqr_trace : Trace or None
+        With traces: the first seed's trace and the ``lqr`` reference trace under the same noise.
+    scores : list or None
+        With traces: the per-step scores of each seed.
+    robot : RobotTrace or None
+        The robot's side of the run when the robot was in the loop.
+    robot_settings : dict or None
+        The robot options of that run.
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario, run
+    >>> result = run(build_scenario("paper", steps=50), "lqr", seeds=(0, 1), traces=False)
+    >>> result.across_seeds()["K1_relerr_median"]
+    0.0
+    """
 
     method: str
     seeds: tuple
@@ -96,12 +130,65 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         traces: bool = True, block: int = DEFAULT_BLOCK, threads: int | None = None,
         progress: Progress | None = None, divergence_bound: float = DIVERGENCE_BOUND, robot=None,
         robot_options=None) -> RunResult:
-    """``method`` on ``scenario`` for every seed, scored against the ground truth.
+    """``method`` on ``scenario`` for every seed, scored against the ground truth: Algorithm 2.
 
-    ``noise`` is the standard deviation of (43) (default: the method's, :data:`toolkit.critics.registry.METHODS`).
-    ``threads`` sets Numba's thread count for the fused calls (default: one per core). With ``robot`` (a
-    :class:`toolkit.robot.Robot`) and ``robot_options`` the method runs with the robot in the loop
-    (one seed, traces); the ``lqr`` reference stays the ideal loop.
+    Each seed draws its exploration noise (43) from its own generator, so seed s of a block gives the
+    numbers of a run of s alone. A seed that diverges stops; its metrics are ``None`` and
+    ``diverged_step`` says where.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (:func:`toolkit.model.scenarios.build_scenario`).
+    method : str
+        A name of :data:`toolkit.critics.registry.METHODS` (``"drift"``, ``"lstdq"``, ``"paper"``,
+        ``"lqr"``, ``"time-invariant"``, ``"indirect"``).
+    seeds : iterable of int, optional
+        The seeds (``(0,)``).
+    params : dict, optional
+        The method's parameters to replace (checked against their domains).
+    noise : float, optional
+        The standard deviation of (43) (default: the method's, :data:`toolkit.critics.registry.METHODS`).
+    traces : bool, optional
+        Keep the first seed's trace and the per-step scores (True); False runs the fused ensemble.
+    block : int, optional
+        Seeds per fused call without traces (:data:`DEFAULT_BLOCK`).
+    threads : int, optional
+        Numba's thread count for the fused calls (default: one per core).
+    progress : Progress, optional
+        A progress bar advanced per block.
+    divergence_bound : float, optional
+        The size of the state beyond which a seed is declared diverged (:data:`DIVERGENCE_BOUND`).
+    robot : Robot, optional
+        With ``robot_options``, the method runs with the robot in the loop (one seed, traces); the
+        ``lqr`` reference stays the ideal loop.
+    robot_options : RobotOptions, optional
+        The robot's inner loop and sensors.
+
+    Returns
+    -------
+    RunResult
+        Per seed the metrics and diagnostics; with traces the trace and the scores.
+
+    Raises
+    ------
+    InputError
+        If the method or a parameter is unknown or out of its domain, there is no seed, the noise is
+        too large for the state to stay finite, or the robot loop is given several seeds.
+
+    References
+    ----------
+    Algorithm 2 of the paper, with the exploration ``e(k)`` of the behaviour policy (43).
+
+    Examples
+    --------
+    The optimum (9) applied, scored against itself: no gain error, a cost ratio of 1.
+
+    >>> from toolkit import build_scenario, run
+    >>> result = run(build_scenario("paper", steps=50), "lqr", seeds=(0,))
+    >>> m = result.metrics[0]
+    >>> m["K1_relerr_median"], m["cost_ratio"], result.trace.x.shape[0]
+    (0.0, 1.0, 50)
     """
     start = time.perf_counter()
     name = registry.resolve(method)
