@@ -25,6 +25,36 @@ __all__ = ["Case", "CASES", "load_cases", "verify_case", "verify", "table"]
 
 @dataclass(frozen=True)
 class Case:
+    """One verification case: a method on a scenario for a number of seeds, with its tolerances.
+
+    Parameters
+    ----------
+    name : str
+        The case's name (a key of :data:`CASES`).
+    scenario : str, optional
+        ``"paper"``, ``"episodic"`` or ``"family"`` (tasks of :class:`toolkit.model.tasks.TaskFamily`).
+    S1, R1 : float, optional
+        The weights of (44) (1 and 0.2).
+    seeds : int, optional
+        Seeds 0 .. seeds-1 (20); per task for a family case.
+    method : str, optional
+        The method (the recommended critic by default).
+    params : dict, optional
+        The method's parameters to replace.
+    tolerances : dict, optional
+        Tolerances replacing the default ones of the statistics (:data:`TOLERANCES`).
+    family_seed : int or None, optional
+        The family of a ``"family"`` case.
+    tasks : int, optional
+        The number of tasks of a ``"family"`` case.
+
+    Examples
+    --------
+    >>> from toolkit import Case
+    >>> case = Case("lqr-check", method="lqr", seeds=2, tolerances={"K1_median": 1e-12})
+    >>> case.tolerance()["K1_median"]
+    1e-12
+    """
     name: str
     scenario: str = "paper"
     S1: float = 1.0
@@ -194,6 +224,31 @@ def _verify_family(case: Case) -> dict:
 
 
 def verify(cases) -> list[dict]:
+    """Run each case (without traces) and compare its statistics with their tolerances.
+
+    Parameters
+    ----------
+    cases : iterable of Case
+        The cases (:data:`CASES` holds the gated ones).
+
+    Returns
+    -------
+    list of dict
+        Per case: ``case``, ``method``, ``seeds``, ``stats``, ``tolerance``, ``checks`` (statistic ->
+        passed), ``passed``, ``wall_s`` and the stability certificates of every seed's applied gains.
+
+    Raises
+    ------
+    InputError
+        If a case names an unknown scenario or method, or its seeds are not a positive integer.
+
+    Examples
+    --------
+    >>> from toolkit import Case, verify
+    >>> [result] = verify([Case("lqr-check", method="lqr", seeds=2)])
+    >>> result["passed"], result["stats"]["K1_median"]
+    (True, 0.0)
+    """
     return [verify_case(c) for c in cases]
 
 
