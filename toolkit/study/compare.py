@@ -31,6 +31,36 @@ COLUMNS = (
 
 
 def compare(scenario: str, seeds, methods=None) -> list[dict]:
+    """Every method (or those of ``methods``) on one scenario, with traces: the rows of ``occ compare``.
+
+    Parameters
+    ----------
+    scenario : str
+        ``"paper"`` or ``"episodic"`` (:data:`toolkit.model.scenarios.SCENARIOS`).
+    seeds : iterable of int
+        The seeds of every method.
+    methods : iterable of str, optional
+        Names of :data:`toolkit.critics.registry.METHODS` (default: all).
+
+    Returns
+    -------
+    list of dict
+        Per method: the K1 and K2 gain errors (median, worst p95), the settle step, the frozen-time
+        suboptimality, the unstable steps, the cost ratio (median, worst), the peak position and the
+        wall time per step (µs).
+
+    Raises
+    ------
+    InputError
+        If the scenario or a method is unknown.
+
+    Examples
+    --------
+    >>> from toolkit import compare
+    >>> [row] = compare("paper", seeds=(0,), methods=("lqr",))
+    >>> row["method"], row["K1_med"], row["cost_ratio"]
+    ('lqr', 0.0, 1.0)
+    """
     sc = build_scenario(scenario)
     rows = []
     for name in methods or tuple(registry.METHODS):

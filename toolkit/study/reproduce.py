@@ -110,6 +110,40 @@ def _fmt(key, v) -> str:
 
 
 def reproduce(out, show_progress: bool = True) -> dict:
+    """The simulation study of Section IV into ``out``: figures, ``report.md`` and ``report.json``.
+
+    The three weight cases of the ``paper`` scenario (Figs. 2-10) for the paper's critic and the
+    improved critic, the other methods on the table, the ``episodic`` scenario (a full period of
+    (53)) and the robot in the loop. Everything is written into a temporary directory beside ``out``
+    and swapped in whole at the end: while it runs, and after a failure, ``out`` holds only a
+    ``report.json`` whose ``status`` says so.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory (replaced whole).
+    show_progress : bool, optional
+        Show a progress bar on stderr (True).
+
+    Returns
+    -------
+    dict
+        The report (what ``report.json`` holds): the rows of every method and scenario, the expected
+        qualitative results of Section IV-A and their checks, the figures' files.
+
+    Raises
+    ------
+    InputError
+        If ``out`` is not a directory this command may replace.
+
+    Examples
+    --------
+    The whole study takes minutes (``occ reproduce DIR`` runs it):
+
+    >>> from toolkit import reproduce
+    >>> report = reproduce("results/reproduce", show_progress=False)  # doctest: +SKIP
+    >>> sorted(report)[:2]  # doctest: +SKIP
+    """
     result_set = ResultSet(out, "report.json", "reproduce")
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()

@@ -198,10 +198,45 @@ def connect(address: str, timeout: float = 10.0):
 
 def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: int | None = None,
               show_progress: bool = True, figures: bool = True, client=None) -> dict:
-    """Run what is left of the sweep, then write ``metrics.csv``, ``sweep.json`` and the figures.
+    r"""Run what is left of the sweep, then write ``metrics.csv``, ``sweep.json`` and the figures.
 
-    Chunks run on ``workers`` local processes (default: one per core; 1 runs in this process), or on
-    the Dask cluster at ``scheduler`` (or an existing ``client``). Returns a small summary.
+    Rows already in ``out`` for the same code and settings are reused; each chunk runs a block of
+    seeds of one cell.
+
+    Parameters
+    ----------
+    config : SweepConfig
+        The sweep (:func:`load_config`).
+    out : str or Path
+        The output directory.
+    scheduler : str, optional
+        The address of a Dask cluster to run the chunks on.
+    workers : int, optional
+        Local processes (default: one per core; 1 runs in this process).
+    show_progress : bool, optional
+        Show a progress bar (True).
+    figures : bool, optional
+        Draw the figures (True).
+    client : dask.distributed.Client, optional
+        An existing Dask client instead of ``scheduler``.
+
+    Returns
+    -------
+    dict
+        A small summary: ``cells``, ``seeds``, ``rows``, ``chunks_run``, ``rows_reused``, ``diverged``,
+        ``notes``, ``wall_s``, ``figures`` and ``where`` it ran.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from toolkit import load_config, run_sweep
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "sweep.toml").write_text('scenario = "paper"\nmethod = "lqr"\nsteps = 50\nseeds = 2\n'
+    ...                                        '[grid]\nnoise = [0.0, 0.1]\n')
+    >>> summary = run_sweep(load_config(folder / "sweep.toml"), folder / "out", workers=1, show_progress=False,
+    ...                     figures=False)
+    >>> summary["rows"], summary["diverged"], (folder / "out" / "metrics.csv").exists()
+    (4, [], True)
     """
     out = prepare_out_dir(out)
     cores = _cores()

@@ -69,6 +69,33 @@ class Cell:
 
 @dataclass(frozen=True)
 class SweepConfig:
+    r"""A checked sweep file: the grid of settings x seeds (read by :func:`load_config`).
+
+    Attributes
+    ----------
+    path : Path
+        The sweep file.
+    scenario : str
+        The scenario of every cell.
+    seeds : tuple of int
+        The seeds of every cell.
+    block : int
+        Seeds per chunk (one kernel call).
+    grid : dict
+        ``column -> values``: every combination is a cell.
+    cells : tuple
+        The cells, each built once when the file was read.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from toolkit import load_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sweep.toml"
+    >>> _ = path.write_text('scenario = "paper"\nmethod = "lqr"\nsteps = 50\nseeds = 2\n[grid]\nnoise = [0.0, 0.1]\n')
+    >>> config = load_config(path)
+    >>> config.columns, config.seeds, len(config.cells)
+    (['noise'], (0, 1), 2)
+    """
     path: Path
     scenario: str
     seeds: tuple
@@ -82,8 +109,35 @@ class SweepConfig:
 
 
 def load_config(path) -> SweepConfig:
-    """Read and check a sweep file; every cell is built once (scenario and method) so that a bad value
-    fails here, before any work, with an :class:`InputError` naming it."""
+    r"""Read and check a sweep file (TOML; the module docstring gives its keys).
+
+    Every cell is built once (scenario and method) so that a bad value fails here, before any work.
+
+    Parameters
+    ----------
+    path : str or Path
+        The sweep file.
+
+    Returns
+    -------
+    SweepConfig
+        The grid, the seeds and the cells.
+
+    Raises
+    ------
+    InputError
+        If the file cannot be read, a key is unknown, or a value is malformed; the message names the
+        key and the value.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from toolkit import load_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sweep.toml"
+    >>> _ = path.write_text('scenario = "paper"\nmethod = "lqr"\nsteps = 50\nseeds = 2\n[grid]\nnoise = [0.0, 0.1]\n')
+    >>> [cell.values for cell in load_config(path).cells]
+    [{'noise': 0.0}, {'noise': 0.1}]
+    """
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())

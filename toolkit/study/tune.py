@@ -76,7 +76,36 @@ STUDY_FILES = ("study.db", "study.db-journal", "study.db-wal", "study.db-shm", "
 
 @dataclass(frozen=True)
 class TuneConfig:
-    """The settings of one study (stored in the study; a resumed study must have the same)."""
+    """The settings of one tuning study (stored in the study; a resumed study must have the same).
+
+    Build it with :func:`make_config`, which checks every field.
+
+    Parameters
+    ----------
+    method : str
+        The method tuned (one that learns).
+    scenario : str
+        The scenario it is tuned on.
+    trials : int
+        The number of trials of the study.
+    seeds : tuple of int
+        The tuning seeds, disjoint from the evaluation seeds 0-19.
+    seed : int
+        The sampler's seed.
+    batch : int
+        Trials asked of the sampler at once (evaluated in parallel).
+    space : dict
+        ``name -> (low, high, log)``: the search space (every free parameter, the noise included).
+    steps : int or None, optional
+        A shorter run than the scenario's (None: its own).
+
+    Examples
+    --------
+    >>> from toolkit.study.tune import make_config
+    >>> config = make_config("lstdq", "paper", trials=2, seeds=(1000, 1001), batch=2, steps=50)
+    >>> config.name, "forgetting" in config.space
+    ('lstdq@paper', True)
+    """
 
     method: str
     scenario: str
@@ -264,8 +293,50 @@ def _runner(workers: int | None, scheduler: str | None):
 
 def tune(config: TuneConfig, out, workers: int | None = None, scheduler: str | None = None,
          max_cost_ratio: float = math.inf, progress=None) -> dict:
-    """Run (or resume) the study of ``config`` into ``out``; write ``trials.csv``, ``pareto.csv``,
-    ``best.json`` and ``pareto.png``; return the chosen trial and the timing."""
+    """Run (or resume) the study of ``config`` into ``out``.
+
+    Writes ``trials.csv``, ``pareto.csv``, ``best.json`` and ``pareto.png``. Every trial runs the
+    method on the tuning seeds and is scored on two objectives (the K1 error and the cost ratio);
+    the chosen trial is the Pareto trial with the smallest K1 objective whose cost ratio is at most
+    ``max_cost_ratio``.
+
+    Parameters
+    ----------
+    config : TuneConfig
+        The study's settings.
+    out : str or Path
+        The study's directory (a resumed study reads its trials from there).
+    workers : int, optional
+        Local processes evaluating trials (default: one per core).
+    scheduler : str, optional
+        The address of a Dask scheduler to evaluate on instead.
+    max_cost_ratio : float, optional
+        The largest cost ratio a chosen trial may have (no limit by default).
+    progress : Progress, optional
+        A progress bar advanced per trial.
+
+    Returns
+    -------
+    dict
+        The record of ``best.json``: the study, its config, the rule, the chosen trial (``best``), the
+        number of trials and of Pareto trials, and the wall time.
+
+    Raises
+    ------
+    InputError
+        If ``max_cost_ratio`` is not positive, ``out`` may not be written, or the stored study has
+        other settings.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from toolkit import tune
+    >>> from toolkit.study.tune import make_config
+    >>> config = make_config("lstdq", "paper", trials=2, seeds=(1000, 1001), batch=2, steps=50)
+    >>> record = tune(config, tempfile.mkdtemp(), workers=1)
+    >>> record["trials_complete"], sorted(record["best"]["params"]) == sorted(config.space)
+    (2, True)
+    """
     optuna = _optuna()
     if not (max_cost_ratio > 0):
         raise InputError(f"--max-cost-ratio: expected a number > 0, got {max_cost_ratio}")
