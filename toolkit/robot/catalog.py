@@ -72,14 +72,38 @@ def load_robot(robot: str, ee_frame: str | None = None, plane=None, gravity="ver
 
     Parameters
     ----------
-    robot : ``"planar2"``, ``"double_pendulum"``, ``"panda"`` (``panda.py``: the 7-DOF Franka Emika Panda,
+    robot : str
+        ``"planar2"``, ``"double_pendulum"``, ``"panda"`` (``panda.py``: the 7-DOF Franka Emika Panda,
         task-space control) or a path to a ``.urdf`` file.
-    ee_frame : the end-effector frame (default: the preset's; required for a URDF path).
-    plane : the two world axes of the motion plane (default: the preset's; ``(0, 1)`` for a path).
-    gravity : ``"vertical"`` (default: the plane is vertical, gravity along minus its second axis),
+    ee_frame : str, optional
+        The end-effector frame (default: the preset's; required for a URDF path).
+    plane : (int, int), optional
+        The two world axes of the motion plane (default: the preset's; ``(0, 1)`` for a path).
+    gravity : str or array_like, optional
+        ``"vertical"`` (default: the plane is vertical, gravity along minus its second axis),
         ``"horizontal"``, ``"none"`` or a 3-vector in m/s².
-    com_distance : ``planar2`` only: the distance from each joint to its link's centre of mass
+    com_distance : float, optional
+        ``planar2`` only: the distance from each joint to its link's centre of mass
         (Table I names it without a value; the URDF has 0.20 m, half the link length).
+
+    Returns
+    -------
+    Robot
+        The robot (the Panda: its task-space counterpart of :mod:`toolkit.robot.panda`).
+
+    Raises
+    ------
+    InputError
+        If the name is unknown, the URDF cannot be read, the frame does not exist, or ``gravity`` or
+        ``com_distance`` is malformed or not for this robot.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import load_robot
+    >>> robot = load_robot("planar2", gravity="none")
+    >>> bool(np.allclose(robot.gravity(np.array([0.3, 0.5])), 0.0))
+    True
     """
     if robot == "panda":  # a 7-DOF arm in 3-D: panda.py
         if com_distance is not None:

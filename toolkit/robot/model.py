@@ -22,6 +22,51 @@ class Robot:
 
     All Cartesian quantities are 2-vectors in the plane (world axes ``plane``); joint quantities
     are ``nv``-vectors. The external force of ``forward_dynamics`` acts at the end-effector point.
+    Load one with :func:`toolkit.robot.catalog.load_robot`.
+
+    Parameters
+    ----------
+    name : str
+        The robot's name.
+    model : pinocchio.Model
+        Its model (revolute or prismatic joints only, ``nq == nv``).
+    ee_frame : str
+        The end-effector frame.
+    plane : (int, int), optional
+        The two world axes of the motion plane ((0, 1)).
+    closed_form_ik : bool, optional
+        Use the closed-form inverse kinematics of a 2-link planar arm (False; only for ``nv = 2``).
+    offset : (float, float), optional
+        The default position of the environment's origin in the plane ((0, 0.3) m).
+    start : float or None, optional
+        The default initial position ``x(0) = p(0)`` of a run with this robot (None: the scenario's).
+
+    Attributes
+    ----------
+    nv : int
+        The number of joints.
+    joint_names : tuple of str
+        The joints' names.
+    lower_limit, upper_limit : (nv,) ndarray
+        The joint limits (infinite where the model has none).
+    effort_limit : (nv,) ndarray
+        The torque limits of the model.
+
+    Raises
+    ------
+    InputError
+        If the model has no frame ``ee_frame`` or has joints with ``nq != nv``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import load_robot
+    >>> robot = load_robot("planar2")
+    >>> robot.nv, robot.joint_names, robot.fk(np.zeros(2))
+    (2, ('joint1', 'joint2'), array([0.8, 0. ]))
+    >>> M = robot.mass_matrix(np.array([0.3, 0.5]))
+    >>> bool(np.allclose(M, M.T) and np.all(np.linalg.eigvalsh(M) > 0))
+    True
     """
 
     def __init__(self, name: str, model: pin.Model, ee_frame: str, plane=(0, 1), closed_form_ik: bool = False,
