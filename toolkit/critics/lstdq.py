@@ -122,7 +122,7 @@ KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspa
 
 
 class LSTDQCritic(CompiledMethod):
-    """Exponentially weighted least-squares temporal-difference Q-learning (LSTD-Q) with policy iteration.
+    r"""Exponentially weighted least-squares temporal-difference Q-learning (LSTD-Q) with policy iteration.
 
     The paper's critic fits ``theta`` to targets that contain its own previous estimate, so each
     sample moves it one value-iteration step at most. LSTD-Q (Bradtke & Barto 1996; Lagoudakis &
@@ -130,8 +130,8 @@ class LSTDQCritic(CompiledMethod):
     (21) in closed form: the exponentially weighted least-squares fixed point
 
     .. math::
-        \\sum_i \\lambda^{k-i} \\phi_i (\\phi_i - \\psi_i(K))^T \\theta = \\sum_i \\lambda^{k-i} \\phi_i g_i,
-        \\qquad \\psi_i(K) = \\phi([\\eta_{i+1}; -K \\eta_{i+1}])
+        \sum_i \lambda^{k-i} \phi_i (\phi_i - \psi_i(K))^T \theta = \sum_i \lambda^{k-i} \phi_i g_i,
+        \qquad \psi_i(K) = \phi([\eta_{i+1}; -K \eta_{i+1}])
 
     The next-step features are linear in the monomials ``chi`` of ``eta(i+1)`` (its ``l(l+1)/2``
     products ``eta_c eta_e``, c <= e) for any policy K (``psi_i = T(K) chi_i``), so three running sums
@@ -142,9 +142,48 @@ class LSTDQCritic(CompiledMethod):
     ``reg * trace/size`` pulls the solution towards the previous estimate in directions the data do
     not excite (``p -> 0``).
 
-    ``forgetting`` sets the memory (about ``1/(1 - lambda)`` samples); there is no measurement noise in
-    (1), so the estimate of a frozen system is exact once the data excite every monomial, and the
-    memory trades lag behind a changing environment against excitation of ``p``.
+    Parameters
+    ----------
+    l : int
+        The dimension of ``eta = [x; p]``.
+    m : int
+        The dimension of the force ``f``.
+    batch : int, optional
+        The number of runs stepped together (1).
+    forgetting : float, optional
+        The forgetting factor lambda of (39) (0.9): the memory is about ``1/(1 - lambda)`` samples;
+        there is no measurement noise in (1), so the estimate of a frozen system is exact once the
+        data excite every monomial, and the memory trades lag behind a changing environment against
+        excitation of ``p``.
+    reg : float, optional
+        The Tikhonov weight towards the previous estimate, times ``trace / size`` (1e-6).
+    H0 : (l+m, l+m) array_like, optional
+        The initial Q-matrix of (37) (identity).
+    gain_limit : float, optional
+        The largest norm of an accepted gain (1e3); a larger one keeps the previous gain.
+    require_h_pd : bool, optional
+        Accept a gain only from an estimated ``H`` that is positive definite (Lemma 2) (True).
+    watchdog : float, optional
+        Once ``|eta|`` exceeds ``watchdog * |eta(0)|`` the run stops learning and applies ``K0`` (100).
+    max_gain_step : float, optional
+        The largest step of the gain towards an accepted one, relative to ``max(|K|, 1)`` (0.5).
+
+    Raises
+    ------
+    InputError
+        If a setting is out of its domain or ``H0`` is not symmetric positive definite.
+
+    References
+    ----------
+    Policy evaluation (21) and improvement (22) with the impedance law (52) of the paper (Section
+    III-B); the weights lambda of (39).
+
+    Examples
+    --------
+    >>> from toolkit import LSTDQCritic
+    >>> critic = LSTDQCritic(l=2, m=1, batch=3, forgetting=0.95)
+    >>> critic.K.shape, critic.settings.forgetting
+    ((3, 1, 2), 0.95)
     """
 
     name = "lstdq"

@@ -147,6 +147,54 @@ class PaperCritic(CompiledMethod):
     the policy of the estimate before the update; ``H0`` defaults to the identity (positive
     definite, as Lemma 2 asks; its gain is 0, which is stabilising because the environment
     of (53) is open-loop stable); the defaults of ``forgetting``, ``rho0``, ``rho1`` are ours.
+
+    Parameters
+    ----------
+    l : int
+        The dimension of ``eta = [x; p]``.
+    m : int
+        The dimension of the force ``f``.
+    batch : int, optional
+        The number of runs stepped together (1).
+    forgetting : float, optional
+        The forgetting factor lambda of (39)-(41), in (0, 1] (0.99).
+    rho0 : float, optional
+        The covariance ``W(0) = rho0 I`` and its reset value in (42) (100).
+    rho1 : float, optional
+        The reset threshold of (42): ``W`` is reset when its smallest singular value falls to ``rho1``
+        (1e-3).
+    H0 : (l+m, l+m) array_like, optional
+        The initial Q-matrix ``H0`` of (37), symmetric positive definite (identity).
+    gain_limit : float, optional
+        The largest norm of an accepted gain (1e3); a larger one keeps the previous gain.
+    require_h_pd : bool, optional
+        Accept a gain only from an estimated ``H`` that is positive definite (Lemma 2) (True).
+    watchdog : float, optional
+        Once ``|eta|`` exceeds ``watchdog * |eta(0)|`` the run stops learning and applies ``K0`` (100).
+    max_gain_step : float, optional
+        The largest step of the gain towards an accepted one, relative to ``max(|K|, 1)`` (inf).
+    explore_start, explore_start_steps, explore_info, explore_half, explore_change, explore_change_steps : optional
+        The exploration schedule of (43) (:mod:`toolkit.critics.exploration`): the factor
+        ``explore_start`` in the first ``explore_start_steps`` samples, then
+        ``sqrt(1 + (explore_info^2 - 1) / sqrt(1 + n / explore_half))``, and ``explore_change`` in the
+        first ``explore_change_steps`` samples after a reset (42). The defaults keep the noise as drawn.
+
+    Raises
+    ------
+    InputError
+        If a setting is out of its domain or ``H0`` is not symmetric positive definite.
+
+    References
+    ----------
+    The temporal-difference target (38)-(39), the EWRLS update (40)-(41), the covariance reset (42)
+    and the impedance law (52) of the paper (Section III-B, Algorithm 2).
+
+    Examples
+    --------
+    >>> from toolkit import PaperCritic
+    >>> critic = PaperCritic(l=2, m=1)
+    >>> critic.K, critic.state.W.shape, float(critic.state.W[0, 0, 0])
+    (array([[[0., 0.]]]), (1, 6, 6), 100.0)
     """
 
     name = "paper"
