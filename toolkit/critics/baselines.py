@@ -56,7 +56,28 @@ class _Schedule(CompiledMethod):
 
 
 class LQRMethod(_Schedule):
-    """``lqr``: the backward-Riccati gains (9), (16) of the true environment: the ground truth."""
+    """``lqr``: the backward-Riccati gains (9), (16) of the true environment: the ground truth.
+
+    Parameters
+    ----------
+    K_opt : (N, m, l) array_like
+        The gain of each step (:attr:`toolkit.truth.ground_truth.GroundTruth.K_opt`).
+    batch : int, optional
+        The number of runs stepped together (1).
+
+    References
+    ----------
+    The backward recursion (9) and the optimal policy (16) of the paper (Section III-A).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import LQRMethod, build_scenario, ground_truth
+    >>> truth = ground_truth(build_scenario("paper", steps=50).problem)
+    >>> method = LQRMethod(truth.K_opt)
+    >>> bool(np.array_equal(method.gain(7)[0], truth.K_opt[7]))
+    True
+    """
 
     name = "lqr"
 
@@ -65,7 +86,37 @@ class LQRMethod(_Schedule):
 
 
 class TimeInvariantMethod(_Schedule):
-    """``time-invariant``: the DARE gain of the initial frozen environment, kept for the whole run (Section IV-B)."""
+    """``time-invariant``: the DARE gain of the initial frozen environment, kept for the whole run (Section IV-B).
+
+    Parameters
+    ----------
+    A0 : (l, l) array_like
+        The augmented state matrix of step 0.
+    B0 : (l, m) array_like
+        The augmented input matrix of step 0.
+    S : (l, l) array_like
+        The state weight of (49).
+    R : (m, m) array_like
+        The input weight of (49).
+    steps : int
+        The number of steps of the run.
+    batch : int, optional
+        The number of runs stepped together (1).
+
+    Raises
+    ------
+    InputError
+        If the frozen system of step 0 has no stabilising DARE solution.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import TimeInvariantMethod, build_scenario, frozen_dare
+    >>> p = build_scenario("paper", steps=50).problem
+    >>> method = TimeInvariantMethod(p.A[0], p.B[0], p.S, p.R, steps=50)
+    >>> bool(np.allclose(method.gain(49)[0], frozen_dare(p.A[0], p.B[0], p.S, p.R).K))
+    True
+    """
 
     name = "time-invariant"
 
@@ -187,6 +238,45 @@ class IndirectMethod(CompiledMethod):
     :func:`toolkit.truth.riccati.frozen_dare`, compiled (:mod:`toolkit.engine.dare`). Where the estimate has no
     stabilising DARE solution the previous gain is kept (counted in the summary). The initial
     estimate is ``Ae_hat = 0``, ``Be_hat = 0`` (gain 0).
+
+    Parameters
+    ----------
+    n : int
+        The dimension of x.
+    m : int
+        The dimension of f.
+    U : (q, q) array_like
+        The reference generator (46), known by design.
+    S : (l, l) array_like
+        The state weight of (49).
+    R : (m, m) array_like
+        The input weight of (49).
+    batch : int, optional
+        The number of runs stepped together (1).
+    forgetting : float, optional
+        The forgetting factor of (40)-(41), in (0, 1] (0.9).
+    rho0 : float, optional
+        The initial covariance ``rho0 I`` (100).
+    gain_limit : float, optional
+        The largest norm of an accepted gain (1e3).
+
+    Raises
+    ------
+    InputError
+        If ``forgetting``, ``rho0`` or ``gain_limit`` is out of its domain.
+
+    References
+    ----------
+    The EWRLS update (40)-(41) of the paper, applied to the model's regression; the frozen-time DARE
+    (Remark 2).
+
+    Examples
+    --------
+    >>> from toolkit import IndirectMethod, build_scenario
+    >>> p = build_scenario("paper", steps=50).problem
+    >>> method = IndirectMethod(n=1, m=1, U=[[0.99]], S=p.S, R=p.R)
+    >>> method.K, method.Theta.shape
+    (array([[[0., 0.]]]), (1, 2, 1))
     """
 
     name = "indirect"
