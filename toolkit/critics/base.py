@@ -17,6 +17,23 @@ class Method:
     ``gain(k)`` is the gain (B or 1, m, l) applied at step k; ``observe`` receives the transition
     ``eta(k), f(k) -> eta(k+1)`` with its utility ``g(k)`` (51); ``valid`` is False where the
     transition is not one of the system (a reference re-trigger) and must not be learned from.
+
+    Attributes
+    ----------
+    name : str
+        The method's name in the registry.
+    batch : int
+        The number of runs stepped together.
+
+    References
+    ----------
+    The utility (51) of the paper, the behaviour policy (43) and the impedance law (52).
+
+    Examples
+    --------
+    >>> from toolkit import Method
+    >>> Method().diagnostics(), Method().exploration_scale()
+    ([{}], None)
     """
 
     name = "method"
@@ -40,11 +57,37 @@ class Method:
 
 
 class CompiledMethod(Method):
-    """A method whose state lives in the arrays of ``state`` (a ``NamedTuple`` of :data:`kernel`'s
-    class) and whose step is compiled (:class:`toolkit.engine.protocol.CriticKernel`): the loop of
-    Algorithm 2 (:func:`toolkit.engine.fused.run_one`, traced or in the ensemble) runs ``kernel.step``
-    on ``state`` and ``settings``; a Python loop (the robot's) steps it with ``observe``. The
-    Python view is derived from the kernel: the gain is ``state.K``, the exploration its factor."""
+    """A method whose state lives in arrays and whose step is compiled: the one step of Algorithm 2.
+
+    The state is a ``NamedTuple`` of :data:`kernel`'s class and the step is compiled
+    (:class:`toolkit.engine.protocol.CriticKernel`): the loop of Algorithm 2
+    (:func:`toolkit.engine.fused.run_one`, traced or in the ensemble) runs ``kernel.step`` on
+    ``state`` and ``settings``; a Python loop (the robot's) steps it with ``observe``. The Python view
+    is derived from the kernel: the gain is ``state.K``, the exploration its factor.
+
+    Parameters
+    ----------
+    state : NamedTuple
+        The arrays of the method's state, each with a leading batch axis (``state.K``: (B, m, l)).
+    settings : NamedTuple
+        The method's settings (validated by the subclass).
+    batch : int
+        The number of runs B.
+
+    Attributes
+    ----------
+    kernel : CriticKernel
+        The compiled step and exploration of the class.
+    K : (B, m, l) ndarray
+        The gain now applied.
+
+    Examples
+    --------
+    >>> from toolkit import CompiledMethod, PaperCritic
+    >>> critic = PaperCritic(l=2, m=1, batch=2)
+    >>> isinstance(critic, CompiledMethod), critic.K.shape, critic.exploration_scale()
+    (True, (2, 1, 2), array([1., 1.]))
+    """
 
     kernel: CriticKernel
 

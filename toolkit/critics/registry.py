@@ -25,15 +25,45 @@ __all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "RECOMMENDED", "PROPOSED
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """``build(scenario, truth, batch, params)`` makes the method for a batch of runs (``truth`` is the
-    scenario's :class:`toolkit.truth.ground_truth.GroundTruth`, needed by the model-based ones only);
-    ``defaults`` are its parameters; ``default_noise`` is the standard deviation of (43) its runs use
-    when the run does not set one (the noise is a setting of the run, never of the method). ``search``
-    is the tuning protocol's search space (``occ tune``: every free parameter, the noise included, as
-    ``(low, high, log)``), ``domains`` the values each parameter may take (a range must lie inside).
-    ``kind`` is ``"critic"`` (model-free, learns a Q-function), ``"identification"`` (learns a model of
-    the environment) or ``"model"`` (the model known: learns nothing); ``label`` is the few words
-    ``occ --help`` shows beside the name."""
+    """One method of the registry (:data:`METHODS`): how to build it, its defaults and its tuning space.
+
+    Attributes
+    ----------
+    name : str
+        The method's name (the CLI's choice).
+    summary : str
+        One line on what it is.
+    build : callable
+        ``build(scenario, truth, batch, params)`` makes the method for a batch of runs (``truth`` is
+        the scenario's :class:`toolkit.truth.ground_truth.GroundTruth`, needed by the model-based ones
+        only).
+    defaults : dict
+        Its parameters.
+    default_noise : float
+        The standard deviation of (43) its runs use when the run does not set one (the noise is a
+        setting of the run, never of the method).
+    learns : bool
+        Whether it learns from the data.
+    matrix_params : tuple of str
+        The parameters that take matrices (``H0``).
+    search : dict
+        The tuning protocol's search space (``occ tune``: every free parameter, the noise included,
+        as ``(low, high, log)``).
+    domains : dict
+        The values each parameter may take (a range must lie inside).
+    kind : str
+        ``"critic"`` (model-free, learns a Q-function), ``"identification"`` (learns a model of the
+        environment) or ``"model"`` (the model known: learns nothing).
+    label : str
+        The few words ``occ --help`` shows beside the name.
+
+    Examples
+    --------
+    >>> from toolkit.critics.registry import spec
+    >>> lqr = spec("lqr")
+    >>> lqr.kind, lqr.learns, lqr.default_noise
+    ('model', False, 0.0)
+    """
 
     name: str
     summary: str
