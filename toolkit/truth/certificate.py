@@ -47,9 +47,38 @@ class Certificate:
     a stated constant and rate, which implies that every window of some length contracts
     (``transition.contracts``, exact, with its own bound ``transition_constant``, ``transition_rate``).
     The converse can fail: windows that contract only over long stretches, with a huge transient growth
-    between (a constant of 1e69), are not certified; ``agrees``: the two verdicts are the same; ``frozen_unstable_steps``
-    and ``frozen_max_radius``: the frozen-time check of the same schedule, under its own name;
-    ``reference_radius``: ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
+    between (a constant of 1e69), are not certified; ``agrees``: the two verdicts are the same.
+
+    Attributes
+    ----------
+    steps, n : int
+        The schedule's length N and the dimension of its state.
+    transition : TransitionGrowth
+        The exact window growth of the transition matrices ``Phi(k, j)``.
+    lyapunov : LyapunovCertificate
+        The time-varying Lyapunov certificate.
+    slow : SlowVariation
+        The slow-variation check of the schedule.
+    frozen_unstable_steps : int
+        The frozen-time check of the same schedule, under its own name: steps whose frozen closed
+        loop has a spectral radius of at least 1.
+    frozen_first_unstable_step : int or None
+        The first of them.
+    frozen_max_radius : float
+        The largest frozen spectral radius.
+    reference_radius : float or None, optional
+        ``rho(U)`` (the reference is a bounded input when at most 1), None when not given.
+    monodromy : Monodromy or None, optional
+        The monodromy of the first period, when a period was given.
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario, certify_gains, ground_truth
+    >>> scenario = build_scenario("paper", steps=50)
+    >>> certificate = certify_gains(scenario.env.Ae, scenario.env.Be, ground_truth(scenario.problem).K_opt,
+    ...                             scenario.ref.U)
+    >>> certificate.certified, certificate.agrees, certificate.frozen_unstable_steps
+    (True, True, 0)
     """
 
     steps: int
@@ -148,10 +177,50 @@ def certify_schedule(A, *, max_window: int | None = None, q: float = 1.0, period
 
 def certify_gains(Ae, Be, K, U=None, *, max_window: int | None = None, q: float = 1.0,
                   period: int | None = None) -> Certificate:
-    """The certificate of the gains ``K`` on the environment ``Ae`` (N, n, n), ``Be`` (N, n, m).
+    """The certificate of the gains ``K`` on the environment ``Ae``, ``Be``.
 
-    ``K``: (N, m, n) (K1 alone) or (N, m, n + r) (``[K1 K2]`` of (50), as the critics apply it); ``U``
-    (r, r): the reference generator (46), for ``reference_radius``.
+    The closed loop of (1) under ``f = -K1 x`` (the part of the gains (50) that acts on x) is
+    certified as a time-varying system; ``K2 p`` enters as a bounded input when ``rho(U) <= 1``.
+
+    Parameters
+    ----------
+    Ae : (N, n, n) array_like
+        The environment's state matrices (1).
+    Be : (N, n, m) array_like
+        The environment's input matrices (1).
+    K : (N, m, n) or (N, m, n + r) array_like
+        The gains: K1 alone, or ``[K1 K2]`` of (50), as the critics apply them.
+    U : (r, r) array_like, optional
+        The reference generator (46), for ``reference_radius``.
+    max_window : int, optional
+        The longest window of the certificate (default: the largest power of two at most N/2).
+    q : float, optional
+        The Lyapunov weight ``Q = q I`` (1).
+    period : int, optional
+        The period of a periodic schedule, for its monodromy.
+
+    Returns
+    -------
+    Certificate
+        The Lyapunov certificate, the exact window growth and the frozen-time check.
+
+    Raises
+    ------
+    InputError
+        If ``K`` or ``U`` has the wrong shape or ``K`` is not finite.
+
+    References
+    ----------
+    The impedance law (50) of the paper on the environment (1), with the reference generator (46).
+
+    Examples
+    --------
+    >>> from toolkit import build_scenario, certify_gains, ground_truth
+    >>> scenario = build_scenario("paper", steps=50)
+    >>> K = ground_truth(scenario.problem).K_opt
+    >>> certificate = certify_gains(scenario.env.Ae, scenario.env.Be, K, scenario.ref.U)
+    >>> certificate.certified, certificate.reference_radius, certificate.reference_bounded
+    (True, 0.99, True)
     """
     Ae = np.asarray(Ae, dtype=float) if isinstance(Ae, np.ndarray) else Ae
     K = _real_array("K", K, "an array of shape (N, m, n) or (N, m, n + r)")
