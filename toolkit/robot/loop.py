@@ -39,35 +39,72 @@ computed torque of ``adaptive.py`` that learns the inertial parameters on line."
 class RobotOptions:
     """What the robot brings, with the defaults this toolkit chose (the paper leaves them open).
 
-    * ``inner_rate_hz`` 1000: the inner loop at 1 kHz, a multiple of the outer rate ``1/sample_time``.
-    * ``kp`` 400 1/s², ``kd`` 40 1/s: the PD of the inner loop (critically damped, 20 rad/s); joint space
-      for the planar arms, task space for the Panda.
-    * ``admittance_mass`` 0.002 kg: the virtual mass of the admittance (``contact.py``); the loop is
-      stable for the (53) profile above about 0.0011 kg at 1 kHz.
-    * ``accel_limit`` (None: the robot's, 20 m/s² for the planar arms, 8 for the Panda): the admittance's virtual acceleration is saturated at ``±a_max`` (the torque
-      budget: ``contact.torque_budget``). A jump ``Δf*`` of the target then takes ``|Δf*| / (c a_max)`` instead of
-      a few ``m_v / c``: small jumps stay fast, large ones are spread just enough (inf: no limit).
-    * ``force_ramp_s`` 0 s: a raised-cosine transition of the force reference between outer steps
-      (``contact.force_ramp``; 0: the held ``f*`` of the ideal loop). Off by default: a fixed ramp long
-      enough for the torque budget leaves a memory of ``f*(k-1)`` in the plant that biases the critic
-      (``plant.py``; README "Robot in the loop").
-    * ``offset`` (None: the robot's, (0, 0.3) m for planar2): where the environment's origin sits in the arm's base frame (the Panda: a
-      3-vector in the world frame). The reference (46) decays toward ``x = 0``; with the paper's ``(0, 0)``
-      that is the arm's base, the folded singularity, and the run stops with a workspace error.
-      The interaction-free directions are held at the offset's other coordinates.
-    * ``mass_scale`` 1: the controller's model has every link mass and inertia times this (1.3: +30 %);
-      with ``inner_loop="adaptive"`` this is the initial estimate of the inertial parameters.
-    * ``inner_loop``: one of :data:`INNER_LOOPS`; ``adaptation_gain`` γ of the adaptive law
-      (``adaptive.py``, > 0).
-    * ``q_start``: the joint configuration the inverse kinematics of ``x(0)`` starts from (None: the
-      robot's); for the Panda also the posture of the null-space task. Must lie within the joint limits.
-    * ``posture_kp`` 25 1/s², ``posture_kd`` 10 1/s: the Panda's null-space posture task.
-    * ``encoder_noise`` rad, ``velocity_noise`` rad/s, ``force_noise`` N: standard deviations of
-      white sensor noise, drawn from ``sensor_seed``; ``torque_limit`` N m per joint.
-    * ``margin`` 0.02 m: the workspace margin of ``kinematics.inverse_kinematics``; ``elbow`` -1.
-    * ``inner_log``: keep the inner-rate samples (``RobotTrace.inner``).
-    * ``plant_report``: ``toolkit.study.run`` scores the learned gains against the LQR of the plant in the
-      loop too (``study/plant_gains.py``, about 0.5 s for ``paper``).
+    Parameters
+    ----------
+    inner_rate_hz : float, optional
+        1000: the inner loop at 1 kHz, a multiple of the outer rate ``1/sample_time``.
+    kp, kd : float, optional
+        400 1/s², 40 1/s: the PD of the inner loop (critically damped, 20 rad/s); joint space for the
+        planar arms, task space for the Panda.
+    admittance_mass : float, optional
+        0.002 kg: the virtual mass of the admittance (``contact.py``); the loop is stable for the (53)
+        profile above about 0.0011 kg at 1 kHz.
+    accel_limit : float or None, optional
+        None: the robot's, 20 m/s² for the planar arms, 8 for the Panda. The admittance's virtual
+        acceleration is saturated at ``±a_max`` (the torque budget: ``contact.torque_budget``). A jump
+        ``Δf*`` of the target then takes ``|Δf*| / (c a_max)`` instead of a few ``m_v / c``: small jumps
+        stay fast, large ones are spread just enough (inf: no limit).
+    force_ramp_s : float, optional
+        0 s: a raised-cosine transition of the force reference between outer steps
+        (``contact.force_ramp``; 0: the held ``f*`` of the ideal loop). Off by default: a fixed ramp long
+        enough for the torque budget leaves a memory of ``f*(k-1)`` in the plant that biases the critic
+        (``plant.py``; README "Robot in the loop").
+    offset : tuple or None, optional
+        None: the robot's, (0, 0.3) m for planar2: where the environment's origin sits in the arm's
+        base frame (the Panda: a 3-vector in the world frame). The reference (46) decays toward
+        ``x = 0``; with the paper's ``(0, 0)`` that is the arm's base, the folded singularity, and the
+        run stops with a workspace error. The interaction-free directions are held at the offset's
+        other coordinates.
+    mass_scale : float, optional
+        1: the controller's model has every link mass and inertia times this (1.3: +30 %); with
+        ``inner_loop="adaptive"`` this is the initial estimate of the inertial parameters.
+    inner_loop : str, optional
+        One of :data:`INNER_LOOPS` (``"computed-torque"``).
+    adaptation_gain : float, optional
+        γ of the adaptive law (``adaptive.py``, > 0), 20.
+    q_start : tuple or None, optional
+        The joint configuration the inverse kinematics of ``x(0)`` starts from (None: the robot's);
+        for the Panda also the posture of the null-space task. Must lie within the joint limits.
+    posture_kp, posture_kd : float, optional
+        25 1/s², 10 1/s: the Panda's null-space posture task.
+    encoder_noise, velocity_noise, force_noise : float, optional
+        0: standard deviations (rad, rad/s, N) of white sensor noise, drawn from ``sensor_seed``.
+    torque_limit : float, optional
+        The torque limit per joint, N m (inf).
+    margin : float, optional
+        0.02 m: the workspace margin of ``kinematics.inverse_kinematics``.
+    elbow : int, optional
+        -1: the elbow branch of the closed-form inverse kinematics (``q2 <= 0``, the branch of the
+        paper's ``q(0) = (π/3, -2π/3)``; +1 the other).
+    sensor_seed : int, optional
+        The seed of the sensor noise (0).
+    inner_log : bool, optional
+        Keep the inner-rate samples (``RobotTrace.inner``) (False).
+    plant_report : bool, optional
+        ``toolkit.study.run`` scores the learned gains against the LQR of the plant in the loop too
+        (``study/plant_gains.py``, about 0.5 s for ``paper``) (True).
+
+    Raises
+    ------
+    InputError
+        If a setting is out of its domain (the message names it).
+
+    Examples
+    --------
+    >>> from toolkit import RobotOptions, load_robot
+    >>> options = RobotOptions(kp=900.0, kd=60.0).for_robot(load_robot("planar2"))
+    >>> options.offset, options.accel_limit
+    ((0.0, 0.3), 20.0)
     """
 
     inner_rate_hz: float = 1000.0
@@ -138,24 +175,61 @@ class RobotOptions:
 
 @dataclass(frozen=True)
 class RobotTrace:
-    """The robot's side of a run, at the outer rate (row k: the start of step k): joint angles ``q``,
-    rates ``dq``, torques ``tau`` (N, nv); end-effector ``x_ee`` (N, d) in the base frame (d = 2 in the
-    plane, 3 for the Panda); and over the whole run, the Cartesian tracking error ``|x_ee - x_r|`` (RMS
-    and max, m), the peak torque and the inner steps at the torque limit.
+    """The robot's side of a run, at the outer rate (row k: the start of step k), and its statistics.
 
-    ``torque_peak_per_joint_Nm`` (nv,) and ``effort_limit_Nm`` (nv,) the model's limits (the Panda's
-    datasheet values), ``torque_peak_ratio`` the largest peak over limit; ``inner_loop`` its name.
-    The adaptive inner loop adds ``param_error_initial`` / ``param_error_final``: the relative error
-    ``|θ̂ - θ| / |θ|`` of all inertial parameters; ``base_param_error_initial`` / ``_final``: the same
-    for the identifiable part (the projection onto the regressor's row space, ``adaptive.py``); and
-    ``lyapunov_margin_min``: the smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
-    ``x_r`` (N,) the admittance's virtual trajectory at the start of each step; ``offset`` the one used.
-    The plant in the loop (filled by ``toolkit.study.run`` with ``plant_report``, ``study/plant_gains.py``;
-    None from :func:`simulate_robot` alone): ``K1_relerr_median_loop`` the
-    learned K1 against the LQR of the plant in the loop (on the critic's coordinates);
-    ``loop_lqr_apart_median`` how far that LQR is from the LQR of ``(Ae, Be)``; ``loop_memory_rel_median``
-    the plant's memory of ``f*(k-1)`` over ``|Be|``; ``loop_full_Ks_apart_median`` / ``loop_full_Kf_median``
-    the full-state LQR's gain on ``s`` against the ideal K1, and its gain on ``f*(k-1)``.
+    Attributes
+    ----------
+    q, dq, tau : (N, nv) ndarray
+        Joint angles, rates and torques.
+    x_ee : (N, d) ndarray
+        The end-effector in the base frame (d = 2 in the plane, 3 for the Panda).
+    tracking_rms_m, tracking_max_m : float
+        Over the whole run, the Cartesian tracking error ``|x_ee - x_r|`` (RMS and max, m).
+    torque_peak_Nm : float
+        The peak torque.
+    torque_limited_steps : int
+        The inner steps at the torque limit.
+    inner : dict
+        The inner-rate samples (with ``RobotOptions.inner_log``).
+    torque_peak_per_joint_Nm, effort_limit_Nm : (nv,) ndarray or None
+        The peak torque per joint and the model's limits (the Panda's datasheet values).
+    torque_peak_ratio : float or None
+        The largest peak over limit.
+    inner_loop : str
+        The inner loop's name.
+    param_error_initial, param_error_final : float or None
+        The adaptive inner loop: the relative error ``|θ̂ - θ| / |θ|`` of all inertial parameters.
+    base_param_error_initial, base_param_error_final : float or None
+        The same for the identifiable part (the projection onto the regressor's row space,
+        ``adaptive.py``).
+    lyapunov_margin_min : float or None
+        The smallest eigenvalue of ``K_D - Ṁ/2`` seen (positive: V decreased).
+    joint_names : tuple of str
+        The joints' names.
+    x_r : (N,) ndarray or None
+        The admittance's virtual trajectory at the start of each step.
+    offset : tuple
+        The offset used.
+    K1_relerr_median_loop : float or None
+        The plant in the loop (filled by ``toolkit.study.run`` with ``plant_report``,
+        ``study/plant_gains.py``; None from :func:`simulate_robot` alone): the learned K1 against the
+        LQR of the plant in the loop (on the critic's coordinates).
+    loop_lqr_apart_median : float or None
+        How far that LQR is from the LQR of ``(Ae, Be)``.
+    loop_memory_rel_median : float or None
+        The plant's memory of ``f*(k-1)`` over ``|Be|``.
+    loop_full_Ks_apart_median, loop_full_Kf_median : float or None
+        The full-state LQR's gain on ``s`` against the ideal K1, and its gain on ``f*(k-1)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toolkit import LQRMethod, RobotOptions, build_scenario, ground_truth, load_robot, simulate_robot
+    >>> scenario = build_scenario("paper", steps=20)
+    >>> method = LQRMethod(ground_truth(scenario.problem).K_opt)
+    >>> _, robot_trace = simulate_robot(scenario, method, load_robot("planar2"), RobotOptions(), np.zeros((20, 1, 1)))
+    >>> robot_trace.q.shape, robot_trace.x_ee.shape, robot_trace.joint_names
+    ((20, 2), (20, 2), ('joint1', 'joint2'))
     """
 
     q: np.ndarray
@@ -215,8 +289,29 @@ class _Sensors:
 
 def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise: np.ndarray,
                    progress: Progress | None = None):
-    """Run ``method`` (a :class:`toolkit.critics.base.Method`) with ``robot`` in the loop; returns
-    ``(Trace, RobotTrace)``. Batch size 1.
+    """Run ``method`` with ``robot`` in the loop: Algorithm 2 around the arm's inner loop. Batch size 1.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (the environment (1) acts on the end effector).
+    method : Method
+        A method of :mod:`toolkit.critics` for one run (:class:`toolkit.critics.base.Method`).
+    robot : Robot
+        The arm (:func:`toolkit.robot.catalog.load_robot`).
+    options : RobotOptions
+        The inner loop, the admittance and the sensors.
+    noise : (N, 1, m) ndarray
+        The exploration noise (43) of each step, before the method's exploration factor.
+    progress : Progress, optional
+        A progress bar advanced per outer step.
+
+    Returns
+    -------
+    trace : Trace
+        The run at the outer rate, as the ideal loop records it (x, p, xd, f, K, e).
+    robot_trace : RobotTrace
+        The robot's side of the run.
 
     Raises
     ------
@@ -226,6 +321,22 @@ def simulate_robot(scenario, method, robot: Robot, options: RobotOptions, noise:
         where a joint leaves its limits (the step, the inner step and the joint are named).
     DivergenceError
         where the arm's state or torque becomes non-finite.
+    InputError
+        If ``noise`` holds a batch of more than one run.
+
+    Examples
+    --------
+    The optimum applied through the arm: the end effector tracks the virtual trajectory to a
+    fraction of a millimetre.
+
+    >>> import numpy as np
+    >>> from toolkit import LQRMethod, RobotOptions, build_scenario, ground_truth, load_robot, simulate_robot
+    >>> scenario = build_scenario("paper", steps=20)
+    >>> method = LQRMethod(ground_truth(scenario.problem).K_opt)
+    >>> trace, robot_trace = simulate_robot(scenario, method, load_robot("planar2"), RobotOptions(),
+    ...                                     np.zeros((20, 1, 1)))
+    >>> trace.x.shape, bool(robot_trace.tracking_rms_m < 1e-4)
+    ((20, 1, 1), True)
     """
     N, B, m = noise.shape
     applied = noise if method.exploration_scale() is None else np.array(noise)  # the noise the run applies
