@@ -13,7 +13,8 @@ The rules checked for every exported name:
 * ``References`` holding the paper's equation numbers of :data:`EQUATIONS` for the objects that
   implement them.
 
-The examples run as doctests (cheap ones: a short scenario, the ``lqr`` method).
+The examples run as doctests (cheap ones: a short scenario, the ``lqr`` method); those that run the
+engine are in the slow lane (:data:`ENGINE_EXAMPLES`).
 """
 
 import doctest
@@ -56,6 +57,25 @@ EQUATIONS = {
 ERRORS = ("InputError", "DivergenceError", "WorkspaceError", "JointLimitError")
 
 NAMES = list(toolkit.__all__)
+
+# the names whose docstrings are not written yet, with the reason (strict: a written one fails here until
+# it leaves this list)
+NOT_YET = {
+    "DriftCritic": "toolkit/critics/drift.py is at the 450-line limit of tests/test_layers.py and is being "
+                   "split into its concepts (issue 19, item 2); its numpydoc goes in with the split",
+}
+
+# the examples that run Algorithm 2 through the engine (a fused driver, the stepwise loop, the robot
+# loop): seconds warm, minutes where an edit of a kernel's module makes Numba compile them again
+ENGINE_EXAMPLES = {"RunResult", "run", "verify", "compare", "tune", "run_sweep", "RobotTrace",
+                   "simulate_robot"}
+
+
+def _params(slow=()):
+    marks = {name: [pytest.mark.xfail(strict=True, reason=reason)] for name, reason in NOT_YET.items()}
+    for name in slow:
+        marks.setdefault(name, []).append(pytest.mark.slow)
+    return [pytest.param(name, marks=marks.get(name, ()), id=name) for name in NAMES]
 
 
 def _doc(obj):
@@ -106,7 +126,7 @@ def _documented_names(doc):
     return names
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _params())
 def test_numpydoc_sections(name):
     obj = getattr(toolkit, name)
     doc = _doc(obj)
@@ -137,18 +157,18 @@ def test_numpydoc_sections(name):
     assert not missing, f"{name}: missing {missing}"
 
 
-def test_every_equation_entry_is_exported():
-    assert set(EQUATIONS) <= set(NAMES)
+def test_every_listed_name_is_exported():
+    assert set(EQUATIONS) | set(NOT_YET) | ENGINE_EXAMPLES <= set(NAMES)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _params(slow=ENGINE_EXAMPLES))
 def test_examples_run(name):
     obj = getattr(toolkit, name)
     finder = doctest.DocTestFinder(recurse=False)
     tests = finder.find(obj, name, globs={"np": np, "toolkit": toolkit})
     examples = [t for t in tests if t.examples]
     if not examples:
-        pytest.skip(f"{name} has no examples (test_numpydoc_sections fails for it)")
+        pytest.skip(f"{name} has no examples (test_numpydoc_sections asks for them)")
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     for t in examples:
         runner.run(t)
