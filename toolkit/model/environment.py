@@ -168,7 +168,7 @@ def abrupt_profile(steps: int = 6000, changes=ABRUPT_CHANGES) -> Environment:
         Number of steps N (6000).
     changes : sequence of (int, float), optional
         The ``(start, factor)`` pairs of the damping, in order of ``start``
-        (:data:`ABRUPT_CHANGES`); each factor positive.
+        (``ABRUPT_CHANGES``); each factor positive.
 
     Returns
     -------

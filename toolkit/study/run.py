@@ -158,7 +158,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     progress : Progress, optional
         A progress bar advanced per block.
     divergence_bound : float, optional
-        The size of the state beyond which a seed is declared diverged (:data:`DIVERGENCE_BOUND`).
+        The size of the state beyond which a seed is declared diverged (``DIVERGENCE_BOUND``, 1e100).
     robot : Robot, optional
         With ``robot_options``, the method runs with the robot in the loop (one seed, traces); the
         ``lqr`` reference stays the ideal loop.

@@ -78,7 +78,7 @@ STUDY_FILES = ("study.db", "study.db-journal", "study.db-wal", "study.db-shm", "
 class TuneConfig:
     """The settings of one tuning study (stored in the study; a resumed study must have the same).
 
-    Build it with :func:`make_config`, which checks every field.
+    Build it with ``toolkit.study.tune.make_config``, which checks every field.
 
     Parameters
     ----------
