@@ -141,7 +141,8 @@ def test_numpydoc_sections(name):
             missing.append("Parameters")
         elif expected is not None and documented != expected:
             missing.append(f"Parameters matching the signature {expected} (documented: {documented})")
-        if inspect.signature(obj).return_annotation is not None and not (doc["Returns"] or doc["Yields"]):
+        returns_none = inspect.signature(obj).return_annotation in (None, "None")  # "None": postponed annotations
+        if not returns_none and not (doc["Returns"] or doc["Yields"]):
             missing.append("Returns")
     if not doc["Examples"]:
         missing.append("Examples")

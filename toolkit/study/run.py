@@ -132,9 +132,9 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         robot_options=None) -> RunResult:
     """``method`` on ``scenario`` for every seed, scored against the ground truth: Algorithm 2.
 
-    Each seed draws its exploration noise (43) from its own generator, so seed s of a block gives the
-    numbers of a run of s alone. A seed that diverges stops; its metrics are ``None`` and
-    ``diverged_step`` says where.
+    Each seed draws its exploration noise (43) from its own generator, so seed s gives the same
+    metrics whichever path runs it (the module docstring). A seed that diverges stops; its metrics
+    are ``None`` and ``diverged_step`` says where.
 
     Parameters
     ----------
@@ -150,7 +150,8 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     noise : float, optional
         The standard deviation of (43) (default: the method's, :data:`toolkit.critics.registry.METHODS`).
     traces : bool, optional
-        Keep the first seed's trace and the per-step scores (True); False runs the fused ensemble.
+        Keep the first seed's trace and the per-step scores (True); False runs blocks of seeds, a
+        compiled method in the fused ensemble, and keeps no trace.
     block : int, optional
         Seeds per fused call without traces (:data:`DEFAULT_BLOCK`).
     threads : int, optional
