@@ -199,3 +199,11 @@ def test_choices_are_listed_in_the_help(capsys):
     main(["simulate", "--help"])
     text = capsys.readouterr().out
     assert "{paper,episodic}" in text and "time-invariant" in text
+
+
+def test_compile_reports_each_method_and_refuses_zero_workers(capsys):
+    assert main(["compile", "--method", "lqr", "--method", "time-invariant", "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "compile: lqr ready in" in err and "compile: time-invariant ready in" in err and "(2/2," in err
+    assert main(["compile", "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
