@@ -15,7 +15,9 @@ from toolkit.engine.protocol import CriticKernel, register
 class CopyState(NamedTuple):
     K: np.ndarray
     theta: np.ndarray
-    stats: np.ndarray
+    mom: np.ndarray
+    cmom: np.ndarray
+    gmom: np.ndarray
     K0: np.ndarray
     guard: np.ndarray
 

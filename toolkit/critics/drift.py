@@ -48,8 +48,9 @@ from .base import CompiledMethod
 from .basis import QuadraticBasis, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
 from .drift_detector import detect_change
-from .drift_estimator import age_moments, evaluate, improve_at
-from .guard import GainWorkspace, gain_workspace, new_guard, report, watchdog
+from .drift_estimator import age_moments, improve_at
+from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
+from .lstdq import SolveWorkspace, evaluate, solve_workspace
 
 __all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL"]
 
@@ -132,14 +133,9 @@ class DriftWorkspace(NamedTuple):
     chi: np.ndarray
     T: np.ndarray
     Mp: np.ndarray
-    A2: np.ndarray
-    b2: np.ndarray
-    M2: np.ndarray
-    A1: np.ndarray
-    b1: np.ndarray
-    M1: np.ndarray
+    solve2: SolveWorkspace  # policy evaluation (21) of the drift model: 2p unknowns
+    solve1: SolveWorkspace  # ... of a frozen Q (drift False, the fast estimator): p unknowns
     H: np.ndarray
-    Kold: np.ndarray
     gw: GainWorkspace
 
 
@@ -150,9 +146,7 @@ def workspace(state, settings, l, m):
     r = l * (l + 1) // 2
     rows, cols = indices(d)
     return DriftWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), np.empty((p, r)), np.zeros((d, l)),
-                          np.empty((2 * p, 2 * p)), np.empty((2 * p, 1)), np.empty((2 * p, 2 * p + 1)),
-                          np.empty((p, p)), np.empty((p, 1)), np.empty((p, p + 1)), np.empty((d, d)),
-                          np.empty((m, l)), gain_workspace(l, m))
+                          solve_workspace(2 * p), solve_workspace(p), np.empty((d, d)), gain_workspace(l, m))
 
 
 @njit(**JIT)
@@ -184,7 +178,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.after_retrigger = 0
     rec.last_k = k
     for _ in range(gap):
-        age_moments(theta, mom, cmom, gmom, mf, cf, gf, drift, lam, se.forgetting_fast, rec.since < se.fast_steps, p, r)
+        age_moments(st, b, se, rec.since < se.fast_steps)
     fast_on = rec.since < se.fast_steps
     # --- the sample ---------------------------------------------------------------------------------
     z2 = 0.0
@@ -275,7 +269,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     mu1 = se.reg_drift * trace / p + 1e-300
     tau = delta if drift else 0.0  # the gain is applied at step k+1: theta(k+1) = theta0 + delta theta1
     can_improve = rec.since >= se.first_improve
-    A, rhs, M = (ws.A2, ws.b2, ws.M2) if drift else (ws.A1, ws.b1, ws.M1)
+    system = ws.solve2 if drift else ws.solve1
     sweeps = 1 if fast_on else se.sweeps  # the drift estimator is evaluated always, ready to take over
     if not (fast_on or se.solve_every <= 1 or k % se.solve_every == 0):
         sweeps = 0  # between evaluations the drift model carries theta forward: (52) at theta(k+1) only
@@ -284,7 +278,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     for sw in range(sweeps):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
-        evaluate(mom, cmom, gmom, theta, drift, delta, mu0, mu1, p, r, T, A, rhs, M)  # (21)
+        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, drift, delta, (mu0, mu1), system)  # (21)
         if not can_improve or fast_on:
             break
         if improve_at(b, k, theta, tau, hold_from, l, K, se, st.guard, ws) < se.sweep_tol:  # (22)/(52)
@@ -296,7 +290,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         muf = (se.reg_fast if rec.since > se.reg_start_steps else se.reg_start) * tracef / p + 1e-300
         for sw in range(se.sweeps_fast):
             policy_map(K, b, rows, cols, ws.Mp, T)
-            evaluate(mf, cf, gf, thf, False, 0.0, muf, 0.0, p, r, T, ws.A1, ws.b1, ws.M1)  # (21), frozen Q
+            evaluate(st.mf, st.cf, st.gf, st.thf, b, T, False, 0.0, (muf, 0.0), ws.solve1)  # (21), frozen Q
             if can_improve:
                 improve_at(b, k, thf, 0.0, hold_from, l, K, se, st.guard, ws)  # (22)/(52)
     # --- the exploration factor of step k+1 (43) -----------------------------------------------------
@@ -416,7 +410,7 @@ class DriftCritic(CompiledMethod):
             require_h_pd=check_flag("require_h_pd", require_h_pd), watchdog=check_positive("watchdog", watchdog))
         p = self.basis.size
         r = l * (l + 1) // 2
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model
+        K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37) theta(0) from H0
         track = np.zeros(batch, dtype=TRACK)
         track["last_k"] = -1

@@ -22,7 +22,7 @@ from numba import njit
 from ..engine.config import INLINE, JIT
 from ..engine.linalg import is_pd, solve
 
-__all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "improve", "improve_held", "watchdog",
+__all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "initial_gain", "improve", "improve_held", "watchdog",
            "report"]
 
 GUARD = np.dtype([("rejected", np.int64), ("clipped", np.int64), ("h_not_pd_steps", np.int64),
@@ -50,40 +50,53 @@ def new_guard(batch: int) -> np.ndarray:
 
 
 class GainWorkspace(NamedTuple):
-    """``L`` (d, d), ``Hff`` (m, m), ``Hfx`` (m, l), which receives the new gain, ``Msolve`` (m, m + l)."""
+    """``L`` (d, d), ``Hff`` (m, m), ``Hfx`` (m, l), which receives the new gain, ``Msolve`` (m, m + l) the
+    solve's workspace, ``Kold`` (m, l) the gain before the step."""
 
     L: np.ndarray
     Hff: np.ndarray
     Hfx: np.ndarray
     Msolve: np.ndarray
+    Kold: np.ndarray
 
 
 @njit(**JIT)
 def gain_workspace(l, m):
     d = l + m
-    return GainWorkspace(np.empty((d, d)), np.empty((m, m)), np.empty((m, l)), np.empty((m, m + l)))
+    return GainWorkspace(np.empty((d, d)), np.empty((m, m)), np.empty((m, l)), np.empty((m, m + l)), np.empty((m, l)))
+
+
+def initial_gain(H0: np.ndarray, l: int) -> np.ndarray:
+    """(52) ``K0 = H_ff^{-1} H_f_eta`` of the prior ``H0`` (d, d): the initial policy of a critic."""
+    return np.linalg.solve(H0[l:, l:], H0[l:, :l])
 
 
 @njit(**INLINE)
-def improve(b, k, H, l, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hff, Hfx, Msolve):
+def improve(b, k, H, l, K, settings, guard, gw):
     """Policy improvement (22)/(52) ``K = H_ff^{-1} H_f_eta`` for run b, kept only where it is safe.
-    ``gain_limit``, ``max_gain_step``, ``require_h_pd`` are the critic's settings; ``L``, ``Hff``, ``Hfx``
-    a :class:`GainWorkspace`'s arrays; ``Msolve`` the solve's workspace (at least (m, m + l))."""
-    improve_held(b, k, H, l, l, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hff, Hfx, Msolve)
+    ``settings`` are the critic's (any named tuple with ``gain_limit``, ``max_gain_step`` and
+    ``require_h_pd``); ``gw`` a :class:`GainWorkspace`. Returns the relative step of the gain
+    (:func:`improve_held`)."""
+    return improve_held(b, k, H, l, l, K, settings, guard, gw)
 
 
 @njit(**INLINE)
-def improve_held(b, k, H, l, hold_from, K, gain_limit, max_gain_step, require_h_pd, guard, L, Hff, Hfx, Msolve):
+def improve_held(b, k, H, l, hold_from, K, settings, guard, gw):
     """:func:`improve` with the gain's columns ``hold_from .. l-1`` held at their value (a critic holds
     the reference columns K2 while the data do not excite ``p``); ``hold_from = l`` holds none. The
-    checks see the whole candidate gain; the trust region and the update the held one."""
+    checks see the whole candidate gain; the trust region and the update the held one.
+
+    Returns the relative step ``|K_new - K| / |K|`` of the gain applied (0 when the guard kept the gain):
+    a critic that iterates (22) stops once it is small."""
+    L, Hff, Hfx, Msolve, Kold = gw.L, gw.Hff, gw.Hfx, gw.Msolve, gw.Kold
+    gain_limit, max_gain_step = settings.gain_limit, settings.max_gain_step
     d = H.shape[0]
     m = d - l
     rec = guard[b]
     reason = 0
     if not is_pd(H, 0.0, L):  # Lemma 2: H > 0
         rec.h_not_pd_steps += 1
-        if require_h_pd:
+        if settings.require_h_pd:
             reason = H_NOT_PD
     for i in range(m):
         for j in range(m):
@@ -122,7 +135,7 @@ def improve_held(b, k, H, l, hold_from, K, gain_limit, max_gain_step, require_h_
         if rec.first_step < 0:
             rec.first_step = k
             rec.first_reason = reason
-        return
+        return 0.0
     radius = max_gain_step * max(np.sqrt(old), 1.0)  # the trust region
     alpha = 1.0
     if np.sqrt(step) > radius:
@@ -130,7 +143,14 @@ def improve_held(b, k, H, l, hold_from, K, gain_limit, max_gain_step, require_h_
         rec.clipped += 1
     for i in range(m):
         for j in range(l):
+            Kold[i, j] = K[b, i, j]
             K[b, i, j] += alpha * (K_new[i, j] - K[b, i, j])
+    applied = 0.0
+    for i in range(m):
+        for j in range(l):
+            dk = K[b, i, j] - Kold[i, j]
+            applied += dk * dk
+    return np.sqrt(applied) / max(np.sqrt(old), 1e-300)
 
 
 @njit(**INLINE)

@@ -7,25 +7,28 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..engine.config import JIT
+from ..engine.config import INLINE, JIT
 from ..engine.linalg import solve
 from ..engine.protocol import CriticKernel, register
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_positive, check_symmetric_pd
 from .base import CompiledMethod
 from .basis import QuadraticBasis, h_from_theta_into, indices, policy_map
-from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
+from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
 
-__all__ = ["LSTDQState", "LSTDQSettings", "LSTDQCritic", "KERNEL"]
+__all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "evaluate", "LSTDQCritic", "KERNEL"]
 
 
 class LSTDQState(NamedTuple):
     """Per run b: the gain ``K[b]`` (m, l), the parameters ``theta[b]`` (p,) of (37), the weighted sums
-    ``stats[b]`` (p, p + r + 1) = ``sum_i lambda^(k-i) phi_i [phi_i', chi_i', g_i]``, the initial gain
-    ``K0[b]`` and the guard's record."""
+    ``mom[b]`` (1, p, p) = ``sum_i lambda^(k-i) phi_i phi_i'``, ``cmom[b]`` (1, p, r) = ``sum_i lambda^(k-i)
+    phi_i chi_i'`` and ``gmom[b]`` (1, p) = ``sum_i lambda^(k-i) phi_i g_i`` (the moments a = 0 of
+    :func:`evaluate`), the initial gain ``K0[b]`` and the guard's record."""
 
     K: np.ndarray
     theta: np.ndarray
-    stats: np.ndarray
+    mom: np.ndarray
+    cmom: np.ndarray
+    gmom: np.ndarray
     K0: np.ndarray
     guard: np.ndarray
 
@@ -39,16 +42,80 @@ class LSTDQSettings(NamedTuple):
     watchdog: float
 
 
+class SolveWorkspace(NamedTuple):
+    """The linear system of :func:`evaluate`: ``A`` (s, s), ``rhs`` (s, 1) and the solve's ``M`` (s, s + 1)."""
+
+    A: np.ndarray
+    rhs: np.ndarray
+    M: np.ndarray
+
+
+@njit(**JIT)
+def solve_workspace(size):
+    return SolveWorkspace(np.empty((size, size)), np.empty((size, 1)), np.empty((size, size + 1)))
+
+
+@njit(**INLINE)
+def evaluate(mom, cmom, gmom, theta, b, T, drift, delta, mu, system):
+    """Policy evaluation (21) in closed form for run b: the LSTD-Q fixed point of its weighted sums,
+    regularised towards its previous ``theta[b]`` (overwritten on success; kept where the system is
+    singular). ``mu = (mu0, mu1)`` are the Tikhonov weights of ``theta0`` and ``theta1``.
+
+    Without the drift model (``drift`` False) it reads the moments a = 0 only, ``M0 = sum w phi phi'``
+    (``mom[b, 0]`` (p, p)), ``C0 = sum w phi chi'`` (``cmom[b, 0]`` (p, r)), ``g0 = sum w phi g``
+    (``gmom[b, 0]`` (p,)), and solves
+
+    ``(M0 - C0 T' + mu0 I) theta = g0 + mu0 theta_prev``,
+
+    ``psi = T(K) chi`` of (23) with ``T`` (p, r) of :func:`toolkit.critics.basis.policy_map`.
+
+    With the drift model ``theta(t) = theta0 + tau(t) theta1`` (``theta[b]`` (2p,) = ``[theta0; theta1]``,
+    ``tau`` in units of ``delta``; :mod:`toolkit.critics.drift`) the instruments are ``[phi; tau phi]``
+    and the moments ``M_a = sum w tau^a phi phi'``, ``C_a``, ``g_a`` (a = 0, 1, 2):
+    ``sum w [phi; tau phi] [phi - psi; tau phi - (tau + delta) psi]' theta = sum w [phi; tau phi] g``, so
+    ``A00 = M0 - C0 T'``, ``A01 = M1 - (C1 + delta C0) T'``, ``A10 = M1 - C1 T'``, ``A11 = M2 - (C2 + delta C1) T'``.
+    ``system`` is a :class:`SolveWorkspace` of size p (2p with the drift model).
+    """
+    A, rhs = system.A, system.rhs
+    mu0, mu1 = mu
+    p = mom.shape[2]
+    r = cmom.shape[3]
+    for a in range(p):
+        for i in range(p):
+            s00 = mom[b, 0, a, i]
+            for j in range(r):
+                s00 -= cmom[b, 0, a, j] * T[i, j]  # (21)/(38) sum w phi (phi - psi)'
+            A[a, i] = s00
+            if drift:
+                s01 = mom[b, 1, a, i]
+                s10 = mom[b, 1, a, i]
+                s11 = mom[b, 2, a, i]
+                for j in range(r):
+                    t = T[i, j]
+                    s01 -= (cmom[b, 1, a, j] + delta * cmom[b, 0, a, j]) * t  # psi at tau + delta
+                    s10 -= cmom[b, 1, a, j] * t
+                    s11 -= (cmom[b, 2, a, j] + delta * cmom[b, 1, a, j]) * t
+                A[a, p + i] = s01
+                A[p + a, i] = s10
+                A[p + a, p + i] = s11
+        A[a, a] += mu0  # Tikhonov towards the previous estimate (stabilised forgetting)
+        rhs[a, 0] = gmom[b, 0, a] + mu0 * theta[b, a]  # sum w phi g
+        if drift:
+            A[p + a, p + a] += mu1
+            rhs[p + a, 0] = gmom[b, 1, a] + mu1 * theta[b, p + a]  # sum w tau phi g
+    if solve(A, rhs, rhs, system.M):  # (21)
+        for a in range(A.shape[0]):
+            theta[b, a] = rhs[a, 0]
+
+
 class LSTDQWorkspace(NamedTuple):
     rows: np.ndarray
     cols: np.ndarray
     z: np.ndarray
     phi: np.ndarray
-    lhs: np.ndarray
-    rhs: np.ndarray
+    system: SolveWorkspace
     M: np.ndarray
     H: np.ndarray
-    Msolve: np.ndarray
     T: np.ndarray
     gw: GainWorkspace
 
@@ -59,21 +126,20 @@ def workspace(state, settings, l, m):
     p = d * (d + 1) // 2
     r = l * (l + 1) // 2
     rows, cols = indices(d)
-    return LSTDQWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty((p, p)), np.empty((p, 1)), np.zeros((d, l)),
-                          np.empty((d, d)), np.empty((p, p + l)), np.empty((p, r)), gain_workspace(l, m))
+    return LSTDQWorkspace(rows, cols, np.empty(d), np.empty(p), solve_workspace(p), np.zeros((d, l)),
+                          np.empty((d, d)), np.empty((p, r)), gain_workspace(l, m))
 
 
 @njit(**JIT)
 def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     """One step of the exponentially weighted LSTD-Q critic for run b, whose data are row ``r0`` of
     ``eta``, ``f``, ``eta_next``: the weighted sums, policy evaluation (21) in closed form
-    ``(sum phi (phi - T(K) chi)' + mu I) theta = sum phi g + mu theta_prev`` (``psi = phi([eta+; -K eta+])
-    = T(K) chi``), and policy improvement (22)/(52)."""
+    (:func:`evaluate`), and policy improvement (22)/(52)."""
     if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
         return
     lam, reg = se.forgetting, se.reg
-    stats, theta, K = st.stats, st.theta, st.K
-    rows, cols, z, phi, lhs, rhs, M, T = ws.rows, ws.cols, ws.z, ws.phi, ws.lhs, ws.rhs, ws.M, ws.T
+    mom, cmom, gmom, K = st.mom, st.cmom, st.gmom, st.K
+    rows, cols, z, phi, T = ws.rows, ws.cols, ws.z, ws.phi, ws.T
     l = eta.shape[1]
     m = f.shape[1]
     p = rows.shape[0]
@@ -86,36 +152,27 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         phi[i] = z[rows[i]] * z[cols[i]]  # (38) phi(k), distinct monomials
     for a in range(p):
         pa = phi[a]
-        for j in range(p + r + 1):
-            stats[b, a, j] *= lam  # (39) exponential weighting lambda^(k-i)
         for j in range(p):
-            stats[b, a, j] += pa * phi[j]  # sum phi phi'
-        j = p
+            mom[b, 0, a, j] *= lam  # (39) exponential weighting lambda^(k-i)
+        for j in range(r):
+            cmom[b, 0, a, j] *= lam
+        gmom[b, 0, a] *= lam
+        for j in range(p):
+            mom[b, 0, a, j] += pa * phi[j]  # sum phi phi'
+        j = 0
         for c in range(l):
             for e in range(c, l):
-                stats[b, a, j] += pa * (eta_next[r0, c] * eta_next[r0, e])  # sum phi chi(eta(k+1))'
+                cmom[b, 0, a, j] += pa * (eta_next[r0, c] * eta_next[r0, e])  # sum phi chi(eta(k+1))'
                 j += 1
-        stats[b, a, p + r] += pa * g  # sum phi g, g of (51)
-    policy_map(K, b, rows, cols, M, T)  # (23) T(K), M = [I; -K]: z(k+1) = M eta(k+1)
+        gmom[b, 0, a] += pa * g  # sum phi g, g of (51)
+    policy_map(K, b, rows, cols, ws.M, T)  # (23) T(K), M = [I; -K]: z(k+1) = M eta(k+1)
     trace = 0.0
     for a in range(p):
-        trace += stats[b, a, a]
+        trace += mom[b, 0, a, a]
     mu = reg * trace / p + 1e-300
-    for a in range(p):
-        for i in range(p):
-            s = stats[b, a, i]
-            for j in range(r):
-                s -= stats[b, a, p + j] * T[i, j]  # sum phi (phi - T(K) chi)'
-            lhs[a, i] = s
-        lhs[a, a] += mu
-        rhs[a, 0] = stats[b, a, p + r] + mu * theta[b, a]
-    if solve(lhs, rhs, rhs, ws.Msolve):  # (21) policy evaluation in closed form
-        for a in range(p):
-            theta[b, a] = rhs[a, 0]
-    h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H from theta
-    gw = ws.gw
-    improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
-            ws.Msolve)  # (22)/(52) K = H_ff^-1 H_f_eta
+    evaluate(mom, cmom, gmom, st.theta, b, T, False, 0.0, (mu, 0.0), ws.system)  # (21) policy evaluation in closed form
+    h_from_theta_into(st.theta, b, rows, cols, ws.H)  # (37) H from theta
+    improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
 KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace))
@@ -160,11 +217,12 @@ class LSTDQCritic(CompiledMethod):
                                  max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
                                  require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
         p = self.basis.size
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model
+        K0 = initial_gain(H0, l)  # (52) for the initial model
         state = LSTDQState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
             theta=np.broadcast_to(self.basis.theta_from_h(H0), (batch, p)).copy(),  # (37) theta(0) from H0
-            stats=np.zeros((batch, p, p + l * (l + 1) // 2 + 1)),
+            mom=np.zeros((batch, 1, p, p)), cmom=np.zeros((batch, 1, p, l * (l + 1) // 2)),
+            gmom=np.zeros((batch, 1, p)),
             K0=np.broadcast_to(K0, (batch, m, l)).copy(),
             guard=new_guard(batch))
         super().__init__(state, settings, batch)

@@ -16,7 +16,7 @@ from . import ewrls
 from .base import CompiledMethod
 from .basis import QuadraticBasis, h_from_theta_into, indices
 from .exploration import factor as exploration_factor, initial_factor
-from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
+from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
 
 __all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
 
@@ -121,9 +121,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec.since = 0 if st.resets[b] != resets else rec.since + 1
     rec.explore = exploration_factor(rec.since, rec.since, st.resets[b] > 0, se)  # (43) the next step's factor
     h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H(k) from theta
-    gw = ws.gw
-    improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
-            gw.Msolve)  # (52) K = H_ff^-1 H_f_eta
+    improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (52) K = H_ff^-1 H_f_eta
 
 
 @njit(**JIT)
@@ -173,7 +171,7 @@ class PaperCritic(CompiledMethod):
                                  explore_change_steps=check_nonnegative_int("explore_change_steps",
                                                                             explore_change_steps))
         p = self.basis.size
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model psi(0)
+        K0 = initial_gain(H0, l)  # (52) for the initial model psi(0)
         schedule = np.zeros(batch, dtype=SCHEDULE)
         schedule["explore"] = initial_factor(settings)
         state = PaperState(

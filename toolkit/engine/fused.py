@@ -19,9 +19,9 @@ from numba import njit, prange
 
 from .config import JIT, PARALLEL
 from .linalg import finite
-from .loop import cost_one, loop_one
+from .loop import cost_one, environment_step, impedance_force, utility
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
-from .score import SUMMARY, score_one_inline, score_workspace, summarise_one
+from .score import SUMMARY, Scoring, StepScores, score_one_inline, score_workspace, summarise_one
 
 __all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_one", "run_block", "driver_for", "run_for",
            "new_outputs", "KERNEL_LOCK"]
@@ -43,17 +43,6 @@ class LoopInputs(NamedTuple):
     xd: np.ndarray
     S1: np.ndarray
     R1: np.ndarray
-
-
-class Scoring(NamedTuple):
-    """The steps the statistics count (``after`` the warm-up; ``scored2`` for K2), the order statistics
-    ``ranks`` and the settle threshold. (The ground truth travels beside it: Numba's parallel loops take
-    named tuples of arrays, but not nested ones.)"""
-
-    after: np.ndarray
-    scored2: np.ndarray
-    ranks: np.ndarray
-    threshold: float
 
 
 class Block(NamedTuple):
@@ -99,7 +88,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
     At each step k: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
     the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; ``None``: no score, and
     Numba compiles that variant without it) into the run's own arrays, reduced to
-    ``outputs.summary[b]`` when the run ends; the closed loop (50), (1), (51) with the drawn noise
+    ``outputs.summary[b]`` when the run ends; the closed loop (45), (50), (1), (46), (51) with the drawn noise
     times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`, 1.0 for
     a method without a schedule); the summand of (44) into ``outputs.cost[b]``; at a valid transition
     the method's step (:func:`toolkit.engine.protocol.critic_step`). With ``K_ref`` (N, m, l) (the
@@ -128,9 +117,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
     eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
     ws = critic_workspace(state, settings, l, m)
     if truth is not None:
-        K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward = truth
-        after, scored2, ranks, threshold = scoring
-        F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22 = score_workspace(n, q, m)
+        sws = score_workspace(n, q, m)
         e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
     c = 0.0
     Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
@@ -148,13 +135,13 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
             break
         kk = np.int64(gain_row(state, b, k))
         if truth is not None:
-            e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(
-                K, kk, k, K_opt, tAe, tBe, U, u_stable, tS, tR, frozen_cost, K_frozen, K_forward,
-                F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, Ls, T12, T22)
+            e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, kk, k, truth, sws)
         scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
         for i in range(m):
             Ea[k, i] = scale * Ea[k, i]
-        g = loop_one(x, 0, P, UP, k, K, kk, Ea, k, Ae, Be, k, S, R, eta, f, eta_next, 0)  # (50), (1), (51)
+        impedance_force(x, P, k, K, kk, Ea, k, eta, f, 0)  # (45), (43), (50)
+        environment_step(x, f, Ae, Be, UP, k, eta_next, 0)  # (1), (46)
+        g = utility(eta, f, S, R, 0)  # (51)
         c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
         if trace is not None:
             for i in range(n):
@@ -183,13 +170,14 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
         etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
         cr = 0.0
         for k in range(N):  # the reference under the same noise: (50), (1), (44)
-            loop_one(xr, 0, P, UP, k, K_ref, k, Ea, k, Ae, Be, k, S, R, etar, fr, etar_next, 0)
+            impedance_force(xr, P, k, K_ref, k, Ea, k, etar, fr, 0)
+            environment_step(xr, fr, Ae, Be, UP, k, etar_next, 0)
             cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
             for i in range(n):
                 xr[0, i] = etar_next[0, i]
         outputs.cost_ref[b] = cr
     if truth is not None and diverged < 0:
-        summarise_one(e1s, e2s, subs, ezs, efs, after, scored2, ranks, threshold, scratch, outputs.summary, b)
+        summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
 
 
 @njit(**PARALLEL)

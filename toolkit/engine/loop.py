@@ -1,52 +1,71 @@
-"""The closed loop of Algorithm 2, written once for one run: the impedance law (50) with the
-exploration (43), the environment (1), the augmented state (45)/(48), the utility (51), and the
-tracking cost (44). Both drivers call these: the per-step path (:mod:`toolkit.engine.stepwise`)
-through :func:`closed_loop_step`, the fused ensemble (:mod:`toolkit.engine.fused`) directly.
+"""The closed loop of Algorithm 2, written once for one run, one equation a function: the augmented
+state (45) with the impedance law (50) and the exploration (43) (:func:`impedance_force`), the
+environment (1) and the reference (46) (:func:`environment_step`), the utility (51)
+(:func:`utility`) and the tracking cost (44) (:func:`cost_one`). Both drivers call these: the
+per-step path (:mod:`toolkit.engine.stepwise`) through :func:`closed_loop_batch`, the fused ensemble
+(:mod:`toolkit.engine.fused`) directly.
 
-These functions index their arrays (``x[r, i]``, ``K[b, i, j]``) instead of taking views (``x[r]``):
-a view is a new reference, and its reference counting costs more than the arithmetic at these sizes.
+Row ``r`` of ``x``, ``eta``, ``f`` and ``eta_next`` is the run's; the scenario's arrays (``P``, ``UP``,
+``Ae``, ``Be``) are read at step ``k``. These functions index their arrays (``x[r, i]``, ``K[b, i, j]``)
+instead of taking views (``x[r]``): a view is a new reference, and its reference counting costs more
+than the arithmetic at these sizes.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .config import INLINE, JIT
 
-__all__ = ["loop_one", "cost_one", "closed_loop_step", "tracking_cost"]
+__all__ = ["impedance_force", "environment_step", "utility", "cost_one", "LoopPlant", "LoopRows", "LoopTrace",
+           "closed_loop_batch", "closed_loop_step", "tracking_cost"]
 
 
 @njit(**INLINE)
-def loop_one(x, xr, P, UP, pk, K, kk, E, er, Ae, Be, ak, S, R, eta, f, eta_next, r):
-    """One step of (50) and (1) for one run; returns the utility (51).
-
-    The run's state is row ``xr`` of ``x``, ``p(k)`` and ``U p(k)`` rows ``pk`` of ``P`` and ``UP``, its
-    gain ``K[kk]``, its noise row ``er`` of ``E``, the environment ``Ae[ak]``, ``Be[ak]``; it writes row
-    ``r`` of ``eta``, ``f``, ``eta_next``.
-    """
+def impedance_force(x, P, k, K, kk, E, er, eta, f, r):
+    """(45) ``eta = [x; p(k)]`` into row r of ``eta`` and (50) ``f = -K eta + e`` into row r of ``f``, with
+    the gain ``K[kk]`` and the noise (43) row ``er`` of ``E``."""
     n = x.shape[1]
     q = P.shape[1]
     m = E.shape[1]
     l = n + q
     for i in range(n):
-        eta[r, i] = x[xr, i]  # (45) eta = [x; p]
+        eta[r, i] = x[r, i]  # (45) eta = [x; p]
     for i in range(q):
-        eta[r, n + i] = P[pk, i]
+        eta[r, n + i] = P[k, i]
     for i in range(m):
         s = E[er, i]  # (43) e(k)
         for j in range(l):
             s -= K[kk, i, j] * eta[r, j]  # (50) f = -K eta + e
         f[r, i] = s
+
+
+@njit(**INLINE)
+def environment_step(x, f, Ae, Be, UP, k, eta_next, r):
+    """(1) ``x(k+1) = Ae x + Be f`` and (46) ``p(k+1) = U p(k)`` into row r of ``eta_next``: (48)
+    ``eta(k+1) = A eta + B f``."""
+    n = x.shape[1]
+    q = UP.shape[1]
+    m = f.shape[1]
     for i in range(n):
         s = 0.0
         for j in range(n):
-            s += Ae[ak, i, j] * x[xr, j]  # (1) x(k+1) = Ae x + Be f
+            s += Ae[k, i, j] * x[r, j]  # (1) x(k+1) = Ae x + Be f
         for j in range(m):
-            s += Be[ak, i, j] * f[r, j]
+            s += Be[k, i, j] * f[r, j]
         eta_next[r, i] = s
     for i in range(q):
-        eta_next[r, n + i] = UP[pk, i]  # (46) p(k+1) = U p(k), so (48) eta(k+1) = A eta + B f
+        eta_next[r, n + i] = UP[k, i]  # (46) p(k+1) = U p(k), so (48) eta(k+1) = A eta + B f
+
+
+@njit(**INLINE)
+def utility(eta, f, S, R, r):
+    """(51) ``g = eta' S eta + f' R f`` of row r."""
+    l = eta.shape[1]
+    m = f.shape[1]
     s = 0.0
     for i in range(l):
         for j in range(l):
@@ -72,22 +91,63 @@ def cost_one(x, xr, xd, k, f, r, S1, R1):
     return s
 
 
+class LoopPlant(NamedTuple):
+    """What the closed loop reads of the scenario at step k: the reference ``P`` (N, q) = ``p(k)`` and
+    ``UP`` = ``U p(k)``, the environment ``Ae`` (N, n, n), ``Be`` (N, n, m), and ``S``, ``R`` of (49)."""
+
+    P: np.ndarray
+    UP: np.ndarray
+    Ae: np.ndarray
+    Be: np.ndarray
+    S: np.ndarray
+    R: np.ndarray
+
+
+class LoopRows(NamedTuple):
+    """One step of a batch of B runs: ``eta`` (B, l), ``f`` (B, m), ``eta_next`` (B, l) and ``g`` (B,) of (51)."""
+
+    eta: np.ndarray
+    f: np.ndarray
+    eta_next: np.ndarray
+    g: np.ndarray
+
+
+class LoopTrace(NamedTuple):
+    """What the per-step path keeps of step k: the position ``X`` (N, B, n), the force ``F`` (N, B, m)
+    and the gain applied ``Ks`` (N, B, m, l)."""
+
+    X: np.ndarray
+    F: np.ndarray
+    Ks: np.ndarray
+
+
 @njit(**JIT)
-def closed_loop_step(k, x, P, UP, K, e_k, Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g):
-    """One step of (50) and (1) for every run b of the batch (:func:`loop_one`); writes step k of the
-    trace arrays. ``P``, ``UP`` (N, q), ``Ae``, ``Be`` (N, ...) are indexed at k; ``K`` may have batch size 1."""
+def closed_loop_batch(k, x, K, e_k, plant, rows, trace):
+    """One step of (50), (1) and (51) for every run b of the batch (row b of ``x`` (B, n) and of ``e_k``
+    (B, m), the noise of step k); writes ``rows`` (a :class:`LoopRows`) and step k of ``trace`` (a
+    :class:`LoopTrace`). ``plant`` is a :class:`LoopPlant`; ``K`` (B, m, l) may have batch size 1."""
+    P, UP, Ae, Be, S, R = plant
+    eta, f, eta_next, g = rows
+    X, F, Ks = trace
     B, n = x.shape
     m = e_k.shape[1]
     l = eta.shape[1]
     for b in range(B):
         kb = b if K.shape[0] > 1 else 0
-        g[b] = loop_one(x, b, P, UP, k, K, kb, e_k, b, Ae, Be, k, S, R, eta, f, eta_next, b)
+        impedance_force(x, P, k, K, kb, e_k, b, eta, f, b)  # (45), (43), (50)
+        environment_step(x, f, Ae, Be, UP, k, eta_next, b)  # (1), (46)
+        g[b] = utility(eta, f, S, R, b)  # (51)
         for i in range(n):
             X[k, b, i] = x[b, i]
         for i in range(m):
             F[k, b, i] = f[b, i]
             for j in range(l):
                 Ks[k, b, i, j] = K[kb, i, j]
+
+
+def closed_loop_step(k, x, P, UP, K, e_k, Ae, Be, S, R, X, F, Ks, eta, f, eta_next, g):
+    """:func:`closed_loop_batch` with its arrays one by one (the per-step path's call)."""
+    closed_loop_batch(k, x, K, e_k, LoopPlant(P, UP, Ae, Be, S, R), LoopRows(eta, f, eta_next, g), LoopTrace(X, F, Ks))
 
 
 @njit(**JIT)

@@ -16,8 +16,9 @@ from numba import njit
 from .config import INLINE, JIT
 from .linalg import is_pd, solve
 
-__all__ = ["ScoreTruth", "ScoreWorkspace", "SUMMARY", "score_workspace", "score_one", "score_one_inline",
-           "score_gains", "summarise_one", "summarise_rows"]
+__all__ = ["ScoreTruth", "ScoreWorkspace", "StepScores", "Scoring", "SUMMARY", "RANK_MEDIAN", "RANK_P95",
+           "RANK_MEDIAN_EXCITED", "RANK_P95_EXCITED", "score_workspace", "score_one", "score_one_inline", "score_gains",
+           "summarise_one", "summarise_rows"]
 
 
 class ScoreTruth(NamedTuple):
@@ -59,6 +60,35 @@ class ScoreWorkspace(NamedTuple):
     T22: np.ndarray
 
 
+class StepScores(NamedTuple):
+    """One run's scores at every step (N,) (or B runs' (B, N)): the K1 and K2 relative errors against the
+    time-varying optimum (9), the frozen-time suboptimality ``J(K(k)) / J(K_dare(k)) - 1`` (``inf``:
+    unstable), and the K1 error against the frozen DARE gain and the forward recursion (7)."""
+
+    K1_relerr: np.ndarray
+    K2_relerr: np.ndarray
+    frozen_subopt: np.ndarray
+    K1_relerr_frozen: np.ndarray
+    K1_relerr_forward: np.ndarray
+
+
+RANK_MEDIAN, RANK_P95, RANK_MEDIAN_EXCITED, RANK_P95_EXCITED = 0, 1, 2, 3
+"""The entries of :attr:`Scoring.ranks`: the order statistics of the median and of the 95th percentile among
+the steps after the warm-up, then among those where p is excited (:func:`toolkit.study.metrics.quantile_ranks`)."""
+
+
+class Scoring(NamedTuple):
+    """The steps the statistics count (``after`` the warm-up; ``scored2`` for K2), the order statistics
+    ``ranks`` (int64 (4,), indexed by :data:`RANK_MEDIAN`, :data:`RANK_P95`, :data:`RANK_MEDIAN_EXCITED`,
+    :data:`RANK_P95_EXCITED`) and the settle threshold. (The ground truth travels beside it: Numba's
+    parallel loops take named tuples of arrays, but not nested ones.)"""
+
+    after: np.ndarray
+    scored2: np.ndarray
+    ranks: np.ndarray
+    threshold: float
+
+
 @njit(**JIT)
 def score_workspace(n, q, m):
     l = n + q
@@ -82,11 +112,9 @@ def stein_lhs(Ml, Mr, lhs):
                     lhs[row, a * s + c] = (1.0 if (a == i and c == j) else 0.0) - Ml[a, i] * Mr[c, j]
 
 
-def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen, K_forward, F, C, Q, lhs1, sol1,
-               lhs2, sol2, lhs3, sol3, Msolve, PI, L, T12, T22):
-    """The gain ``K[kk]`` (m, l) of one run at step k against the ground truth of that step: the fields of
-    a :class:`ScoreTruth` and of a :class:`ScoreWorkspace`, one by one (the drivers unpack the tuples
-    once, outside their step loops: an array taken out of a tuple costs a reference count per call).
+def _score_one(K, kk, k, truth, ws):
+    """The gain ``K[kk]`` (m, l) of one run at step k against the ground truth ``truth`` (a
+    :class:`ScoreTruth`) of that step, in the workspace ``ws`` (a :class:`ScoreWorkspace`).
 
     Returns ``(|K1 - K1*| / |K1*|, |K2 - K2*| / |K2*|, J(K) / J(K_dare) - 1, |K1 - K1z| / |K1z|,
     |K1 - K1f| / |K1f|)``: the relative errors of the x and p parts against the time-varying optimum (9)
@@ -102,6 +130,8 @@ def _score_one(K, kk, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen
     stable, that is unless U is (``u_stable``) and F is; F's test is Lyapunov's: ``P = I + F' P F`` has a
     positive definite solution (solved with the factorisation of the P11 equation).
     """
+    K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen, K_forward = truth
+    F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Msolve, PI, L, T12, T22 = ws
     m, l = K.shape[1], K.shape[2]
     n = F.shape[0]
     q = l - n
@@ -216,17 +246,15 @@ faster per step, for a longer first compilation; the per-step path calls it as a
 
 @njit(**JIT)
 def score_gains(K, tr):
-    """:func:`score_one` at every step of one run's gains ``K`` (N, m, l): five arrays (N,)."""
+    """:func:`score_one` at every step of one run's gains ``K`` (N, m, l) against the ground truth ``tr``
+    (a :class:`ScoreTruth`): a :class:`StepScores` of arrays (N,)."""
     N, m, l = K.shape
-    K_opt, Ae, Be, U, u_stable, S, R, frozen_cost, K_frozen, K_forward = tr
-    n = Ae.shape[1]
+    n = tr.Ae.shape[1]
     e1, e2, sub, ez, ef = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
-    F, C, Q, lhs1, sol1, lhs2, sol2, lhs3, sol3, Ms, PI, L, T12, T22 = score_workspace(n, l - n, m)
+    ws = score_workspace(n, l - n, m)
     for k in range(N):
-        e1[k], e2[k], sub[k], ez[k], ef[k] = score_one(K, k, k, K_opt, Ae, Be, U, u_stable, S, R, frozen_cost,
-                                                       K_frozen, K_forward, F, C, Q, lhs1, sol1, lhs2, sol2, lhs3,
-                                                       sol3, Ms, PI, L, T12, T22)
-    return e1, e2, sub, ez, ef
+        e1[k], e2[k], sub[k], ez[k], ef[k] = score_one(K, k, k, tr, ws)
+    return StepScores(e1, e2, sub, ez, ef)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -292,16 +320,19 @@ def two_ranks(values, mask, r_low, r_high, scratch):
 
 
 @njit(**JIT)
-def summarise_one(e1, e2, sub, ez, ef, after, scored2, ranks, threshold, scratch, out, b):
-    """Run b's statistics (``out[b]``, a :data:`SUMMARY` record) from its per-step scores (N,): the
-    median and 95th percentile (the order statistics of ``ranks``: those of NumPy's ``inverted_cdf``)
-    of the K1 error and the suboptimality after the warm-up, of the K2 error where ``scored2``; the
-    settle step (-1 for never); the unstable steps, after the warm-up too, and the first (-1 for none)."""
+def summarise_one(scores, scoring, scratch, out, b):
+    """Run b's statistics (``out[b]``, a :data:`SUMMARY` record) from its per-step scores ``scores`` (a
+    :class:`StepScores` of arrays (N,)) and the steps ``scoring`` counts (a :class:`Scoring`): the median
+    and 95th percentile (the order statistics of ``scoring.ranks``: those of NumPy's ``inverted_cdf``) of
+    the K1 error and the suboptimality after the warm-up, of the K2 error where ``scored2``; the settle
+    step (-1 for never); the unstable steps, after the warm-up too, and the first (-1 for none).
+    ``scratch`` (N,) is the selection's workspace."""
+    e1, e2, sub, ez, ef = scores
+    after, scored2, ranks, threshold = scoring
     N = e1.shape[0]
     rec = out[b]
-    # ranks: the median's and the 95th percentile's order statistic after the warm-up, then the same
-    # where p is excited (toolkit.study.metrics.quantile_ranks)
-    median, p95, median_excited, p95_excited = ranks[0], ranks[1], ranks[2], ranks[3]
+    median, p95 = ranks[RANK_MEDIAN], ranks[RANK_P95]
+    median_excited, p95_excited = ranks[RANK_MEDIAN_EXCITED], ranks[RANK_P95_EXCITED]
     rec.K1_relerr_median, rec.K1_relerr_p95 = two_ranks(e1, after, median, p95, scratch)
     rec.K2_relerr_median_excited, rec.K2_relerr_p95_excited = two_ranks(e2, scored2, median_excited, p95_excited,
                                                                         scratch)
@@ -334,9 +365,11 @@ def summarise_one(e1, e2, sub, ez, ef, after, scored2, ranks, threshold, scratch
 
 
 @njit(**JIT)
-def summarise_rows(E1, E2, SUB, EZ, EF, after, scored2, ranks, threshold, out):
-    """:func:`summarise_one` for every row of the per-step scores (B, N) into ``out`` (B,) of :data:`SUMMARY`."""
+def summarise_rows(scores, scoring, out):
+    """:func:`summarise_one` for every row of the per-step scores ``scores`` (a :class:`StepScores` of
+    arrays (B, N)) into ``out`` (B,) of :data:`SUMMARY`."""
+    E1, E2, SUB, EZ, EF = scores
     B, N = E1.shape
     scratch = np.empty(N)
     for b in range(B):
-        summarise_one(E1[b], E2[b], SUB[b], EZ[b], EF[b], after, scored2, ranks, threshold, scratch, out, b)
+        summarise_one(StepScores(E1[b], E2[b], SUB[b], EZ[b], EF[b]), scoring, scratch, out, b)

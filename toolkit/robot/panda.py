@@ -25,6 +25,7 @@ held stiff, and a null-space posture task.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -157,12 +158,33 @@ def _log3(R: np.ndarray) -> np.ndarray:
     return w * (th / (2.0 * math.sin(th)))
 
 
+class TcpKinematics(NamedTuple):
+    """The TCP at one inner step: the Jacobian ``J`` (6, n) (world-aligned), the placement ``H`` (4, 4), the
+    spatial velocity ``twist`` = ``J q̇`` (6,) and the drift ``J̇ q̇`` (6,)."""
+
+    J: np.ndarray
+    H: np.ndarray
+    twist: np.ndarray
+    drift: np.ndarray
+
+
+class TaskGains(NamedTuple):
+    """The inner loop's gains: ``kp``, ``kd`` of the task (1/s², 1/s) and ``kpn``, ``kdn`` of the null-space posture."""
+
+    kp: float
+    kd: float
+    kpn: float
+    kdn: float
+
+
 @njit(cache=True)
-def task_step(J: np.ndarray, H: np.ndarray, twist: np.ndarray, drift: np.ndarray, ref: np.ndarray,
-              R_ref: np.ndarray, ar: float, vr: float, kp: float, kd: float, q_post: np.ndarray, q: np.ndarray,
-              v: np.ndarray, kpn: float, kdn: float) -> tuple:
-    """The task-space law of the module docstring at one inner step: ``(q̈_des, |x_ref - x|²)``; ``H`` the
-    TCP's (4, 4) placement, ``ref`` its position reference."""
+def task_step(kin: TcpKinematics, ref: np.ndarray, R_ref: np.ndarray, ar: float, vr: float, gains: TaskGains,
+              q_post: np.ndarray, q: np.ndarray, v: np.ndarray) -> tuple:
+    """The task-space law of the module docstring at one inner step: ``(q̈_des, |x_ref - x|²)``; ``kin`` the
+    TCP's kinematics at ``(q, v)``, ``ref`` its position reference, ``R_ref`` its orientation reference,
+    ``ar``, ``vr`` the admittance's ẍ_r, ẋ_r."""
+    J, H, twist, drift = kin
+    kp, kd, kpn, kdn = gains
     e_p = ref - H[:3, 3]
     a_task = np.empty(6)
     a_task[:3] = kp * e_p - kd * twist[:3]
@@ -261,7 +283,7 @@ class TaskSpaceArm:
         c, kst = float(self.contact.damping[k]), float(self.contact.stiffness[k])
         offx = float(self.off[0])
         mv, kp, kd, tlim, amax = o.admittance_mass, o.kp, o.kd, o.torque_limit, o.accel_limit
-        kpn, kdn = o.posture_kp, o.posture_kd
+        gains = TaskGains(kp=float(kp), kd=float(kd), kpn=float(o.posture_kp), kdn=float(o.posture_kd))
         q, v = self.q.copy(), self.v.copy()  # stepped in place
         xr, vr, fm, f_true = self.xr, self.vr, self.f_meas, self.f_true
         R_ref, q_post = self.R_ref, self.q_post
@@ -278,15 +300,15 @@ class TaskSpaceArm:
                 qm, vm = sens.joints(q, v)
                 true_kin = self.H, self.x, self.J, self.twist, self.drift
                 self._kinematics(cm, cd, qm, vm)
-                qdd, _ = task_step(self.J, self.H, self.twist, self.drift, ref, R_ref, ar, vr, kp, kd, q_post, qm,
-                                   vm, kpn, kdn)
+                qdd, _ = task_step(TcpKinematics(self.J, self.H, self.twist, self.drift), ref, R_ref, ar, vr, gains,
+                                   q_post, qm, vm)
                 Jm0 = self.J[0]
                 self.H, self.x, self.J, self.twist, self.drift = true_kin
                 e2 = float(np.sum((ref - self.x) ** 2))
             else:
                 qm, vm = q, v
-                qdd, e2 = task_step(self.J, self.H, self.twist, self.drift, ref, R_ref, ar, vr, kp, kd, q_post, q, v,
-                                    kpn, kdn)
+                qdd, e2 = task_step(TcpKinematics(self.J, self.H, self.twist, self.drift), ref, R_ref, ar, vr, gains,
+                                    q_post, q, v)
                 Jm0 = self.J[0]
             stats.sq_err += e2
             if e2 > stats.max_err:

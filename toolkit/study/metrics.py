@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from ..engine import loop, score
@@ -38,16 +36,7 @@ the K1 errors ``_frozen`` and ``_forward`` are against the frozen DARE gain of s
 recursion (7), the two other LQRs a reader may mean."""
 
 
-class StepScores(NamedTuple):
-    """One run's scores at every step (N,): the K1 and K2 relative errors against the time-varying
-    optimum (9), the frozen-time suboptimality ``J(K(k)) / J(K_dare(k)) - 1`` (``inf``: unstable), and
-    the K1 error against the frozen DARE gain and the forward recursion (7)."""
-
-    K1_relerr: np.ndarray
-    K2_relerr: np.ndarray
-    frozen_subopt: np.ndarray
-    K1_relerr_frozen: np.ndarray
-    K1_relerr_forward: np.ndarray
+StepScores = score.StepScores
 
 
 def relative_error(K: np.ndarray, K_ref: np.ndarray) -> np.ndarray:
@@ -81,7 +70,7 @@ def score_truth(problem: AugmentedProblem, truth: GroundTruth) -> score.ScoreTru
 def step_scores(problem: AugmentedProblem, truth: GroundTruth, K: np.ndarray) -> StepScores:
     """Per step of one run's gains ``K`` (N, m, l) (:func:`toolkit.engine.score.score_gains`, the same
     function the fused ensemble scores with)."""
-    return StepScores(*score.score_gains(np.ascontiguousarray(K, dtype=float), score_truth(problem, truth)))
+    return score.score_gains(np.ascontiguousarray(K, dtype=float), score_truth(problem, truth))
 
 
 def scored_steps(p: np.ndarray, p0: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndarray]:
@@ -93,23 +82,27 @@ def scored_steps(p: np.ndarray, p0: np.ndarray, warmup: int) -> tuple[np.ndarray
 
 def quantile_ranks(after: np.ndarray, excited: np.ndarray) -> np.ndarray:
     """The 0-based ranks of :data:`QUANTILES` among the steps after the warm-up, then among those also
-    excited (-1 where there are none): NumPy's ``percentile(..., method="inverted_cdf")`` takes these
-    order statistics, and depends only on the count, so the ranks are taken from NumPy itself."""
-    out = []
-    for mask in (after, after & excited):
+    excited (-1 where there are none), at the entries :data:`toolkit.engine.score.RANK_MEDIAN`, ``RANK_P95``,
+    ``RANK_MEDIAN_EXCITED``, ``RANK_P95_EXCITED``: NumPy's ``percentile(..., method="inverted_cdf")``
+    takes these order statistics, and depends only on the count, so the ranks are taken from NumPy itself."""
+    out = np.full(4, -1, dtype=np.int64)
+    for mask, (median, p95) in ((after, (score.RANK_MEDIAN, score.RANK_P95)),
+                                (after & excited, (score.RANK_MEDIAN_EXCITED, score.RANK_P95_EXCITED))):
         count = int(np.sum(mask))
-        out.extend(np.percentile(np.arange(count), QUANTILES, method="inverted_cdf").astype(int) if count else (-1, -1))
-    return np.asarray(out, dtype=np.int64)
+        if count:
+            out[[median, p95]] = np.percentile(np.arange(count), QUANTILES, method="inverted_cdf").astype(int)
+    return out
 
 
 def summarise_scores(scores: list[StepScores], after: np.ndarray, excited: np.ndarray) -> list[dict]:
     """The metrics of B runs from their per-step scores (:func:`toolkit.engine.score.summarise_rows`,
     the reduction the fused ensemble applies to each run as it ends): one dict per run."""
     c = np.ascontiguousarray
-    E1, E2, SUB, EZ, EF = (c(np.stack([s[i] for s in scores]), dtype=float) for i in range(5))
+    rows = StepScores(*(c(np.stack([s[i] for s in scores]), dtype=float) for i in range(len(StepScores._fields))))
+    scoring = score.Scoring(after=c(after), scored2=c(after & excited), ranks=quantile_ranks(after, excited),
+                            threshold=float(SETTLE_THRESHOLD))
     out = np.zeros(len(scores), dtype=score.SUMMARY)
-    score.summarise_rows(E1, E2, SUB, EZ, EF, c(after), c(after & excited), quantile_ranks(after, excited), SETTLE_THRESHOLD,
-                         out)
+    score.summarise_rows(rows, scoring, out)
     return summary_rows(out)
 
 
