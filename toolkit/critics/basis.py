@@ -17,7 +17,7 @@ from numba import njit
 
 from ..engine.config import INLINE, JIT
 
-__all__ = ["QuadraticBasis", "indices", "h_from_theta_into", "policy_map", "h_at"]
+__all__ = ["QuadraticBasis", "dimensions", "indices", "h_from_theta_into", "policy_map", "h_at"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,15 @@ class QuadraticBasis:
         half[..., self._flat] = theta * self._weight
         H = half.reshape(theta.shape[:-1] + (self.d, self.d))
         return H + np.swapaxes(np.triu(H, 1), -1, -2)
+
+
+@njit(**JIT)
+def dimensions(l, m):
+    """The sizes of the basis of ``z = [eta; f]`` (eta of dimension l, f of m): ``d = l + m``, the
+    ``p = d(d+1)/2`` monomials ``phi(z)`` of (38), and the ``r = l(l+1)/2`` monomials ``chi(eta)`` that
+    the next step's features are linear in (``psi = T(K) chi``, :func:`policy_map`)."""
+    d = l + m
+    return d, d * (d + 1) // 2, l * (l + 1) // 2
 
 
 @njit(**JIT)

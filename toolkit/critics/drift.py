@@ -45,12 +45,12 @@ from ..errors import InputError
 from ..validation import as_matrix, check_flag, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
     check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, indices, policy_map
+from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
 from .drift_detector import detect_change
 from .drift_estimator import age_moments, improve_at
 from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
-from .lstdq import SolveWorkspace, evaluate, solve_workspace
+from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 
 __all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL"]
 
@@ -141,9 +141,7 @@ class DriftWorkspace(NamedTuple):
 
 @njit(**JIT)
 def workspace(state, settings, l, m):
-    d = l + m
-    p = d * (d + 1) // 2
-    r = l * (l + 1) // 2
+    d, p, r = dimensions(l, m)
     rows, cols = indices(d)
     return DriftWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), np.empty((p, r)), np.zeros((d, l)),
                           solve_workspace(2 * p), solve_workspace(p), np.empty((d, d)), gain_workspace(l, m))
@@ -237,19 +235,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             thf[a] = theta[a]
         fast_on = se.fast_steps > 0
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
-    for a in range(p):
-        wa = w * phi[a]
-        for jj in range(p):
-            mom[0, a, jj] += wa * phi[jj]  # sum w phi phi'
-        for jj in range(r):
-            cmom[0, a, jj] += wa * chi[jj]  # sum w phi chi(eta(k+1))'
-        gmom[0, a] += wa * g  # sum w phi g, g of (51)
-        if fast_on:
-            for jj in range(p):
-                mf[0, a, jj] += wa * phi[jj]
-            for jj in range(r):
-                cf[0, a, jj] += wa * chi[jj]
-            gf[0, a] += wa * g
+    add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)
+    if fast_on:
+        add_sample(st.mf, st.cf, st.gf, b, phi, chi, g, w)
     ex_p = 0.0
     ex_x = 0.0
     for i in range(n, l):

@@ -12,10 +12,10 @@ from ..engine.linalg import solve
 from ..engine.protocol import CriticKernel, register
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_positive, check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, h_from_theta_into, indices, policy_map
+from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices, policy_map
 from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
 
-__all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "evaluate", "LSTDQCritic", "KERNEL"]
+__all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "add_sample", "evaluate", "LSTDQCritic", "KERNEL"]
 
 
 class LSTDQState(NamedTuple):
@@ -108,11 +108,27 @@ def evaluate(mom, cmom, gmom, theta, b, T, drift, delta, mu, system):
             theta[b, a] = rhs[a, 0]
 
 
+@njit(**INLINE)
+def add_sample(mom, cmom, gmom, b, phi, chi, g, w):
+    """The sample ``(phi(z(k)), chi(eta(k+1)), g(k))`` enters run b's sums of :func:`evaluate` at weight
+    ``w`` (at ``tau = 0``: the moments a = 0): ``M0 += w phi phi'``, ``C0 += w phi chi'``, ``g0 += w phi g``."""
+    p = phi.shape[0]
+    r = chi.shape[0]
+    for a in range(p):
+        wa = w * phi[a]
+        for j in range(p):
+            mom[b, 0, a, j] += wa * phi[j]  # sum w phi phi'
+        for j in range(r):
+            cmom[b, 0, a, j] += wa * chi[j]  # sum w phi chi(eta(k+1))'
+        gmom[b, 0, a] += wa * g  # sum w phi g, g of (51)
+
+
 class LSTDQWorkspace(NamedTuple):
     rows: np.ndarray
     cols: np.ndarray
     z: np.ndarray
     phi: np.ndarray
+    chi: np.ndarray
     system: SolveWorkspace
     M: np.ndarray
     H: np.ndarray
@@ -122,11 +138,9 @@ class LSTDQWorkspace(NamedTuple):
 
 @njit(**JIT)
 def workspace(state, settings, l, m):
-    d = l + m
-    p = d * (d + 1) // 2
-    r = l * (l + 1) // 2
+    d, p, r = dimensions(l, m)
     rows, cols = indices(d)
-    return LSTDQWorkspace(rows, cols, np.empty(d), np.empty(p), solve_workspace(p), np.zeros((d, l)),
+    return LSTDQWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), solve_workspace(p), np.zeros((d, l)),
                           np.empty((d, d)), np.empty((p, r)), gain_workspace(l, m))
 
 
@@ -139,7 +153,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         return
     lam, reg = se.forgetting, se.reg
     mom, cmom, gmom, K = st.mom, st.cmom, st.gmom, st.K
-    rows, cols, z, phi, T = ws.rows, ws.cols, ws.z, ws.phi, ws.T
+    rows, cols, z, phi, chi, T = ws.rows, ws.cols, ws.z, ws.phi, ws.chi, ws.T
     l = eta.shape[1]
     m = f.shape[1]
     p = rows.shape[0]
@@ -150,21 +164,18 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         z[l + i] = f[r0, i]
     for i in range(p):
         phi[i] = z[rows[i]] * z[cols[i]]  # (38) phi(k), distinct monomials
+    j = 0
+    for c in range(l):
+        for e in range(c, l):
+            chi[j] = eta_next[r0, c] * eta_next[r0, e]  # monomials of eta(k+1): psi = T(K) chi
+            j += 1
     for a in range(p):
-        pa = phi[a]
         for j in range(p):
             mom[b, 0, a, j] *= lam  # (39) exponential weighting lambda^(k-i)
         for j in range(r):
             cmom[b, 0, a, j] *= lam
         gmom[b, 0, a] *= lam
-        for j in range(p):
-            mom[b, 0, a, j] += pa * phi[j]  # sum phi phi'
-        j = 0
-        for c in range(l):
-            for e in range(c, l):
-                cmom[b, 0, a, j] += pa * (eta_next[r0, c] * eta_next[r0, e])  # sum phi chi(eta(k+1))'
-                j += 1
-        gmom[b, 0, a] += pa * g  # sum phi g, g of (51)
+    add_sample(mom, cmom, gmom, b, phi, chi, g, 1.0)  # the sums of (21)
     policy_map(K, b, rows, cols, ws.M, T)  # (23) T(K), M = [I; -K]: z(k+1) = M eta(k+1)
     trace = 0.0
     for a in range(p):

@@ -14,7 +14,7 @@ from ..validation import (as_matrix, check_in_open_closed, check_nonnegative, ch
                           check_symmetric_pd)
 from . import ewrls
 from .base import CompiledMethod
-from .basis import QuadraticBasis, h_from_theta_into, indices
+from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices
 from .exploration import factor as exploration_factor, initial_factor
 from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
 
@@ -72,8 +72,7 @@ class PaperWorkspace(NamedTuple):
 
 @njit(**JIT)
 def workspace(state, settings, l, m):
-    d = l + m
-    p = d * (d + 1) // 2
+    d, p, _ = dimensions(l, m)
     rows, cols = indices(d)
     return PaperWorkspace(rows, cols, np.empty(d), np.empty(d), np.empty(p), np.empty(p), np.empty((d, d)),
                           np.empty((p, p)), np.empty((p, p)), gain_workspace(l, m))

@@ -9,7 +9,7 @@ from ..engine import loop, score
 from ..model.augmented import AugmentedProblem
 from ..truth.ground_truth import GroundTruth
 
-__all__ = ["SETTLE_THRESHOLD", "EXCITATION_FRACTION", "QUANTILES", "METRIC_KEYS", "StepScores", "relative_error",
+__all__ = ["SETTLE_THRESHOLD", "EXCITATION_FRACTION", "QUANTILES", "RUN_METRICS", "METRIC_KEYS", "StepScores", "relative_error",
            "tracking_cost", "score_truth", "step_scores", "scored_steps", "quantile_ranks", "summarise_scores",
            "summary_rows", "gain_metrics", "across_seeds"]
 
@@ -22,6 +22,11 @@ EXCITATION_FRACTION = 0.05
 
 QUANTILES = (50, 95)
 """The median and the 95th percentile, as sample values (NumPy's ``inverted_cdf``)."""
+
+RUN_METRICS = ("cost", "cost_lqr", "diverged_step", "cost_opt", "cost_ratio")
+"""The per-seed metrics a run adds to the score kernel's (:data:`toolkit.engine.score.SUMMARY`, whose
+fields reach ``summary.json`` under their own names): the tracking cost (44) and its references
+(:data:`METRIC_KEYS`), and where the run stopped."""
 
 METRIC_KEYS = ("K1_relerr_median", "K1_relerr_p95", "K2_relerr_median_excited", "K2_relerr_p95_excited",
                "K2_excited_steps", "settle_step", "frozen_subopt_median", "frozen_subopt_p95", "unstable_steps",

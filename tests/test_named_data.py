@@ -1,7 +1,8 @@
-"""Compiled functions take named data: no Numba kernel of ``toolkit/`` has more than
+"""Named data. Compiled functions: no Numba kernel of ``toolkit/`` has more than
 :data:`MAX_POSITIONAL` positional arguments (a kernel that needs more takes a named tuple of its
-workspace, its inputs or its ground truth). Read from the sources with ``ast``, so the check is fast
-and compiles nothing.
+workspace, its inputs or its ground truth), read from the sources with ``ast``, so the check is fast
+and compiles nothing. Statistics: one name each from the score kernel to ``summary.json``; the
+order statistics by name, not by position.
 
 A compiled function is one decorated with ``njit``/``jit``/``overload``/``vectorize``/... (any
 ``numba`` decorator, called or not), a function compiled by a call such as ``score = njit(**JIT)(_score)``,
@@ -13,6 +14,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 MAX_POSITIONAL = 10
@@ -84,7 +86,7 @@ def plain(x, y, z, w): pass
 
 def test_the_finder_finds_the_kernels_of_the_package():
     names = {name for _, name, _, _ in toolkit_kernels()}
-    assert {"run_one", "run_block", "loop_one", "improve_held", "task_step"} <= names
+    assert {"run_one", "run_block", "impedance_force", "improve_held", "task_step", "evaluate"} <= names
 
 
 def test_no_compiled_function_takes_more_than_ten_positional_arguments():
@@ -92,7 +94,31 @@ def test_no_compiled_function_takes_more_than_ten_positional_arguments():
     assert not long, f"compiled functions with more than {MAX_POSITIONAL} positional arguments: {long}"
 
 
-if __name__ == "__main__":  # the list, longest first: .venv/bin/python tests/test_kernel_signatures.py
+def test_each_statistic_has_one_name_from_the_kernel_to_the_summary():
+    from toolkit.engine.score import SUMMARY
+    from toolkit.study.metrics import METRIC_KEYS, RUN_METRICS, summary_rows
+
+    record = np.zeros(1, dtype=SUMMARY)
+    assert list(summary_rows(record)[0]) == list(SUMMARY.names)  # summary.json's keys are the kernel's fields
+    assert set(METRIC_KEYS) <= set(SUMMARY.names) | set(RUN_METRICS)
+    assert not set(SUMMARY.names) & set(RUN_METRICS)
+
+
+def test_the_order_statistics_are_named():
+    from toolkit.engine import score
+    from toolkit.study.metrics import quantile_ranks
+
+    after = np.arange(10) >= 2  # 8 steps counted; 3 of them excited
+    excited = np.isin(np.arange(10), (3, 5, 7))
+    ranks = quantile_ranks(after, excited)
+    median, p95 = np.percentile(np.arange(8), (50, 95), method="inverted_cdf").astype(int)
+    median_x, p95_x = np.percentile(np.arange(3), (50, 95), method="inverted_cdf").astype(int)
+    assert (ranks[score.RANK_MEDIAN], ranks[score.RANK_P95]) == (median, p95)
+    assert (ranks[score.RANK_MEDIAN_EXCITED], ranks[score.RANK_P95_EXCITED]) == (median_x, p95_x)
+    assert quantile_ranks(after, np.zeros(10, bool))[score.RANK_MEDIAN_EXCITED] == -1  # none excited
+
+
+if __name__ == "__main__":  # the list, longest first: .venv/bin/python tests/test_named_data.py
     for file, name, line, count in sorted(toolkit_kernels(), key=lambda r: -r[3]):
         print(f"{count:3d}  {file}:{line}  {name}")
     pytest.main([__file__, "-q"])
