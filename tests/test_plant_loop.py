@@ -2,9 +2,9 @@
 robot in the loop runs, stepped from Python) on the ideal plant (1) gives the trace of the compiled loop
 (:func:`toolkit.engine.fused.run_one`) for every registered method, and the robot is that loop's plant.
 
-Exact: both loops sum (50), (1) and (51) in the same order (``impedance_command``, ``utility`` and
-``IdealPlant.step`` mirror :func:`toolkit.engine.loop.loop_one`), so the traces and the diagnostics are
-equal bit for bit, every branch of every critic included.
+Exact: the Python loop calls the compiled loop's own equations (``command_batch``, ``environment_batch``
+and ``utility_batch`` of :mod:`toolkit.engine.loop` around ``impedance_force``, ``environment_step`` and
+``utility``), so the traces and the diagnostics are equal bit for bit, every branch of every critic included.
 """
 
 import numpy as np

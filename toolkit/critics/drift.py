@@ -45,11 +45,12 @@ from ..errors import InputError
 from ..validation import as_matrix, check_flag, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
     check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, indices, policy_map
+from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
 from .drift_detector import detect_change
-from .drift_estimator import age_moments, evaluate, improve_at
-from .guard import GainWorkspace, gain_workspace, new_guard, report, watchdog
+from .drift_estimator import age_moments, improve_at
+from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
+from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 
 __all__ = ["TRACK", "DriftState", "DriftSettings", "DriftCritic", "KERNEL"]
 
@@ -132,27 +133,18 @@ class DriftWorkspace(NamedTuple):
     chi: np.ndarray
     T: np.ndarray
     Mp: np.ndarray
-    A2: np.ndarray
-    b2: np.ndarray
-    M2: np.ndarray
-    A1: np.ndarray
-    b1: np.ndarray
-    M1: np.ndarray
+    solve2: SolveWorkspace  # policy evaluation (21) of the drift model: 2p unknowns
+    solve1: SolveWorkspace  # ... of a frozen Q (drift False, the fast estimator): p unknowns
     H: np.ndarray
-    Kold: np.ndarray
     gw: GainWorkspace
 
 
 @njit(**JIT)
 def workspace(state, settings, l, m):
-    d = l + m
-    p = d * (d + 1) // 2
-    r = l * (l + 1) // 2
+    d, p, r = dimensions(l, m)
     rows, cols = indices(d)
     return DriftWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), np.empty((p, r)), np.zeros((d, l)),
-                          np.empty((2 * p, 2 * p)), np.empty((2 * p, 1)), np.empty((2 * p, 2 * p + 1)),
-                          np.empty((p, p)), np.empty((p, 1)), np.empty((p, p + 1)), np.empty((d, d)),
-                          np.empty((m, l)), gain_workspace(l, m))
+                          solve_workspace(2 * p), solve_workspace(p), np.empty((d, d)), gain_workspace(l, m))
 
 
 @njit(**JIT)
@@ -184,7 +176,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.after_retrigger = 0
     rec.last_k = k
     for _ in range(gap):
-        age_moments(theta, mom, cmom, gmom, mf, cf, gf, drift, lam, se.forgetting_fast, rec.since < se.fast_steps, p, r)
+        age_moments(st, b, se, rec.since < se.fast_steps)
     fast_on = rec.since < se.fast_steps
     # --- the sample ---------------------------------------------------------------------------------
     z2 = 0.0
@@ -243,19 +235,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             thf[a] = theta[a]
         fast_on = se.fast_steps > 0
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
-    for a in range(p):
-        wa = w * phi[a]
-        for jj in range(p):
-            mom[0, a, jj] += wa * phi[jj]  # sum w phi phi'
-        for jj in range(r):
-            cmom[0, a, jj] += wa * chi[jj]  # sum w phi chi(eta(k+1))'
-        gmom[0, a] += wa * g  # sum w phi g, g of (51)
-        if fast_on:
-            for jj in range(p):
-                mf[0, a, jj] += wa * phi[jj]
-            for jj in range(r):
-                cf[0, a, jj] += wa * chi[jj]
-            gf[0, a] += wa * g
+    add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)
+    if fast_on:
+        add_sample(st.mf, st.cf, st.gf, b, phi, chi, g, w)
     ex_p = 0.0
     ex_x = 0.0
     for i in range(n, l):
@@ -275,7 +257,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     mu1 = se.reg_drift * trace / p + 1e-300
     tau = delta if drift else 0.0  # the gain is applied at step k+1: theta(k+1) = theta0 + delta theta1
     can_improve = rec.since >= se.first_improve
-    A, rhs, M = (ws.A2, ws.b2, ws.M2) if drift else (ws.A1, ws.b1, ws.M1)
+    system = ws.solve2 if drift else ws.solve1
     sweeps = 1 if fast_on else se.sweeps  # the drift estimator is evaluated always, ready to take over
     if not (fast_on or se.solve_every <= 1 or k % se.solve_every == 0):
         sweeps = 0  # between evaluations the drift model carries theta forward: (52) at theta(k+1) only
@@ -284,7 +266,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     for sw in range(sweeps):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
-        evaluate(mom, cmom, gmom, theta, drift, delta, mu0, mu1, p, r, T, A, rhs, M)  # (21)
+        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, drift, delta, (mu0, mu1), system)  # (21)
         if not can_improve or fast_on:
             break
         if improve_at(b, k, theta, tau, hold_from, l, K, se, st.guard, ws) < se.sweep_tol:  # (22)/(52)
@@ -296,7 +278,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         muf = (se.reg_fast if rec.since > se.reg_start_steps else se.reg_start) * tracef / p + 1e-300
         for sw in range(se.sweeps_fast):
             policy_map(K, b, rows, cols, ws.Mp, T)
-            evaluate(mf, cf, gf, thf, False, 0.0, muf, 0.0, p, r, T, ws.A1, ws.b1, ws.M1)  # (21), frozen Q
+            evaluate(st.mf, st.cf, st.gf, st.thf, b, T, False, 0.0, (muf, 0.0), ws.solve1)  # (21), frozen Q
             if can_improve:
                 improve_at(b, k, thf, 0.0, hold_from, l, K, se, st.guard, ws)  # (22)/(52)
     # --- the exploration factor of step k+1 (43) -----------------------------------------------------
@@ -416,7 +398,7 @@ class DriftCritic(CompiledMethod):
             require_h_pd=check_flag("require_h_pd", require_h_pd), watchdog=check_positive("watchdog", watchdog))
         p = self.basis.size
         r = l * (l + 1) // 2
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model
+        K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37) theta(0) from H0
         track = np.zeros(batch, dtype=TRACK)
         track["last_k"] = -1

@@ -14,9 +14,9 @@ from ..validation import (as_matrix, check_in_open_closed, check_nonnegative, ch
                           check_symmetric_pd)
 from . import ewrls
 from .base import CompiledMethod
-from .basis import QuadraticBasis, h_from_theta_into, indices
+from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices
 from .exploration import factor as exploration_factor, initial_factor
-from .guard import GainWorkspace, gain_workspace, improve, new_guard, report, watchdog
+from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
 
 __all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
 
@@ -72,8 +72,7 @@ class PaperWorkspace(NamedTuple):
 
 @njit(**JIT)
 def workspace(state, settings, l, m):
-    d = l + m
-    p = d * (d + 1) // 2
+    d, p, _ = dimensions(l, m)
     rows, cols = indices(d)
     return PaperWorkspace(rows, cols, np.empty(d), np.empty(d), np.empty(p), np.empty(p), np.empty((d, d)),
                           np.empty((p, p)), np.empty((p, p)), gain_workspace(l, m))
@@ -121,9 +120,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec.since = 0 if st.resets[b] != resets else rec.since + 1
     rec.explore = exploration_factor(rec.since, rec.since, st.resets[b] > 0, se)  # (43) the next step's factor
     h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H(k) from theta
-    gw = ws.gw
-    improve(b, k, ws.H, l, K, se.gain_limit, se.max_gain_step, se.require_h_pd, st.guard, gw.L, gw.Hff, gw.Hfx,
-            gw.Msolve)  # (52) K = H_ff^-1 H_f_eta
+    improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (52) K = H_ff^-1 H_f_eta
 
 
 @njit(**JIT)
@@ -221,7 +218,7 @@ class PaperCritic(CompiledMethod):
                                  explore_change_steps=check_nonnegative_int("explore_change_steps",
                                                                             explore_change_steps))
         p = self.basis.size
-        K0 = np.linalg.solve(H0[l:, l:], H0[l:, :l])  # (52) for the initial model psi(0)
+        K0 = initial_gain(H0, l)  # (52) for the initial model psi(0)
         schedule = np.zeros(batch, dtype=SCHEDULE)
         schedule["explore"] = initial_factor(settings)
         state = PaperState(

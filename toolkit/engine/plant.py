@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from ..model.environment import Environment
+from .loop import environment_batch
 
 __all__ = ["Plant", "IdealPlant"]
 
@@ -46,6 +47,7 @@ class IdealPlant:
         self.Ae = np.ascontiguousarray(env.Ae, dtype=float)
         self.Be = np.ascontiguousarray(env.Be, dtype=float)
         self.n, self.m = env.n, env.m
+        self._no_reference = np.zeros((self.Ae.shape[0], 0))  # (1) alone: the reference is the loop's
         self.x = np.zeros((1, self.n))
 
     def start(self, x0: np.ndarray) -> np.ndarray:
@@ -53,15 +55,7 @@ class IdealPlant:
         return self.x
 
     def step(self, k: int, f_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        A, Bm = self.Ae[k].tolist(), self.Be[k].tolist()
         x_next = np.empty_like(self.x)
-        for b, (xb, fb) in enumerate(zip(self.x.tolist(), f_star.tolist())):
-            for i in range(self.n):
-                s = 0.0
-                for j in range(self.n):
-                    s += A[i][j] * xb[j]  # (1) x(k+1) = Ae x + Be f, in the compiled loop's order
-                for j in range(self.m):
-                    s += Bm[i][j] * fb[j]
-                x_next[b, i] = s
+        environment_batch(self.x, f_star, self.Ae, self.Be, self._no_reference, k, x_next)  # (1), compiled
         self.x = x_next
         return f_star, x_next

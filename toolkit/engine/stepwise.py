@@ -18,6 +18,7 @@ from ..model.environment import Environment
 from ..model.reference import Reference
 from ..progress import Progress
 from .fused import Block, LoopInputs, TraceArrays, new_outputs, run_for
+from .loop import command_batch, utility_batch
 from .plant import IdealPlant, Plant
 from .noise import NoiseStream
 from .protocol import is_registered
@@ -104,26 +105,22 @@ def run_plant(plant: Plant, method, S: np.ndarray, R: np.ndarray, ref: Reference
     eta, eta_next = np.empty((B, l)), np.empty((B, l))
     f_star, g = np.empty((B, m)), np.empty(B)
     applied = noise if method.exploration_scale() is None else np.empty_like(noise)
-    S_rows, R_rows = S.tolist(), R.tolist()
-    x = plant.start(x0)
+    P = np.ascontiguousarray(p, dtype=float)
+    x = np.ascontiguousarray(plant.start(x0), dtype=float)
     for k in range(N):
-        K = method.gain(k)
+        K = np.ascontiguousarray(method.gain(k), dtype=float)
         scale = method.exploration_scale()
         if scale is not None:  # the method decides its excitation: (43) times its factor
             applied[k] = scale[:, None] * noise[k]
-        for b in range(B):
-            kb = b if K.shape[0] > 1 else 0
-            eta[b, :n] = x[b]  # (45) eta = [x; p]
-            eta[b, n:] = p[k]
-            f_star[b] = impedance_command(K[kb].tolist(), eta[b].tolist(), applied[k, b].tolist())  # (50)
-            Ks[k, b] = K[kb]
+        command_batch(x, P, k, K, applied[k], eta, f_star)  # (45), (43), (50): the compiled loop's own
         X[k] = x
+        Ks[k] = K if K.shape[0] == B else np.broadcast_to(K, (B, *K.shape[1:]))
         f, x = plant.step(k, f_star)
+        f, x = np.ascontiguousarray(f, dtype=float), np.ascontiguousarray(x, dtype=float)
         F[k] = f
-        for b in range(B):
-            eta_next[b, :n] = x[b]
-            eta_next[b, n:] = Up[k]  # (46) p(k+1) = U p(k)
-            g[b] = utility(eta[b].tolist(), f[b].tolist(), S_rows, R_rows)  # (51), from the measurements
+        eta_next[:, :n] = x
+        eta_next[:, n:] = Up[k]  # (46) p(k+1) = U p(k)
+        utility_batch(eta, f, S, R, g)  # (51), from the measurements
         observe(method, start + k, eta, f, g, eta_next, bool(valid[k]))  # a non-finite measurement: diverged
         if (k + 1) % check_every == 0 or k == N - 1:
             _check_divergence(X, k, check_every, bound, start)
@@ -181,30 +178,6 @@ def simulate_chunks(make_env, ref: Reference, weights, method, x0: np.ndarray, s
         tr = simulate(problem, env, ref, method, x, e, start=start, p_start=p_start)
         x, p_start = tr.x_last, tr.p_last
         yield start, env, problem, tr
-
-
-def impedance_command(K: list, eta: list, e: list) -> list:
-    """(50) with (43): ``f* = -K eta + e`` of one run (``K`` m rows of l, Python floats), summed in the order
-    of the compiled loop (:func:`toolkit.engine.loop.loop_one`), so that both loops round alike."""
-    out = []
-    for i, row in enumerate(K):
-        s = e[i]
-        for j, kij in enumerate(row):
-            s -= kij * eta[j]
-        out.append(s)
-    return out
-
-
-def utility(eta: list, f: list, S: list, R: list) -> float:
-    """(51) ``g = eta' S eta + f' R f`` of one run, summed in the order of the compiled loop."""
-    s = 0.0
-    for i, row in enumerate(S):
-        for j, sij in enumerate(row):
-            s += eta[i] * sij * eta[j]
-    for i, row in enumerate(R):
-        for j, rij in enumerate(row):
-            s += f[i] * rij * f[j]
-    return s
 
 
 def observe(method, k: int, eta, f, g, eta_next, valid: bool) -> None:
