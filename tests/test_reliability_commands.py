@@ -36,6 +36,7 @@ CHEAP = {  # the cheapest invocation of each subcommand; {out} and {config} are 
     "tune": ["tune", "--method", "paper", "--trials", "2", "--batch", "2", "--seeds", "1000", "--steps", "30",
              "--out", "{out}", "--no-progress"],
     "certify": ["certify", "--env-file", "{env}", "--gains", "{gains}"],
+    "compile": ["compile", "--method", "lqr", "--workers", "1"],
     "bench": None,  # one case per benchmark: BENCH
 }
 BENCH = {
