@@ -22,6 +22,7 @@ def copy_registered(monkeypatch):
     return copy_critic
 
 
+@pytest.mark.slow  # a critic from outside the package runs in the uncached drivers: compiled anew in every process (1 min)
 def test_an_added_critic_runs_in_both_drivers_and_they_agree(copy_registered):
     sc = build_scenario("episodic", steps=1500)
     crit = registry.make("lstdq-copy", sc, None, 1, {})

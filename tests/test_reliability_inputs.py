@@ -208,6 +208,7 @@ _verify_option = st.one_of(
 )
 
 
+@pytest.mark.slow  # 25 generated command lines, the valid ones a verify run each: about a minute warm
 @settings(max_examples=25, **SETTINGS)
 @given(options=st.lists(_verify_option, max_size=3))
 def test_generated_verify_arguments(options):
