@@ -60,10 +60,7 @@ NAMES = list(toolkit.__all__)
 
 # the names whose docstrings are not written yet, with the reason (strict: a written one fails here until
 # it leaves this list)
-NOT_YET = {
-    "DriftCritic": "toolkit/critics/drift.py is at the 450-line limit of tests/test_layers.py and is being "
-                   "split into its concepts (issue 19, item 2); its numpydoc goes in with the split",
-}
+NOT_YET: dict = {}  # a name whose numpydoc is still to be written, with the reason (a strict xfail)
 
 # the examples that run Algorithm 2 through the engine (a fused driver, the stepwise loop, the robot
 # loop): seconds warm, minutes where an edit of a kernel's module makes Numba compile them again

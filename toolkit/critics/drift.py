@@ -310,56 +310,73 @@ class DriftCritic(CompiledMethod):
     so an environment that drifts over the window costs no lag, and the memory can be long enough to
     learn at a small exploration. The run's noise sigma (43) is the floor of the critic's schedule:
     the noise applied at step k is ``explore(k) * sigma * xi(k)`` (``occ simulate --noise`` scales the
-    whole schedule). Defaults: the 15 settings (and the noise) searched by
-    ``benchmarks/robust_calibration.py`` for every gated case at once (``benchmarks/calibration/drift_gates``:
-    the three weight cases of Section IV, ``episodic``, ``paper --steps 2600`` and ``envs/abrupt.csv``, tuning
-    seeds 1000-1019); the others from the side study ``docs/studies/critic11.md`` on profile (53).
+    whole schedule). Where each default comes from: *calibrated*, by ``benchmarks/robust_calibration.py``
+    for every gated case at once (``benchmarks/calibration/drift_gates``: the three weight cases of
+    Section IV, ``episodic``, ``paper --steps 2600``, ``envs/abrupt.csv``; tuning seeds 1000-1019);
+    *studied*, by the side study ``docs/studies/critic11.md`` on profile (53).
 
-    ``n`` is the dimension of x (the columns ``n ..`` of K are K2, held while ``p`` is unexcited).
-    ``H0`` is the prior of the Q-function (37) (identity: no information), also the restart after a
-    detected change when ``cd_prior``.
+    Parameters
+    ----------
+    l, m, n : int
+        The dimensions of ``eta = [x; p]``, of ``f`` and of ``x`` (the columns ``n ..`` of K are K2).
+    batch : int, optional
+        The number of runs stepped together (1).
+    forgetting, drift, w_eps, w_pow : optional
+        lambda of (39) (calibrated 0.9341); theta linear in time over the window (studied: without it
+        episodic K1 p95 9.05 %); the sample weight ``(|z|^2 + w_eps)^-w_pow`` (w_pow calibrated).
+    reg, reg_drift, reg_fast, reg_start, reg_start_steps : optional
+        Tikhonov weights towards the previous theta0, theta1 and the fast estimate (calibrated), and in
+        the first ``reg_start_steps`` samples (studied: the identity H0 is no information).
+    solve_every, sweeps, sweep_tol, first_improve : optional
+        Policy evaluation (21) every ``solve_every`` steps; up to ``sweeps`` policy-iteration sweeps while
+        the last moved K by more than ``sweep_tol |K|``; samples before the first improvement (52).
+    fast_steps, forgetting_fast, sweeps_fast, k2_hold : optional
+        The fast frozen-Q estimator drives K for ``fast_steps`` samples after the start or a change
+        (calibrated); K2 is held while ``sum w |p|^2 < k2_hold sum w |x|^2`` (studied).
+    explore_start, explore_start_steps, explore_info, explore_half, explore_change, explore_change_steps : optional
+        The exploration schedule (43): a factor at the start, a decay from ``explore_info`` over
+        ``explore_half`` samples (calibrated), and a factor after a detected change (studied).
+    cd_skip, cd_clip, cd_ratio, cd_short, cd_forgetting, cd_keep, cd_prior, cd_warm : optional
+        The change detector: a change when the short mean of the clipped residual exceeds ``cd_ratio``
+        (calibrated) times its long-term scale; then the sums are scaled by ``cd_keep`` and theta restarts
+        from H0 when ``cd_prior`` (studied).
+    H0 : ndarray, optional
+        The prior of the Q-function (37) (identity: no information), also the restart after a change.
+    gain_limit, require_h_pd, watchdog, max_gain_step : optional
+        The guard of the gain step (52), as ``lstdq``'s (Lemma 2 asks ``H_ff`` positive definite).
+
+    Raises
+    ------
+    InputError
+        A setting outside its domain, ``n >= l``, or an ``H0`` that is not symmetric positive definite.
+
+    References
+    ----------
+    Policy evaluation (21), the exploration noise (43), the impedance law (52).
+
+    Examples
+    --------
+    >>> from toolkit import DriftCritic
+    >>> critic = DriftCritic(3, 1, 1, batch=2)
+    >>> critic.K.shape, critic.settings.forgetting
+    ((2, 1, 3), 0.9341)
     """
 
     name = "drift"
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 forgetting: float = 0.9341,  # benchmarks/calibration/drift_gates
-                 drift: bool = True,  # docs/studies/critic11.md ablation: without it episodic K1 p95 9.05 %
-                 w_eps: float = 1e-3,  # docs/studies/critic11.md (the prototype's 1/(|z|^2 + 1e-3)^2)
-                 w_pow: float = 0.9204,  # benchmarks/calibration/drift_gates
-                 reg: float = 1.436e-8,  # benchmarks/calibration/drift_gates
-                 reg_drift: float = 5.912e-4,  # benchmarks/calibration/drift_gates
-                 reg_fast: float = 2.230e-6,  # benchmarks/calibration/drift_gates
-                 reg_start: float = 1e-10,  # docs/studies/critic11.md: the identity H0 is no information
-                 reg_start_steps: int = 20,  # docs/studies/critic11.md
-                 solve_every: int = 1,  # docs/studies/critic11.md (2: K1 p95 0.92 % on episodic, 20 % faster)
-                 sweeps: int = 2,  # benchmarks/calibration/drift_gates
-                 sweep_tol: float = 1e-3,  # docs/studies/critic11.md
-                 first_improve: int = 11,  # benchmarks/calibration/drift_gates
-                 fast_steps: int = 254,  # benchmarks/calibration/drift_gates
-                 forgetting_fast: float = 0.9058,  # benchmarks/calibration/drift_gates
-                 sweeps_fast: int = 3,  # benchmarks/calibration/drift_gates
-                 k2_hold: float = 1e-3,  # docs/studies/critic11.md (without: paper 2600 K2 late 4.3 %)
-                 explore_start: float = 5.793,  # benchmarks/calibration/drift_gates
-                 explore_start_steps: int = 2,  # benchmarks/calibration/drift_gates
-                 explore_info: float = 1.19,  # benchmarks/calibration/drift_gates
-                 explore_half: float = 105.2,  # benchmarks/calibration/drift_gates
-                 explore_change: float = 8.0,  # docs/studies/critic11.md: 0.1 N = 8 x 0.0125 after a change
-                 explore_change_steps: int = 20,  # docs/studies/critic11.md
-                 cd_skip: int = 2,  # docs/studies/critic11.md
-                 cd_clip: float = 10.0,  # docs/studies/critic11.md
-                 cd_ratio: float = 133.1,  # benchmarks/calibration/drift_gates
-                 cd_short: float = 0.7,  # docs/studies/critic11.md
-                 cd_forgetting: float = 0.99,  # docs/studies/critic11.md
-                 cd_keep: float = 0.0,  # docs/studies/critic11.md (0.02: re-learning 506 steps)
-                 cd_prior: bool = True,  # docs/studies/critic11.md
-                 cd_warm: int = 50,  # docs/studies/critic11.md
-                 H0=None,  # the paper's §IV-A prior; identity (no information) by default
-                 gain_limit: float = 1e3,  # as lstdq (ours)
-                 require_h_pd: bool = True,  # Lemma 2
-                 watchdog: float = 100.0,  # as lstdq (ours)
-                 max_gain_step: float = 0.5):  # as lstdq (ours)
+                 forgetting: float = 0.9341, drift: bool = True, w_eps: float = 1e-3, w_pow: float = 0.9204,
+                 reg: float = 1.436e-8, reg_drift: float = 5.912e-4, reg_fast: float = 2.230e-6,
+                 reg_start: float = 1e-10, reg_start_steps: int = 20,
+                 solve_every: int = 1, sweeps: int = 2, sweep_tol: float = 1e-3, first_improve: int = 11,
+                 fast_steps: int = 254, forgetting_fast: float = 0.9058, sweeps_fast: int = 3, k2_hold: float = 1e-3,
+                 explore_start: float = 5.793, explore_start_steps: int = 2, explore_info: float = 1.19,
+                 explore_half: float = 105.2, explore_change: float = 8.0, explore_change_steps: int = 20,
+                 cd_skip: int = 2, cd_clip: float = 10.0, cd_ratio: float = 133.1, cd_short: float = 0.7,
+                 cd_forgetting: float = 0.99, cd_keep: float = 0.0, cd_prior: bool = True, cd_warm: int = 50,
+                 H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 100.0,
+                 max_gain_step: float = 0.5):
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
