@@ -1,7 +1,7 @@
 """The drift critic's change detector: the a-priori TD residual of each sample, normalised by
 ``(|z|^2 + w_eps)^2``, its short mean against its long-term (clipped) scale. On a change the critic
 resets its sums (covariance resetting, as (42) does for EWRLS) and restarts its fast estimator,
-its exploration schedule and its first-improvement delay (:func:`toolkit.critics.drift.step`)."""
+its exploration schedule and its first-improvement delay (the kernel step ``toolkit.critics.drift.step``)."""
 
 from __future__ import annotations
 

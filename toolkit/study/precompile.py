@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..model.scenarios import build_scenario
 from .run import run
 
-__all__ = ["Compiled", "precompile", "warm_method"]
+__all__ = ["WARM_STEPS", "Compiled", "precompile", "warm_method"]
 
 WARM_STEPS = 40
 """Steps of the short run that compiles a method's drivers (any length compiles the same code)."""
