@@ -19,6 +19,12 @@ __all__ = ["main", "EXIT_CODES"]
 EXIT_CODES = "exit codes: 0 done; 1 a check failed (or an internal error); 2 bad input (the message names it); " \
              "3 a run diverged (the message names the step); 130 interrupted; 141 the output's reader closed the pipe"
 SCENARIOS = ("paper", "episodic")
+ENGINES = ("auto", "interpreted", "compiled")
+INTERPRET_MAX_STEPS = 2000
+"""``occ simulate --engine auto`` runs the kernels interpreted up to this many steps: interpreted, a step costs
+about 2 ms (the 500 steps of ``paper`` take 1-2 s with their score and certificate), whereas the compiled
+driver's first compile takes 1-2 minutes and a later process loads it from Numba's cache in about 3 s; beyond
+it the run compiles (about 1 us a step once compiled)."""
 ROBOTS = "planar2, double_pendulum or the path of a URDF file"
 
 
@@ -119,6 +125,11 @@ def _parser() -> argparse.ArgumentParser:
     add_robot_arguments(sim.add_argument_group("robot in the loop (the model: README 'Robot in the loop', toolkit/robot/)"))
     sim.add_argument("--out", required=True, metavar="DIR", help="output directory")
     sim.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sim.add_argument("--engine", choices=ENGINES, default=None,
+                     help=f"auto (default; or the variable OCC_ENGINE): interpreted up to {INTERPRET_MAX_STEPS} steps, "
+                          "compiled beyond; interpreted: the kernels as plain Python, no compile (about 2 ms a step; "
+                          "the same numbers); compiled: Numba (a first compile of 1-2 min, cached; then about 1 us a "
+                          "step)")
 
     cmp_ = _sub(sub, "compare", "every method on a scenario over seeds: a markdown table",
                 "Run every method (or those given) with its defaults over seeds 0..N-1 and print one markdown "
@@ -255,6 +266,12 @@ def main(argv=None) -> int:
     closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
     previous = shutdown.install()
     try:
+        if argv is None:
+            try:
+                _choose_engine(sys.argv[1:])
+            except InputError as exc:
+                print(f"occ: error: {exc}", file=sys.stderr)
+                return 2
         try:
             args = _parser().parse_args(argv)
         except SystemExit as exc:
@@ -275,6 +292,34 @@ def _run(args) -> int:
         for w in caught:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     return code
+
+
+def _choose_engine(argv: list[str]) -> None:
+    """Run ``occ simulate``'s kernels interpreted (Numba's ``NUMBA_DISABLE_JIT``, set before Numba's first
+    import, so before the full parser, whose ``--method`` check imports the critics) where
+    ``--engine``/``OCC_ENGINE`` asks for it, or, on ``auto``, for a run of at most
+    :data:`INTERPRET_MAX_STEPS` steps. Only for the command line itself (:func:`main` without ``argv``): a
+    process that calls :func:`main` with arguments (a test, a notebook) keeps its kernels as it imported them.
+    A bad value is left to the full parser, which names it."""
+    if not argv or argv[0] != "simulate" or "numba" in sys.modules:
+        return
+    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    for name in ("--engine", "--steps", "--scenario", "--env-file"):
+        pre.add_argument(name)
+    known, _ = pre.parse_known_args(argv[1:])
+    choice = known.engine or os.environ.get("OCC_ENGINE") or "auto"
+    if known.engine is None and choice not in ENGINES:
+        raise InputError(f"OCC_ENGINE: expected one of {list(ENGINES)}, got {choice!r}")
+    if choice == "auto":
+        from .model.scenarios import SCENARIOS as SPECS  # NumPy only: Numba is not imported yet
+
+        try:
+            steps = int(known.steps) if known.steps is not None else SPECS[known.scenario or "paper"].steps
+        except (KeyError, ValueError):
+            return
+        choice = "interpreted" if known.env_file is None and steps <= INTERPRET_MAX_STEPS else "compiled"
+    if choice == "interpreted":
+        os.environ["NUMBA_DISABLE_JIT"] = "1"
 
 
 def _dispatch(args) -> int:

@@ -13,6 +13,7 @@ from pathlib import Path
 from .critics import registry
 from .critics.registry import NAMES
 from .errors import DivergenceError, InputError
+from .jit import interpreted
 from .model.scenarios import SCENARIOS, build_scenario
 from .progress import Progress
 from .robot.cli_args import from_args
@@ -74,6 +75,9 @@ def _simulate(args) -> int:
     result_set = ResultSet(out, "summary.json", "simulate")
     about = {"method": method, "scenario": scenario.spec.name, "seed": args.seed, "steps": scenario.steps}
     tmp = result_set.begin(about)
+    if interpreted() and not args.no_progress:
+        print(f"occ: {scenario.steps} steps, the kernels interpreted (no compile; --engine compiled compiles them)",
+              file=sys.stderr)
     try:
         bar = Progress(2 * scenario.steps, label=f"{method} on {scenario.spec.name}" +
                        (f" with {robot.name}" if robot else ""), enabled=not args.no_progress)

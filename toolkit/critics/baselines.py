@@ -10,6 +10,7 @@ from numba import njit
 from ..engine.config import JIT
 from ..engine.dare import DareWorkspace, dare_gain, dare_workspace
 from ..engine.protocol import CriticKernel, register
+from ..jit import records
 from ..truth.riccati import frozen_dare
 from ..validation import check_in_open_closed, check_positive
 from . import ewrls
@@ -287,7 +288,7 @@ class IndirectMethod(CompiledMethod):
         U, S, R = (np.array(a, dtype=float, order="C") for a in (U, S, R))  # copies: the caller's stay theirs
         r = n + m
         l = n + U.shape[0]
-        track = np.zeros(batch, dtype=INDIRECT_TRACK)
+        track = records(batch, INDIRECT_TRACK)
         track["first_rejection"] = -1
         state = IndirectState(K=np.zeros((batch, m, l)), Theta=np.zeros((batch, r, n)),
                               W=np.broadcast_to(check_positive("rho0", rho0) * np.eye(r), (batch, r, r)).copy(),

@@ -42,6 +42,7 @@ from numba import njit
 from ..engine.config import JIT
 from ..engine.protocol import CriticKernel, register
 from ..errors import InputError
+from ..jit import records
 from ..validation import as_matrix, check_flag, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
     check_symmetric_pd
 from .base import CompiledMethod
@@ -417,7 +418,7 @@ class DriftCritic(CompiledMethod):
         r = l * (l + 1) // 2
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37) theta(0) from H0
-        track = np.zeros(batch, dtype=TRACK)
+        track = records(batch, TRACK)
         track["last_k"] = -1
         track["after_retrigger"] = 1 << 40
         track["first_change"] = track["last_change"] = -1

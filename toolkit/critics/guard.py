@@ -21,6 +21,7 @@ from numba import njit
 
 from ..engine.config import INLINE, JIT
 from ..engine.linalg import is_pd, solve
+from ..jit import records
 
 __all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "initial_gain", "improve", "improve_held", "watchdog",
            "report"]
@@ -43,7 +44,7 @@ H_NOT_PD, HFF_NOT_PD, GAIN_NOT_FINITE, GAIN_TOO_LARGE = 1, 2, 3, 4
 
 def new_guard(batch: int) -> np.ndarray:
     """A fresh record per run: nothing rejected, no watchdog trip."""
-    guard = np.zeros(batch, dtype=GUARD)
+    guard = records(batch, GUARD)
     guard["first_step"] = -1
     guard["fell_back"] = -1
     return guard

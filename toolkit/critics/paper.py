@@ -10,6 +10,7 @@ from numba import njit
 
 from ..engine.config import JIT
 from ..engine.protocol import CriticKernel, register
+from ..jit import records
 from ..validation import (as_matrix, check_in_open_closed, check_nonnegative, check_nonnegative_int, check_positive,
                           check_symmetric_pd)
 from . import ewrls
@@ -219,7 +220,7 @@ class PaperCritic(CompiledMethod):
                                                                             explore_change_steps))
         p = self.basis.size
         K0 = initial_gain(H0, l)  # (52) for the initial model psi(0)
-        schedule = np.zeros(batch, dtype=SCHEDULE)
+        schedule = records(batch, SCHEDULE)
         schedule["explore"] = initial_factor(settings)
         state = PaperState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),

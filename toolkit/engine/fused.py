@@ -7,6 +7,12 @@ inlined, from the type of ``state`` when the loop is compiled for it). The trace
 (:func:`toolkit.engine.stepwise.simulate`) calls :func:`run_one` with a :class:`TraceArrays`, the
 ensemble without, so every branch of a critic's step runs in both and seed s of a block gives the
 numbers of a run of s alone (tests/test_one_loop.py).
+
+One compiled driver per method: what a call leaves out (the score, the reference run, the trace) is
+passed as the same named tuple with zero steps (:func:`no_truth`, :func:`no_scoring`, :func:`no_reference`,
+:func:`no_trace`), not as ``None``, so the argument types, and hence Numba's compiled variant, are the same
+for every call of a method: the traced run, the scored ensemble and the bare one share one compile
+(tests/test_one_driver.py counts them).
 """
 
 from __future__ import annotations
@@ -17,14 +23,15 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from ..jit import records
 from .config import JIT, PARALLEL
 from .linalg import finite
 from .loop import cost_one, environment_step, impedance_force, utility
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
-from .score import SUMMARY, Scoring, StepScores, score_one_inline, score_workspace, summarise_one
+from .score import SUMMARY, Scoring, ScoreTruth, StepScores, score_one_inline, score_workspace, summarise_one
 
 __all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_one", "run_block", "driver_for", "run_for",
-           "new_outputs", "KERNEL_LOCK"]
+           "new_outputs", "contiguous", "contiguous_fields", "no_truth", "no_scoring", "no_reference", "no_trace", "KERNEL_LOCK"]
 
 
 class LoopInputs(NamedTuple):
@@ -86,17 +93,17 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
     run with ``trace``).
 
     At each step k: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
-    the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; ``None``: no score, and
-    Numba compiles that variant without it) into the run's own arrays, reduced to
+    the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; one of zero steps,
+    :func:`no_truth`: no score) into the run's own arrays, reduced to
     ``outputs.summary[b]`` when the run ends; the closed loop (45), (50), (1), (46), (51) with the drawn noise
     times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`, 1.0 for
     a method without a schedule); the summand of (44) into ``outputs.cost[b]``; at a valid transition
     the method's step (:func:`toolkit.engine.protocol.critic_step`). With ``K_ref`` (N, m, l) (the
-    ``lqr`` gains; ``None``: none) the same
+    ``lqr`` gains; zero steps, :func:`no_reference`: none) the same
     pass then runs the reference closed loop under the noise the run applied and sums its (44) into
     ``outputs.cost_ref[b]`` (over all N steps, the steps after a divergence with the noise as drawn).
-    With ``trace`` (a :class:`TraceArrays`; ``None``: nothing kept) the steps are written to column b
-    of its arrays.
+    With ``trace`` (a :class:`TraceArrays` of N steps; zero steps, :func:`no_trace`: nothing kept) the
+    steps are written to column b of its arrays.
 
     A run whose state becomes non-finite or exceeds ``block.bound`` stops there:
     ``outputs.diverged[b]`` is that step (else -1) and its summary is left undefined.
@@ -116,9 +123,12 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
         x[0, i] = x0[b, i]
     eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
     ws = critic_workspace(state, settings, l, m)
-    if truth is not None:
-        sws = score_workspace(n, q, m)
-        e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+    score = truth.K_opt.shape[0] > 0  # what this call leaves out has zero steps (one compiled variant)
+    keep = trace.X.shape[0] > 0
+    reference = K_ref.shape[0] > 0
+    sws = score_workspace(n, q, m)
+    Ns = N if score else 0
+    e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns)
     c = 0.0
     Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
     for k in range(N):
@@ -134,7 +144,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
             diverged = k
             break
         kk = np.int64(gain_row(state, b, k))
-        if truth is not None:
+        if score:
             e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, kk, k, truth, sws)
         scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
         for i in range(m):
@@ -143,7 +153,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
         environment_step(x, f, Ae, Be, UP, k, eta_next, 0)  # (1), (46)
         g = utility(eta, f, S, R, 0)  # (51)
         c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
-        if trace is not None:
+        if keep:
             for i in range(n):
                 trace.X[k, b, i] = x[0, i]
             for i in range(m):
@@ -160,10 +170,10 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
             critic_step(b, 0, start + k, eta, f, g, eta_next, state, settings, ws)  # the method's own step
     outputs.cost[b] = c
     outputs.diverged[b] = diverged
-    if trace is not None:
+    if keep:
         for i in range(n):
             trace.x_last[b, i] = x[0, i]
-    if K_ref is not None:
+    if reference:
         xr = np.empty((1, n))
         for i in range(n):
             xr[0, i] = x0[b, i]
@@ -176,7 +186,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
             for i in range(n):
                 xr[0, i] = etar_next[0, i]
         outputs.cost_ref[b] = cr
-    if truth is not None and diverged < 0:
+    if score and diverged < 0:
         summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
 
 
@@ -191,9 +201,13 @@ def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs):
     5872, 7135 and 10338, open in 0.68), whereas inside a called function the write stands. So the
     ensemble runs exactly the compiled step the traced path runs, every branch of it.
     """
-    B = block.noise.shape[0]
+    B, m = block.noise.shape[0], block.noise.shape[2]
+    n = inputs.x0.shape[1]
+    l = n + inputs.P.shape[1]
+    none = TraceArrays(np.empty((0, 1, n)), np.empty((0, 1, m)), np.empty((0, 1, m, l)), np.empty((0, 1, m)),
+                       np.empty((0, n)))  # no_trace: the ensemble keeps no trace
     for b in prange(B):
-        run_one(np.int64(b), state, settings, inputs, block, truth, scoring, K_ref, outputs, None)  # (prange's index is unsigned)
+        run_one(np.int64(b), state, settings, inputs, block, truth, scoring, K_ref, outputs, none)  # (prange's index is unsigned)
 
 
 run_one_uncached = uncached_copy(run_one)
@@ -217,9 +231,46 @@ def run_for(state):
     return run_one if _own(state) else run_one_uncached
 
 
+def contiguous(a, dtype=None) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array (a copy only where it is not): what the drivers take, so that
+    a read-only input (a frozen environment's arrays, a broadcast view) is not another compiled variant."""
+    return np.require(a, dtype=dtype, requirements=("C", "W"))
+
+
+def contiguous_fields(t):
+    """The named tuple ``t`` with every array field :func:`contiguous`."""
+    return type(t)(*(contiguous(v) if isinstance(v, np.ndarray) else v for v in t))
+
+
+def no_truth(n: int, q: int, m: int) -> ScoreTruth:
+    """The ground truth of zero steps: :func:`run_one` scores nothing (the types of a real one, so the same
+    compiled variant runs)."""
+    l = n + q
+    return ScoreTruth(K_opt=np.zeros((0, m, l)), Ae=np.zeros((0, n, n)), Be=np.zeros((0, n, m)), U=np.zeros((q, q)),
+                      u_stable=False, S=np.zeros((l, l)), R=np.zeros((m, m)), frozen_cost=np.zeros(0),
+                      K_frozen=np.zeros((0, m, l)), K_forward=np.zeros((0, m, l)))
+
+
+def no_scoring() -> Scoring:
+    """The scored steps of a run that is not scored (beside :func:`no_truth`)."""
+    return Scoring(after=np.zeros(0, dtype=bool), scored2=np.zeros(0, dtype=bool), ranks=np.full(4, -1, dtype=np.int64),
+                   threshold=0.0)
+
+
+def no_reference(m: int, l: int) -> np.ndarray:
+    """The reference gains of zero steps: :func:`run_one` runs no reference."""
+    return np.zeros((0, m, l))
+
+
+def no_trace(n: int, m: int, l: int) -> TraceArrays:
+    """The trace of zero steps: :func:`run_one` keeps nothing (what :func:`run_block` passes)."""
+    return TraceArrays(X=np.empty((0, 1, n)), F=np.empty((0, 1, m)), Ks=np.empty((0, 1, m, l)), E=np.empty((0, 1, m)),
+                       x_last=np.empty((0, n)))
+
+
 def new_outputs(B: int) -> Outputs:
     """:class:`Outputs` for B runs: the summaries NaN and -1, the costs 0 (the reference's NaN), no divergence."""
-    out = np.zeros(B, dtype=SUMMARY)
+    out = records(B, SUMMARY)
     for name in SUMMARY.names:
         out[name] = np.nan if SUMMARY[name].kind == "f" else -1
     return Outputs(summary=out, cost=np.zeros(B), cost_ref=np.full(B, np.nan), diverged=np.full(B, -1, dtype=np.int64))

@@ -66,7 +66,8 @@ def register(kernel: CriticKernel) -> CriticKernel:
         raise TypeError(f"{kernel.name}: the state {kernel.state.__name__} needs a field K (the gains)")
     _KERNELS[kernel.state] = kernel
     # inlined into the fused driver (faster per step, longer to compile), or called
-    _INLINE_STEPS[kernel.state] = njit(**INLINE)(kernel.step.py_func) if kernel.inline else kernel.step
+    step = getattr(kernel.step, "py_func", None)  # None: interpreted (the kernels are plain functions)
+    _INLINE_STEPS[kernel.state] = njit(**INLINE)(step) if kernel.inline and step is not None else kernel.step
     return kernel
 
 
@@ -89,24 +90,26 @@ def _registered(state_type):
 
 
 def critic_step(b, r, k, eta, f, g, eta_next, state, settings, ws):
-    """The registered ``step`` of ``state``'s method (resolved when a driver is compiled)."""
-    raise NotImplementedError("critic_step runs inside compiled drivers only")
+    """The registered ``step`` of ``state``'s method (resolved when a driver is compiled; this body runs
+    when the kernels are interpreted, :func:`toolkit.jit.interpreted`)."""
+    _KERNELS[type(state)].step(b, r, k, eta, f, g, eta_next, state, settings, ws)
 
 
 def critic_workspace(state, settings, l, m):
     """The registered ``workspace`` of ``state``'s method (resolved when a driver is compiled)."""
-    raise NotImplementedError("critic_workspace runs inside compiled drivers only")
+    return _KERNELS[type(state)].workspace(state, settings, l, m)
 
 
 def gain_row(state, b, k):
     """The row of ``state.K`` run b applies at step k: ``b`` for a learner, ``k`` for a schedule."""
-    raise NotImplementedError("gain_row runs inside compiled drivers only")
+    return k if _KERNELS[type(state)].schedule else b
 
 
 def exploration_scale(state, b):
     """The factor of run b's next exploration noise (43): the registered ``exploration`` of ``state``'s
     method, or 1.0 (resolved when a driver is compiled)."""
-    raise NotImplementedError("exploration_scale runs inside compiled drivers only")
+    exploration = _KERNELS[type(state)].exploration
+    return 1.0 if exploration is None else exploration(state, b)
 
 
 @overload(critic_step, inline="always")
@@ -183,7 +186,9 @@ def uncached_copy(kernel, **names):
     """``kernel``'s Python function compiled again, serial and uncached, with ``names`` in its globals:
     the copy a method registered from outside the package runs in, so that the package's cache index
     names no module another process may lack."""
-    func = kernel.py_func
+    func = getattr(kernel, "py_func", None)
+    if func is None:  # interpreted: nothing is compiled, nothing cached
+        return kernel
     glob = {**func.__globals__, **names}
     return njit(error_model="numpy")(types.FunctionType(func.__code__, glob, func.__name__, func.__defaults__))
 

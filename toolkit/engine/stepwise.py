@@ -17,7 +17,7 @@ from ..model.augmented import AugmentedProblem, augment
 from ..model.environment import Environment
 from ..model.reference import Reference
 from ..progress import Progress
-from .fused import Block, LoopInputs, TraceArrays, new_outputs, run_for
+from .fused import contiguous, Block, LoopInputs, TraceArrays, new_outputs, no_reference, no_scoring, no_truth, run_for
 from .loop import command_batch, utility_batch
 from .plant import IdealPlant, Plant
 from .noise import NoiseStream
@@ -135,7 +135,7 @@ def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, st
     :func:`toolkit.engine.fused.run_one`, once per run, keeping the trace."""
     N, B, m = noise.shape
     n, l = env.n, problem.l
-    c = np.ascontiguousarray
+    c = contiguous  # writable too: a read-only array (the environment's) would be another compiled variant
     x0 = np.asarray(x0, dtype=float)
     x = c(x0 if x0.ndim == 2 else np.broadcast_to(x0.reshape(n), (B, n)), dtype=float)  # (B, n) continues a run
     inputs = LoopInputs(x0=x, P=c(p[:N]), UP=c(p[:N] @ ref.U.T), valid=c(valid), Ae=c(env.Ae, dtype=float),
@@ -146,8 +146,10 @@ def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, st
                         E=np.empty((N, B, m)), x_last=np.empty((B, n)))
     outputs = new_outputs(B)
     one = run_for(method.state)
+    q = p.shape[1]
+    none, scoring, reference = no_truth(n, q, m), no_scoring(), no_reference(m, l)  # scored after, from the trace
     for b in range(B):
-        one(b, method.state, method.settings, inputs, block, None, None, None, outputs, trace)
+        one(b, method.state, method.settings, inputs, block, none, scoring, reference, outputs, trace)
         if progress is not None:
             progress.advance(N * (b + 1) // B - N * b // B)
     stopped = outputs.diverged

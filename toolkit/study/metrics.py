@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..engine import loop, score
+from ..jit import records
 from ..model.augmented import AugmentedProblem
 from ..truth.ground_truth import GroundTruth
 
@@ -106,7 +107,7 @@ def summarise_scores(scores: list[StepScores], after: np.ndarray, excited: np.nd
     rows = StepScores(*(c(np.stack([s[i] for s in scores]), dtype=float) for i in range(len(StepScores._fields))))
     scoring = score.Scoring(after=c(after), scored2=c(after & excited), ranks=quantile_ranks(after, excited),
                             threshold=float(SETTLE_THRESHOLD))
-    out = np.zeros(len(scores), dtype=score.SUMMARY)
+    out = records(len(scores), score.SUMMARY)
     score.summarise_rows(rows, scoring, out)
     return summary_rows(out)
 

@@ -302,7 +302,7 @@ def optimum_cost(scenario: Scenario, truth: GroundTruth) -> float:
 def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInputs, tuple]:
     """What every seed of the scenario shares, as the contiguous arrays of the fused driver: the loop's
     inputs, and the ground truth with the steps the statistics count."""
-    c = np.ascontiguousarray
+    c = fused.contiguous  # writable too: a read-only array would be another compiled variant
     pb, ref = scenario.problem, scenario.ref
     N, n = scenario.steps, pb.n
     p, valid = ref.states(N)
@@ -326,8 +326,12 @@ def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple
     outputs = fused.new_outputs(B)
     truth, steps = scoring
     driver = fused.driver_for(runner.state)
-    driver(runner.state, runner.settings, inputs._replace(x0=x0), fused.Block(noise, float(bound), 0),
-           truth if score else None, steps, truth.K_opt if reference else None, outputs)
+    n, m = inputs.x0.shape[1], noise.shape[2]
+    q = inputs.P.shape[1]
+    c = fused.contiguous_fields  # read-only arrays would be another compiled variant
+    driver(runner.state, runner.settings, c(inputs._replace(x0=x0)), fused.Block(fused.contiguous(noise), float(bound), 0),
+           c(truth) if score else fused.no_truth(n, q, m), c(steps),
+           fused.contiguous(truth.K_opt) if reference else fused.no_reference(m, n + q), outputs)
     return summary_rows(outputs.summary), outputs.cost, outputs.cost_ref, outputs.diverged
 
 

@@ -1,0 +1,51 @@
+"""One compiled driver per method (the engine's calls leave out what they do not need with zero-step
+arguments, :func:`toolkit.engine.fused.no_truth` and friends, not with ``None``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolkit.critics import registry
+from toolkit.engine import fused
+from toolkit.jit import interpreted
+from toolkit.model.scenarios import build_scenario
+from toolkit.study.run import engine_inputs, fused_block, run
+from toolkit.truth.ground_truth import cached_ground_truth
+
+pytestmark = pytest.mark.skipif(interpreted(), reason="the kernels are interpreted: nothing compiles")
+
+
+def _variants(dispatcher, position: int, state_cls) -> list:
+    """The compiled signatures of ``dispatcher`` whose argument ``position`` is a state of ``state_cls``."""
+    return [sig for sig in dispatcher.signatures if getattr(sig[position], "instance_class", None) is state_cls]
+
+
+@pytest.mark.parametrize("name", registry.names())
+def test_the_traced_run_the_scored_ensemble_and_the_bare_one_share_one_compiled_driver(name):
+    sc = build_scenario("paper", steps=30)
+    run(sc, name, seeds=(0,), traces=True)  # the traced loop
+    run(sc, name, seeds=(0, 1), traces=False)  # the ensemble, scored, with the lqr reference
+    truth = cached_ground_truth(sc.problem)
+    inputs, scoring = engine_inputs(sc, truth)
+    runner = registry.make(name, sc, truth, 2, {})
+    noise = np.zeros((2, sc.steps, sc.problem.m))
+    fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)  # bench's bare ensemble
+    state_cls = type(runner.state)
+    assert len(_variants(fused.run_one, 1, state_cls)) == 1, fused.run_one.signatures
+    assert len(_variants(fused.run_block, 0, state_cls)) == 1, fused.run_block.signatures
+
+
+def test_the_empty_arguments_have_the_types_of_the_real_ones():
+    import numba
+
+    from toolkit.study.metrics import score_truth
+
+    sc = build_scenario("episodic", steps=40)
+    truth = cached_ground_truth(sc.problem)
+    pb = sc.problem
+    _, (real, scoring) = engine_inputs(sc, truth)
+    assert numba.typeof(fused.no_truth(pb.n, pb.l - pb.n, pb.m)) == numba.typeof(score_truth(pb, truth))
+    assert numba.typeof(fused.no_scoring()) == numba.typeof(scoring)
+    assert numba.typeof(fused.no_reference(pb.m, pb.l)) == numba.typeof(np.ascontiguousarray(truth.K_opt))
+    assert fused.no_truth(pb.n, pb.l - pb.n, pb.m).K_opt.shape[0] == 0
