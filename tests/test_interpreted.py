@@ -68,3 +68,26 @@ def test_a_bad_engine_is_refused_by_name(tmp_path):
     assert bad.returncode == 2 and "OCC_ENGINE" in bad.stderr and "'fast'" in bad.stderr
     flag = _occ(tmp_path / "flag", "--steps", "50", engine="fast")
     assert flag.returncode == 2 and "--engine" in flag.stderr
+
+
+@pytest.mark.skipif(__import__("toolkit.jit").jit.interpreted(), reason="nothing compiles")
+def test_a_compile_says_what_it_compiles_and_how_long_it_took():
+    import io
+
+    from numba import njit
+
+    from toolkit.study.compile_notice import compile_notice
+
+    def slow_to_compile(x):
+        return x + 1
+
+    out = io.StringIO()
+    with compile_notice(stream=out), __import__("unittest.mock").mock.patch(
+            "toolkit.study.compile_notice.QUIET_S", 0.0):
+        assert njit(slow_to_compile)(1) == 2
+    text = out.getvalue()
+    assert "compiling" in text and "slow_to_compile" in text and "compiled" in text and " s\n" in text
+    quiet = io.StringIO()
+    with compile_notice(stream=quiet):
+        assert njit(slow_to_compile)(2) == 3  # a fraction of a second: no line
+    assert quiet.getvalue() == ""

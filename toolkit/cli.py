@@ -325,8 +325,11 @@ def _choose_engine(argv: list[str]) -> None:
 def _dispatch(args) -> int:
     try:
         command = _command(args.command)
+        from .study.compile_notice import compile_notice  # after the command's imports: Numba is loaded
+
         shutdown.arm()
-        return command(args)
+        with compile_notice(enabled=not getattr(args, "no_progress", False)):
+            return command(args)
     except InputError as exc:
         print(f"occ: error: {exc}", file=sys.stderr)
         return 2
