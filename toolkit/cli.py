@@ -13,6 +13,7 @@ from pathlib import Path
 from . import __version__, shutdown
 from .errors import DivergenceError, InputError
 from .robot.cli_args import add_arguments as add_robot_arguments
+from .study.compile_notice import compile_notice
 
 __all__ = ["main", "EXIT_CODES"]
 
@@ -325,8 +326,6 @@ def _choose_engine(argv: list[str]) -> None:
 def _dispatch(args) -> int:
     try:
         command = _command(args.command)
-        from .study.compile_notice import compile_notice  # after the command's imports: Numba is loaded
-
         shutdown.arm()
         with compile_notice(enabled=not getattr(args, "no_progress", False)):
             return command(args)

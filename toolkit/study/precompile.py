@@ -16,9 +16,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import build_scenario
+from ..truth.ground_truth import cached_ground_truth
 from .run import run
 
 __all__ = ["WARM_STEPS", "Compiled", "precompile", "warm_method"]
@@ -38,12 +41,18 @@ class Compiled:
 
 def warm_method(name: str) -> Compiled:
     """Compile (or load from the cache) every driver ``name`` runs: the ensemble and the traced path on
-    a :data:`WARM_STEPS`-step ``paper`` scenario, and the episodic profile's re-triggered reference."""
+    a :data:`WARM_STEPS`-step ``paper`` scenario, and the episodic profile's re-triggered reference (one
+    compiled variant of the loop serves them all), and the per-step entry a Python loop calls (the
+    robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
     start = time.perf_counter()
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
         run(sc, name, seeds=(0,), traces=False)
         run(sc, name, seeds=(0,), traces=True)
+    method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
+    l, m = sc.problem.l, sc.problem.m
+    eta = np.full((1, l), 0.4)
+    method.observe(0, eta, np.zeros((1, m)), np.zeros(1), 0.99 * eta, True)
     return Compiled(name, time.perf_counter() - start)
 
 
