@@ -23,7 +23,7 @@ __all__ = ["JIT", "INLINE", "PARALLEL", "interpreted", "records"]
 def interpreted() -> bool:
     """Whether the kernels run as plain Python (Numba's ``NUMBA_DISABLE_JIT=1``, read when Numba is first
     imported): the same functions, line for line, with no compile. ``occ simulate`` chooses it for a
-    short run (:mod:`toolkit.engine_choice`); a notebook sets the variable before importing the toolkit."""
+    short run (``toolkit.cli``, ``--engine``); a notebook sets the variable before importing the toolkit."""
     from numba.core import config  # lazy: Numba's config is read once, at its import
 
     return bool(config.DISABLE_JIT)
