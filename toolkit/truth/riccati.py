@@ -10,8 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
+from ..jit import JIT
 from ..model.augmented import AugmentedProblem
 
 __all__ = [
@@ -189,6 +191,31 @@ def value_from_q(H: np.ndarray, K: np.ndarray) -> np.ndarray:
     return _sym(_T(M) @ H @ M)
 
 
+def _c(a: np.ndarray) -> np.ndarray:
+    return np.require(a, dtype=float, requirements=("C",))
+
+
+@njit(**JIT)
+def _sweep(A, B, S, R, P, backward):
+    """The Riccati recursion over the N steps of ``A`` (N, l, l), ``B`` (N, l, m), in place on ``P`` (N+1, l, l):
+    backward (9) from ``P[N]`` (``P(k)`` from ``P(k+1)``), or forward (7) from ``P[0]`` (``P(k+1)`` from
+    ``P(k)``), each step in the symmetric form ``S + K'RK + (A-BK)' P (A-BK)`` with the minimiser
+    ``K = (R + B'PB)^-1 B'PA`` (16)/(8) and symmetrised. One compiled loop: a step is a few 3 x 3 products,
+    which NumPy called from Python spent most of its time dispatching."""
+    N = A.shape[0]
+    for i in range(N):
+        k = N - 1 - i if backward else i
+        Pn = P[k + 1] if backward else P[k]  # the value the step reads
+        Ak, Bk = A[k], B[k]
+        PA = Pn @ Ak
+        PB = Pn @ Bk
+        Bt = np.ascontiguousarray(Bk.T)
+        Kk = np.linalg.solve(Bt @ PB + R, Bt @ PA)  # (16) with (15), K = -L; (8) forward
+        Acl = Ak - Bk @ Kk
+        Pk = S + np.ascontiguousarray(Kk.T) @ R @ Kk + np.ascontiguousarray(Acl.T) @ Pn @ Acl  # (9) / (7)
+        P[k if backward else k + 1] = 0.5 * (Pk + Pk.T)
+
+
 def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = None) -> RiccatiSolution:
     """The backward recursion (9) over the problem's N steps: the time-varying optimum.
 
@@ -241,14 +268,7 @@ def backward_riccati(problem: AugmentedProblem, P_terminal: np.ndarray | None = 
         raise InputError(f"P_terminal: expected shape ({l}, {l}), got {P_terminal.shape}")
     P = np.empty((N + 1, l, l))
     P[N] = P_terminal
-    Bt = _T(B)
-    for k in range(N - 1, -1, -1):
-        PA = P[k + 1] @ A[k]
-        PB = P[k + 1] @ B[k]
-        Kk = np.linalg.solve(Bt[k] @ PB + R, Bt[k] @ PA)  # (16) with (15), K = -L
-        Acl = A[k] - B[k] @ Kk
-        Pk = S + Kk.T @ R @ Kk + _T(Acl) @ P[k + 1] @ Acl  # (9)
-        P[k] = 0.5 * (Pk + Pk.T)
+    _sweep(_c(A), _c(B), _c(S), _c(R), P, True)  # (9), from P(N) down to P(0)
     H = q_matrix(A, B, S, R, P[1:])  # (14)-(15), all steps at once
     K = gain_from_q(H, l)  # (16)
     return RiccatiSolution(P=P, H=H, K=K)
@@ -293,14 +313,7 @@ def forward_riccati(problem: AugmentedProblem) -> RiccatiSolution:
     N, l = problem.steps, problem.l
     P = np.empty((N + 1, l, l))
     P[0] = 0.0  # (7)
-    Bt = _T(B)
-    for k in range(N):
-        PA = P[k] @ A[k]
-        PB = P[k] @ B[k]
-        Kk = np.linalg.solve(Bt[k] @ PB + R, Bt[k] @ PA)  # the minimiser of (7) at P(k)
-        Acl = A[k] - B[k] @ Kk
-        Pk = S + Kk.T @ R @ Kk + _T(Acl) @ P[k] @ Acl  # (7), in the symmetric form
-        P[k + 1] = 0.5 * (Pk + Pk.T)
+    _sweep(_c(A), _c(B), _c(S), _c(R), P, False)  # (7), from P(0) up to P(N)
     H = q_matrix(A, B, S, R, P[1:])  # (8) uses P(k+1), all steps at once
     K = gain_from_q(H, l)
     return RiccatiSolution(P=P, H=H, K=K)
