@@ -10,20 +10,19 @@ from ..engine.config import INLINE
 from .basis import h_at
 from .guard import improve_held
 
-__all__ = ["age_moments", "improve_at"]
+__all__ = ["age_window", "age_moments", "improve_at"]
 
 
 @njit(**INLINE)
-def age_moments(st, b, se, fast_on):
-    """One step of time for run b of the drift critic's state ``st`` (settings ``se``): the anchor of the
-    drift model moves to the new step (``tau <- tau - delta``, binomial rule) and every sum is weighted
-    by its forgetting (39); the fast estimator's sums too while it drives (``fast_on``)."""
-    theta, mom, cmom, gmom, mf, cf, gf = st.theta, st.mom, st.cmom, st.gmom, st.mf, st.cf, st.gf
-    lam, lam_fast = se.forgetting, se.forgetting_fast
+def age_window(theta, mom, cmom, gmom, b, lam, drift):
+    """One step of time for run b's window (moments ``mom`` (B, 3, p, p), ``cmom`` (B, 3, p, r), ``gmom``
+    (B, 2, p) and ``theta`` (B, 2p) of the drift model ``[theta0; theta1]``): the anchor moves to the new
+    step (``tau <- tau - delta``, binomial rule) and every sum is weighted by its forgetting ``lam`` (39);
+    without the drift model (``drift`` False) only the moments a = 0 are weighted."""
     p = mom.shape[2]
     r = cmom.shape[3]
     delta = 1.0 - lam
-    if se.drift:
+    if drift:
         for i in range(p):
             theta[b, i] += delta * theta[b, p + i]  # theta0(k) = theta0(k-1) + delta theta1
             for j in range(p):
@@ -45,7 +44,17 @@ def age_moments(st, b, se, fast_on):
             for j in range(r):
                 cmom[b, 0, i, j] *= lam
             gmom[b, 0, i] *= lam
+
+
+@njit(**INLINE)
+def age_moments(st, b, se, fast_on):
+    """One step of time for run b of the drift critic's state ``st`` (settings ``se``): its window aged
+    (:func:`age_window`), and the fast estimator's sums too while it drives (``fast_on``)."""
+    age_window(st.theta, st.mom, st.cmom, st.gmom, b, se.forgetting, se.drift)
     if fast_on:
+        mf, cf, gf, lam_fast = st.mf, st.cf, st.gf, se.forgetting_fast
+        p = mf.shape[2]
+        r = cf.shape[3]
         for i in range(p):
             for j in range(p):
                 mf[b, 0, i, j] *= lam_fast  # (39) for the fast estimator

@@ -18,6 +18,7 @@ from .baselines import IndirectMethod, LQRMethod, TimeInvariantMethod
 from .drift import DriftCritic
 from .lstdq import LSTDQCritic
 from .paper import PaperCritic
+from .self_tuning import SelfTuningCritic
 
 __all__ = ["MethodSpec", "METHODS", "ALIASES", "NAMES", "RECOMMENDED", "PROPOSED", "OPTIMUM", "FROZEN", "names", "help_text",
            "resolve", "spec", "defaults", "check_params", "make"]
@@ -149,6 +150,17 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
                        "noise": (0.002, 0.1, True)},  # its main settings; the rest keep their calibration
                domains={**_DOMAINS, "forgetting_fast": (0.0, 1.0), "explore_start": (0.0, 1e3),
                         "explore_info": (0.0, 1e3)}, label="LSTD-Q with a drift model and a change detector"),
+    # self-tuning: its settings are a memory, a target accuracy, an exploration budget and a false-alarm rate,
+    # each chosen on the tuning family seeds 0-99 (docs/studies/self-tuning.md); its noise is the floor of the
+    # exploration it decides from the standard error of its gain
+    MethodSpec("self-tuning", "drift LSTD-Q whose exploration, change test and fallback follow from a memory, a "
+               "target accuracy, an exploration budget and a false-alarm rate",
+               lambda sc, truth, batch, params: SelfTuningCritic(sc.problem.l, sc.problem.m, sc.problem.n, batch=batch,
+                                                                 **params),
+               _signature_defaults(SelfTuningCritic), 0.005, True, ("H0",),
+               search={"memory": (3.0, 50.0, True), "accuracy": (1e-3, 3e-2, True), "noise": (0.001, 0.05, True)},
+               domains={**_DOMAINS, "memory": (2.0, 1e9), "accuracy": (0.0, math.inf), "explore_max": (1.0, 1e4),
+                        "false_alarm": (0.0, 0.5)}, label="settings from the problem"),
     MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (frozen Q over its window)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),
                search={"forgetting": (0.5, 0.9999, False), "reg": (1e-9, 1e-2, True), "noise": (0.005, 1.0, True)},

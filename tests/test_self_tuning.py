@@ -1,0 +1,139 @@
+"""The self-tuning critic: only S1/R1 matters (a scaled problem gives the same gains), its fallback
+fires on a destabilising gain and returns to the last contracting one, and its change test's
+false-alarm rate on a stationary residual is the rate it was set to."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from numba import njit
+
+from toolkit.critics import registry
+from toolkit.critics.self_tuning import TRACK, SelfTuningCritic
+from toolkit.critics.self_tuning_checks import average_run_length, cusum_step, cusum_threshold, growth_step
+from toolkit.errors import InputError
+from toolkit.model.tasks import TaskFamily, draw_tasks
+from toolkit.study.checks import case_statistics
+from toolkit.study.run import run
+
+
+@njit
+def _cusum_alarms(rn2, track, se):
+    alarms = 0
+    for v in rn2:
+        if cusum_step(track[0], v, se):
+            alarms += 1
+    return alarms
+
+
+@njit
+def _growth_events(norms, track, se):
+    out = np.zeros(norms.shape[0], np.int64)
+    track[0].lnorm = track[0].elong = 2.0 * np.log(norms[0])
+    for i in range(1, norms.shape[0]):
+        out[i] = growth_step(track[0], norms[i], se)
+    return out
+
+
+def _track():
+    track = np.zeros(1, dtype=TRACK)
+    track["first_change"] = track["first_trip"] = -1
+    return track
+
+
+def test_cusum_threshold_meets_its_run_length():
+    for rate in (1e-2, 1e-4, 1e-6):
+        h = cusum_threshold(rate, 1.0)
+        assert average_run_length(h, 1.0) == pytest.approx(1.0 / rate, rel=1e-9)
+
+
+@pytest.mark.parametrize("rate", [1e-2, 1e-3])
+def test_change_test_false_alarm_rate_on_a_stationary_residual(rate):
+    """Log-normal w res^2 (the test's own model) with no change: the alarms per sample are within a factor
+    two of the chosen rate (Siegmund's approximation of ARL0 and a scale estimated online, not known)."""
+    se = SelfTuningCritic(2, 1, 1, false_alarm=rate).settings
+    count = 400_000
+    rn2 = np.exp(np.random.default_rng(7).standard_normal(count) * 1.7 - 3.0)
+    alarms = _cusum_alarms(rn2, _track(), se)
+    expected = rate * count
+    assert 0.5 * expected <= alarms <= 2.0 * expected, (alarms, expected)
+
+
+def test_change_test_fires_on_a_jump_of_the_residual():
+    se = SelfTuningCritic(2, 1, 1, false_alarm=1e-4).settings
+    rng = np.random.default_rng(3)
+    before = np.exp(rng.standard_normal(2000))
+    after = 100.0 * np.exp(rng.standard_normal(20))
+    track = _track()
+    assert _cusum_alarms(before, track, se) <= 1
+    assert _cusum_alarms(after, track, se) >= 1
+
+
+def test_growth_monitor_fires_on_geometric_growth_and_certifies_contraction():
+    se = SelfTuningCritic(2, 1, 1).settings
+    for rate, within in ((1.3, se.grow_steps + 2), (1.1, 25)):  # |eta| x1.3 (x1.1) per step
+        events = _growth_events(rate ** np.arange(60), _track(), se)
+        assert (events == 1).any() and int(np.argmax(events == 1)) <= within, rate
+    events = _growth_events(0.9 ** np.arange(40), _track(), se)
+    assert (events == 2).any() and not (events == 1).any()
+    rng = np.random.default_rng(0)  # a contracting loop driven by noise: trips at most 2e-3 per step
+    x, norms = 0.0, []
+    for _ in range(20000):
+        x = 0.9 * x + rng.standard_normal()
+        norms.append(abs(x) + 1e-3)
+    assert np.sum(_growth_events(np.array(norms), _track(), se) == 1) <= 2e-3 * len(norms)
+
+
+def _task():
+    return draw_tasks(TaskFamily(steps=1500, warmup=300), 3, 1)[0]  # a tuning family seed
+
+
+def test_only_s1_over_r1_matters():
+    """S, R and the prior H0 times 16 (exact in binary): the same gains, errors and cost ratio, since
+    theta scales and every decision is a ratio. With the default prior H0 = I, which does not scale
+    with the weights (its pull is the Tikhonov term and the first 2p samples), S and R times 10 move
+    the K1 error by about 1e-4 of itself (measured 5e-5)."""
+    task = _task()
+    sc = task.scenario()
+    d = sc.problem.l + sc.problem.m
+    base = case_statistics(run(sc, "self-tuning", seeds=[task.noise_seed], traces=False))
+    for factor, params, rel in ((16.0, {"H0": 16.0 * np.eye(d)}, 1e-9), (10.0, {}, 1e-3)):
+        scaled = replace(task, S1=factor * task.S1, R1=factor * task.R1).scenario()
+        b = case_statistics(run(scaled, "self-tuning", seeds=[task.noise_seed], params=params, traces=False))
+        for key in ("K1_median", "K1_p95", "cost_ratio"):
+            assert b[key] == pytest.approx(base[key], rel=rel, abs=1e-12), (factor, key)
+
+
+def test_fallback_returns_to_the_contracting_gain():
+    """A frozen scalar loop whose critic is handed a destabilising gain: the measured state grows
+    geometrically, the critic trips and applies its contracting gain again (no watchdog trip)."""
+    critic = SelfTuningCritic(2, 1, 1, watchdog=1e9)
+    A = np.array([[0.95, 0.0], [0.0, 0.99]])
+    B = np.array([[0.5], [0.0]])
+    S = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    R = np.array([[0.2]])
+    bad = np.array([[-1.0, 0.0]])  # A - B K = 1.45 on x: unstable
+    rng = np.random.default_rng(1)
+    eta = np.array([1.0, 0.5])
+    tripped_at = None
+    for k in range(400):
+        if k == 200:
+            critic.state.K[0] = bad
+        f = -critic.gain(k)[0] @ eta + 0.01 * rng.standard_normal(1)
+        nxt = A @ eta + B @ f
+        g = eta @ S @ eta + f @ R @ f
+        critic.observe(k, eta[None], f[None], np.array([g]), nxt[None], True)
+        if tripped_at is None and critic.diagnostics()[0]["fallback_trips"] > 0:
+            tripped_at = k
+        eta = nxt
+    assert tripped_at is not None and 200 < tripped_at < 230
+    assert abs(eta[0]) < 1e3  # the state came back: the loop contracts again
+    assert critic.diagnostics()[0]["watchdog_step"] is None
+
+
+def test_settings_are_checked():
+    with pytest.raises(InputError, match="memory"):
+        SelfTuningCritic(2, 1, 1, memory=1.0)
+    with pytest.raises(InputError, match="false_alarm"):
+        SelfTuningCritic(2, 1, 1, false_alarm=0.0)
+    assert "self-tuning" in registry.names("critic")

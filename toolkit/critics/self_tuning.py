@@ -1,0 +1,424 @@
+"""The self-tuning critic: drift LSTD-Q whose settings are a memory, a target accuracy, an exploration
+budget and a false-alarm rate; everything else is derived from the data and the weights.
+
+The estimator is the drift critic's (:mod:`toolkit.critics.drift_estimator`): the Q-parameters linear in
+time over the memory, ``theta(t) = theta0 + tau(t) theta1``, exponentially weighted (39) LSTD-Q
+policy evaluation (21) in closed form and the gain (22)/(52) through the shared guard
+(:mod:`toolkit.critics.guard`). What is new is how it decides:
+
+* memory: ``lambda = 1 - 1/memory`` of (39) (``memory`` in samples);
+* per-sample weight ``w = (|z|^2 + w_eps)^-2``: the residual of a quadratic form scales with ``|z|^2``,
+  so ``w res^2`` is the squared residual per unit of excitation, the same size for every sample
+  (homoscedastic least squares);
+* exploration from what the critic does not know: the standard error of its gain. The residual
+  variance ``s2`` (the weighted mean of ``w res^2`` over the memory) and the sandwich covariance of
+  the frozen part of (21), ``Cov(theta0) = s2 A^-1 (M0 / (1 + lambda)) A^-T`` (``A = M0 - C0 T(K)'``, the
+  ``1/(1 + lambda)`` the ratio of ``sum lambda^2i`` to ``sum lambda^i``), give by the delta method
+  ``dK = H_ff^-1 (dH_f_eta - dH_ff K)`` of (52) the standard error of every entry of K1; its norm
+  over ``|K1|`` is ``se_rel``. The information of (21) grows with the excitation's power, so the
+  factor that brings ``se_rel`` to ``accuracy`` is the present one times ``se_rel / accuracy``: the
+  critic moves its factor halfway (geometrically) there each time it re-estimates, between 1 (the
+  run's sigma, the floor) and ``explore_max`` (the budget);
+* a change test with a chosen false-alarm rate: a one-sided CUSUM (Page 1954) of the standardised
+  log of ``w res^2`` (the log makes the heavy-tailed squared residual nearly Gaussian), reference
+  ``k = 1`` (a shift of two standard deviations), threshold ``h`` from Siegmund's approximation of
+  the in-control average run length, ``ARL0 = (exp(2 k h') - 2 k h' - 1) / (2 k^2)``,
+  ``h' = h + 1.166``, set to ``1 / false_alarm``; on an alarm the sums are reset (covariance
+  resetting, as (42) does for EWRLS), theta restarts from H0 and the exploration from its budget;
+* a fallback that never keeps a destabilising gain: when the smoothed energy of the measured
+  ``eta`` rises ``grow_steps`` steps in a row by more than ``growth^2`` in all, the critic returns
+  to the last gain under which that energy fell ``grow_steps`` steps in a row (initially ``K0``), holds
+  it ``memory`` samples while the estimator keeps learning, and explores at its budget; the guard's
+  watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good) stays as the last resort.
+
+Every quantity compared with another is a ratio of the same units (``w res^2`` against its own
+running scale, ``se_rel`` relative to ``|K1|``), so multiplying S and R by one factor scales theta
+and leaves every decision, hence K, unchanged: only S1/R1 matters.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..engine.config import JIT
+from ..engine.protocol import CriticKernel, register
+from ..errors import InputError
+from ..validation import as_matrix, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
+    check_symmetric_pd
+from .base import CompiledMethod
+from .basis import QuadraticBasis, dimensions, indices, policy_map
+from .drift_estimator import age_window, improve_at
+from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
+from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
+from .self_tuning_checks import cusum_step, cusum_threshold, growth_step, relative_gain_error
+
+__all__ = ["TRACK", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
+
+TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("changes", np.int64),
+                  ("first_change", np.int64), ("last_change", np.int64), ("trips", np.int64), ("first_trip", np.int64),
+                  ("hold", np.int64), ("up", np.int64), ("down", np.int64), ("cd_n", np.int64),
+                  ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
+                  ("explore", np.float64), ("se_rel", np.float64), ("lnorm", np.float64), ("base", np.float64),
+                  ("elong", np.float64), ("exc_p", np.float64), ("exc_x", np.float64)], align=True)
+"""Per run: the last step learned from, samples since the start or the last change, since the last
+re-trigger of (46); the change test's alarms (count, first, last step), the fallback's trips (count,
+first step), the samples the fallback still holds its gain, the growth monitor's rising and falling
+streaks; the change test's sample count, statistic, running mean and variance of the log residual;
+the residual variance ``s2``; the exploration factor of the next step, the gain's relative standard
+error, the log of eta's smoothed energy, its value at the start of a rise and its mean over five
+memories; the window's excitation of p and of x (K2 is held while p is unexcited)."""
+
+class SelfTuningState(NamedTuple):
+    """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
+    ``cmom`` (3, p, r), ``gmom`` (2, p) of the drift estimator, ``theta_init`` (37) of H0, ``track``
+    (:data:`TRACK`), the initial gain ``K0``, the last gain known to contract ``Ksafe`` and the guard."""
+
+    K: np.ndarray
+    theta: np.ndarray
+    mom: np.ndarray
+    cmom: np.ndarray
+    gmom: np.ndarray
+    theta_init: np.ndarray
+    track: np.ndarray
+    K0: np.ndarray
+    Ksafe: np.ndarray
+    guard: np.ndarray
+
+
+class SelfTuningSettings(NamedTuple):
+    n: int  # the dimension of x: columns n.. of K are K2 (from the problem)
+    forgetting: float  # lambda = 1 - 1/memory of (39)
+    accuracy: float  # target relative standard error of K1
+    explore_max: float  # the exploration budget: the largest factor of the run's sigma
+    cd_threshold: float  # CUSUM threshold h for the chosen false-alarm rate
+    cd_reference: float  # CUSUM reference k (standard deviations)
+    cd_forgetting: float  # forgetting of the log residual's running mean and variance
+    cd_warm: int  # samples after the start / a change before the test may fire
+    cd_skip: int  # samples after a re-trigger of (46) left out of the test
+    growth: float  # fallback: the factor of a rise of |eta| that counts as geometric growth
+    grow_steps: int  # ... over at least this many consecutive rising steps
+    hold_steps: int  # samples the fallback holds the safe gain
+    first_improve: int  # samples before the first improvement: the unknowns of (21), 2p
+    se_every: int  # samples between two estimates of the standard error
+    w_eps: float
+    reg: float
+    reg_drift: float
+    k2_hold: float
+    gain_limit: float
+    max_gain_step: float
+    require_h_pd: bool
+    watchdog: float
+
+
+class SelfTuningWorkspace(NamedTuple):
+    rows: np.ndarray
+    cols: np.ndarray
+    z: np.ndarray
+    phi: np.ndarray
+    chi: np.ndarray
+    T: np.ndarray
+    Mp: np.ndarray
+    system: SolveWorkspace  # policy evaluation (21) of the drift model: 2p unknowns
+    A1: np.ndarray  # the standard error of K1: A = M0 - C0 T(K)' (p, p)
+    Y: np.ndarray
+    Z: np.ndarray
+    Ms: np.ndarray
+    G: np.ndarray
+    Hinv: np.ndarray
+    H: np.ndarray
+    gw: GainWorkspace
+
+
+@njit(**JIT)
+def workspace(state, settings, l, m):
+    d, p, r = dimensions(l, m)
+    rows, cols = indices(d)
+    return SelfTuningWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), np.empty((p, r)), np.zeros((d, l)),
+                               solve_workspace(2 * p), np.empty((p, p)), np.empty((p, p)), np.empty((p, p)),
+                               np.empty((p, 2 * p)), np.empty((p, m, l)), np.empty((m, m)), np.empty((d, d)),
+                               gain_workspace(l, m))
+
+
+@njit(**JIT)
+def _restart(st, b):
+    """Covariance resetting on a detected change for run b: the sums emptied, theta0 from H0, no drift."""
+    mom, cmom, gmom, theta, theta_init = st.mom, st.cmom, st.gmom, st.theta, st.theta_init
+    p = mom.shape[2]
+    r = cmom.shape[3]
+    for a in range(p):
+        for j in range(p):
+            for q in range(3):
+                mom[b, q, a, j] = 0.0
+        for j in range(r):
+            for q in range(3):
+                cmom[b, q, a, j] = 0.0
+        gmom[b, 0, a] = 0.0
+        gmom[b, 1, a] = 0.0
+        theta[b, a] = theta_init[b, a]
+        theta[b, p + a] = 0.0
+
+
+@njit(**JIT)
+def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
+    """One step of the self-tuning critic for run b (row ``r0`` of the data): the window moved to step k,
+    the growth monitor and its fallback, the change test, the sample added, policy iteration (21)-(22)
+    on the drift model, the gain's standard error and the exploration factor of step k+1."""
+    if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
+        return
+    l = eta.shape[1]
+    m = f.shape[1]
+    n = se.n
+    rows, cols, z, phi, chi, T = ws.rows, ws.cols, ws.z, ws.phi, ws.chi, ws.T
+    p = rows.shape[0]
+    r = chi.shape[0]
+    lam = se.forgetting
+    delta = 1.0 - lam
+    K = st.K
+    theta, mom, cmom, gmom = st.theta[b], st.mom[b], st.cmom[b], st.gmom[b]
+    rec = st.track[b]
+    # --- time: every step since the last sample ages the window (39) ---------------------------------
+    gap = 1 if rec.last_k < 0 else k - rec.last_k
+    norm_next = 0.0
+    for i in range(l):
+        norm_next += eta_next[r0, i] * eta_next[r0, i]
+    norm_next = math.sqrt(norm_next)
+    if gap > 1 or rec.last_k < 0:  # a re-trigger of (46) (or the start): the monitor restarts on the new eta
+        rec.after_retrigger = 0
+        rec.up = 0
+        rec.down = 0
+        rec.lnorm = math.log(max(norm_next * norm_next, 1e-300))
+        rec.elong = rec.lnorm
+        grown = 0
+    else:
+        grown = growth_step(rec, norm_next, se)
+    rec.last_k = k
+    for _ in range(gap):
+        age_window(st.theta, st.mom, st.cmom, st.gmom, b, lam, True)  # (39) and the drift model's anchor
+    # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
+    if grown == 1:
+        rec.trips += 1
+        if rec.first_trip < 0:
+            rec.first_trip = k
+        for i in range(m):
+            for j in range(l):
+                K[b, i, j] = st.Ksafe[b, i, j]
+        rec.hold = se.hold_steps
+        rec.explore = se.explore_max
+    elif grown == 2 and rec.hold <= 0:
+        for i in range(m):
+            for j in range(l):
+                st.Ksafe[b, i, j] = K[b, i, j]
+    # --- the sample ----------------------------------------------------------------------------------
+    z2 = 0.0
+    for i in range(l):
+        z[i] = eta[r0, i]  # (23) z(k) = [eta(k); f(k)]
+    for i in range(m):
+        z[l + i] = f[r0, i]
+    for i in range(l + m):
+        z2 += z[i] * z[i]
+    for i in range(p):
+        phi[i] = z[rows[i]] * z[cols[i]]  # (38) phi(k)
+    j = 0
+    for c in range(l):
+        for e in range(c, l):
+            chi[j] = eta_next[r0, c] * eta_next[r0, e]  # monomials of eta(k+1): psi = T(K) chi
+            j += 1
+    w = 1.0 / ((z2 + se.w_eps) * (z2 + se.w_eps))  # the residual per unit of excitation
+    # --- the a-priori TD residual (38) and the change test ---------------------------------------------
+    policy_map(K, b, rows, cols, ws.Mp, T)
+    res = -g
+    for i in range(p):
+        psi_i = 0.0
+        for jj in range(r):
+            psi_i += T[i, jj] * chi[jj]
+        res += phi[i] * theta[i] - psi_i * (theta[i] + delta * theta[p + i])  # phi' theta(k) - g - psi' theta(k+1)
+    rn2 = w * res * res
+    changed = False
+    if rec.after_retrigger >= se.cd_skip:
+        changed = cusum_step(rec, rn2, se) and rec.since >= se.cd_warm
+    rec.after_retrigger += 1
+    if changed:
+        if rec.changes == 0:
+            rec.first_change = k
+        rec.last_change = k
+        rec.changes += 1
+        rec.since = 0
+        rec.cd_n = 0
+        rec.cusum = 0.0
+        rec.explore = se.explore_max
+        _restart(st, b)
+    rec.s2 = rn2 if rec.since == 0 else lam * rec.s2 + delta * rn2  # the residual variance over the memory
+    # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
+    add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)  # the sums of (21)
+    ex_p = 0.0
+    ex_x = 0.0
+    for i in range(n, l):
+        ex_p += eta[r0, i] * eta[r0, i]
+    for i in range(n):
+        ex_x += eta[r0, i] * eta[r0, i]
+    rec.exc_p = lam * rec.exc_p + w * ex_p
+    rec.exc_x = lam * rec.exc_x + w * ex_x
+    hold_from = n if rec.exc_p < se.k2_hold * rec.exc_x else l  # K2 held while p is unexcited
+    rec.since += 1
+    # --- policy iteration (21)-(22) on the drift model --------------------------------------------------
+    trace = 0.0
+    for a in range(p):
+        trace += mom[0, a, a]
+    mu0 = se.reg * trace / p + 1e-300
+    mu1 = se.reg_drift * trace / p + 1e-300
+    can_improve = rec.since >= se.first_improve and rec.hold <= 0
+    if rec.hold > 0:
+        rec.hold -= 1
+    for sw in range(2):
+        if sw > 0:
+            policy_map(K, b, rows, cols, ws.Mp, T)
+        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
+        if not can_improve:
+            break
+        if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
+            break
+    # --- exploration (43) from the gain's standard error -----------------------------------------------
+    if rec.since >= se.first_improve and rec.since % se.se_every == 0:
+        policy_map(K, b, rows, cols, ws.Mp, T)
+        se_rel = relative_gain_error(b, theta, mom, cmom, K, n, l, lam, rec.s2, ws)
+        rec.se_rel = se_rel
+        if rec.hold <= 0:
+            target = se.explore_max if not np.isfinite(se_rel) else rec.explore * se_rel / se.accuracy
+            rec.explore = min(se.explore_max, max(1.0, math.sqrt(rec.explore * min(target, se.explore_max))))
+
+
+@njit(**JIT)
+def exploration(state, b):
+    """The factor of run b's next exploration noise (:mod:`toolkit.engine.protocol`)."""
+    return state.track[b].explore
+
+
+KERNEL = register(CriticKernel("self-tuning", SelfTuningState, SelfTuningSettings, step, workspace,
+                               exploration=exploration, inline=False))  # called: a short compile of the driver
+
+
+class SelfTuningCritic(CompiledMethod):
+    """Drift LSTD-Q (:class:`toolkit.critics.drift.DriftCritic`'s estimator) whose settings a user can reason
+    about; the module docstring has the equations.
+
+    Derived, not set: ``first_improve = 2p`` (the unknowns of (21) with the drift model), the fallback's
+    hold ``= memory``, the change test's running scale over ``5 memory`` samples, its warm-up
+    ``max(5 memory, 4p)`` (the initial learning transient), the samples it leaves out after a re-trigger
+    of (46) ``memory`` (the window has to see the new reference first), the standard error re-estimated
+    every ``p`` samples.
+
+    Parameters
+    ----------
+    l, m, n : int
+        The dimensions of ``eta = [x; p]``, of ``f`` and of ``x`` (the columns ``n ..`` of K are K2).
+    batch : int, optional
+        The number of runs stepped together (1).
+    memory : float, optional
+        The window of (39) in samples, ``lambda = 1 - 1/memory`` (6: ablation on the tuning family).
+    accuracy : float, optional
+        The relative standard error of K1 the exploration aims at (0.005: half the K1 median gate).
+    explore_max : float, optional
+        The exploration budget: the largest factor of the run's noise sigma; the floor is 1 (5).
+    false_alarm : float, optional
+        The change test's false-alarm rate per sample; the CUSUM threshold follows (1e-6).
+    growth, grow_steps : optional
+        A rise of ``|eta|`` by ``growth`` over ``grow_steps`` rising steps sends the loop back to its last
+        contracting gain (4, 5: false trips against detection delay).
+    w_eps, reg, reg_drift, k2_hold : float, optional
+        The sample weight ``(|z|^2 + w_eps)^-2``, the Tikhonov weights of theta0 and theta1 relative to
+        ``trace(M0)/p``, and the excitation ratio under which K2 is held (as ``drift``'s).
+    H0 : (l+m, l+m) array_like, optional
+        The prior of the Q-function (37) (identity), also the restart after a detected change.
+    gain_limit, require_h_pd, watchdog, max_gain_step : optional
+        The guard of the gain step (52), as every critic's; the watchdog (1e4) is the last resort only.
+
+    Raises
+    ------
+    InputError
+        A setting outside its domain, ``n >= l``, or an ``H0`` that is not symmetric positive definite.
+
+    References
+    ----------
+    Policy evaluation (21), the exploration noise (43), the impedance law (52); the forgetting of (39).
+
+    Examples
+    --------
+    >>> from toolkit.critics.self_tuning import SelfTuningCritic
+    >>> critic = SelfTuningCritic(3, 1, 1, batch=2)
+    >>> critic.K.shape, round(critic.settings.forgetting, 4)
+    ((2, 1, 3), 0.8333)
+    """
+
+    name = "self-tuning"
+    kernel = KERNEL
+
+    def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
+                 memory: float = 6.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 accuracy: float = 0.005,  # half the K1 median gate: docs/studies/self-tuning.md
+                 explore_max: float = 5.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 false_alarm: float = 1e-6,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 growth: float = 4.0,  # docs/studies/self-tuning.md: false trips against detection delay
+                 grow_steps: int = 5,  # docs/studies/self-tuning.md
+                 w_eps: float = 1e-3,  # as drift: the prototype's 1/(|z|^2 + 1e-3)^2
+                 reg: float = 1e-8,  # Tikhonov towards the previous theta0, relative to trace(M0)/p
+                 reg_drift: float = 5.912e-4,  # drift's calibration (benchmarks/calibration/drift_gates)
+                 k2_hold: float = 1e-3,  # as drift (docs/studies/critic11.md)
+                 H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 1e4,
+                 max_gain_step: float = 0.5):  # the guard as every critic's; the watchdog the last resort only
+        self.basis = QuadraticBasis(l, m)
+        n = check_nonnegative_int("n", n, minimum=1)
+        if n >= l:
+            raise InputError(f"n: the dimension of x must be below l = {l} (eta = [x; p]), got {n}")
+        H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
+        memory = check_range("memory", memory, 2.0, 1e9)
+        false_alarm = check_in_open_closed("false_alarm", false_alarm, 0.0, 0.5)
+        p = self.basis.size
+        r = l * (l + 1) // 2
+        settings = SelfTuningSettings(
+            n=n, forgetting=1.0 - 1.0 / memory, accuracy=check_positive("accuracy", accuracy),
+            explore_max=check_range("explore_max", explore_max, 1.0, 1e4),
+            cd_threshold=cusum_threshold(false_alarm, 1.0), cd_reference=1.0, cd_forgetting=1.0 - 1.0 / (5.0 * memory),
+            cd_warm=int(max(5 * memory, 4 * p)), cd_skip=int(memory),
+            growth=check_range("growth", growth, 1.0 + 1e-9, 1e12),
+            grow_steps=check_range("grow_steps", grow_steps, 2, 10 ** 6, True), hold_steps=int(memory),
+            first_improve=2 * p, se_every=p, w_eps=check_range("w_eps", w_eps, 0.0, 1e3),
+            reg=check_range("reg", reg, 0.0, 1.0), reg_drift=check_range("reg_drift", reg_drift, 0.0, 1e3),
+            k2_hold=check_range("k2_hold", k2_hold, 0.0, 1.0), gain_limit=check_positive("gain_limit", gain_limit),
+            max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
+            require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
+        K0 = initial_gain(H0, l)  # (52) for the initial model
+        theta0 = self.basis.theta_from_h(H0)  # (37)
+        track = np.zeros(batch, dtype=TRACK)
+        track["last_k"] = -1
+        track["first_change"] = track["last_change"] = track["first_trip"] = -1
+        track["explore"] = settings.explore_max  # nothing known yet: the budget
+        state = SelfTuningState(
+            K=np.broadcast_to(K0, (batch, m, l)).copy(),
+            theta=np.concatenate([np.broadcast_to(theta0, (batch, p)), np.zeros((batch, p))], axis=1),
+            mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
+            theta_init=np.broadcast_to(theta0, (batch, p)).copy(), track=track,
+            K0=np.broadcast_to(K0, (batch, m, l)).copy(), Ksafe=np.broadcast_to(K0, (batch, m, l)).copy(),
+            guard=new_guard(batch))
+        super().__init__(state, settings, batch)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """``[theta0; theta1]`` (B, 2p) of the drift model at the last step."""
+        return self.state.theta
+
+    def diagnostics(self):
+        out = []
+        for b in range(self.batch):
+            rec = self.state.track[b]
+            out.append(dict(report(self.state.guard, b, self.settings.watchdog),
+                            changes_detected=int(rec["changes"]),
+                            first_change_step=None if rec["first_change"] < 0 else int(rec["first_change"]),
+                            fallback_trips=int(rec["trips"]),
+                            first_fallback_step=None if rec["first_trip"] < 0 else int(rec["first_trip"]),
+                            gain_relative_se_last=float(rec["se_rel"]),
+                            exploration_factor_last=float(rec["explore"])))
+        return out

@@ -1,0 +1,171 @@
+"""The self-tuning critic's decisions (:mod:`toolkit.critics.self_tuning` has the equations): the change
+test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate), the
+growth monitor of its fallback, and the relative standard error of its gain K1."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..engine.config import JIT
+from ..engine.linalg import solve
+
+__all__ = ["LOG_FLOOR", "cusum_step", "growth_step", "relative_gain_error", "average_run_length", "cusum_threshold"]
+
+LOG_FLOOR = 1e-300
+"""Added to ``w res^2`` before its log: a residual that is exactly zero stays finite."""
+
+
+@njit(**JIT)
+def cusum_step(rec, rn2, se):
+    """One sample ``rn2 = w res^2`` of the change test on run ``rec``: the standardised log residual
+    ``y`` against its running mean and variance (forgetting ``cd_forgetting``), the one-sided CUSUM
+    ``S = max(0, S + y - k)``; True (and S restarts) when ``S > h`` after the warm-up."""
+    x = math.log(rn2 + LOG_FLOOR)
+    fired = False
+    if rec.cd_n == 0:
+        rec.lmean = x
+        rec.lvar = 0.0
+    else:
+        dev = x - rec.lmean
+        if rec.cd_n >= se.cd_warm and rec.lvar > 0.0:
+            y = dev / math.sqrt(rec.lvar)
+            rec.cusum = max(0.0, rec.cusum + y - se.cd_reference)
+            fired = rec.cusum > se.cd_threshold
+        if fired:
+            rec.cusum = 0.0
+        else:
+            c = se.cd_forgetting if rec.cd_n >= se.cd_warm else 1.0 - 1.0 / (rec.cd_n + 1.0)  # warm-up: plain mean
+            rec.lmean += (1.0 - c) * dev
+            rec.lvar = c * (rec.lvar + (1.0 - c) * dev * dev)
+    rec.cd_n += 1
+    return fired
+
+
+@njit(**JIT)
+def growth_step(rec, norm_next, se):
+    """The growth monitor on the measured ``|eta(k+1)|``: the log of its smoothed energy
+    ``E = (E + |eta|^2) / 2`` (E falls at most by half per step, so a zero crossing of the state is no
+    rise from nothing); returns 1 when that log rose ``grow_steps`` steps in a row by more than
+    ``2 log(growth)`` above both its value before the rise and its mean over five memories outside rises,
+    ``elong`` (the amplitude grew geometrically by ``growth``, beyond what the noise of a contracting loop does), 2 when
+    it fell ``grow_steps`` steps in a row (the current gain contracts), else 0. A sample whose energy
+    exceeds ``growth^4`` times that mean trips at once (a fast divergence does not wait for the streak).
+    ``rec.lnorm`` holds log E."""
+    prev = rec.lnorm
+    e2 = max(norm_next * norm_next, 1e-300)
+    rec.lnorm = math.log(0.5 * math.exp(prev) + 0.5 * e2)
+    if rec.lnorm > prev:
+        if rec.up == 0:
+            rec.base = prev
+        rec.up += 1
+        rec.down = 0
+        rise = rec.lnorm - max(rec.base, rec.elong)
+        fast = math.log(e2) - rec.elong > 4.0 * math.log(se.growth)  # growth^2 in one sample: no noise does that
+        if (rec.up >= se.grow_steps and rise > 2.0 * math.log(se.growth)) or fast:
+            rec.up = 0
+            return 1
+    else:
+        rec.down += 1
+        rec.up = 0
+    if rec.up == 0:  # the reference: the energy's mean over 5 memories, outside a rise (a rise is not absorbed)
+        c = se.cd_forgetting
+        rec.elong = math.log(c * math.exp(rec.elong) + (1.0 - c) * e2)
+    if rec.down >= se.grow_steps:
+        rec.down = 0
+        return 2
+    return 0
+
+
+@njit(**JIT)
+def relative_gain_error(b, theta, mom, cmom, K, n, l, lam, s2, ws):
+    """The standard error of K1 over ``|K1|`` from the sandwich covariance of the frozen part of (21)
+    and the delta method of (52) (module docstring); inf when it cannot be formed."""
+    rows, cols, T = ws.rows, ws.cols, ws.T
+    p = rows.shape[0]
+    r = T.shape[1]
+    m = K.shape[1]
+    A, Y, Z = ws.A1, ws.Y, ws.Z
+    for a in range(p):
+        for i in range(p):
+            s = mom[0, a, i]
+            for j in range(r):
+                s -= cmom[0, a, j] * T[i, j]  # (21) A = M0 - C0 T(K)'
+            A[a, i] = s
+            Y[a, i] = mom[0, a, i] / (1.0 + lam)
+    if not solve(A, Y, Y, ws.Ms):  # A^-1 M0 / (1 + lambda)
+        return np.inf
+    for a in range(p):
+        for i in range(p):
+            Z[a, i] = Y[i, a]
+    if not solve(A, Z, Z, ws.Ms):  # A^-1 (A^-1 M0)' = A^-1 M0 A^-T (M0 symmetric)
+        return np.inf
+    H = ws.H
+    for i in range(p):
+        v = theta[i]
+        if rows[i] == cols[i]:
+            H[rows[i], rows[i]] = v
+        else:
+            H[rows[i], cols[i]] = 0.5 * v
+            H[cols[i], rows[i]] = 0.5 * v
+    Hinv = ws.Hinv
+    if m == 1:
+        if not H[l, l] > 0.0:
+            return np.inf
+        Hinv[0, 0] = 1.0 / H[l, l]
+    else:
+        for i in range(m):
+            for j in range(m):
+                Hinv[i, j] = H[l + i, l + j]
+        eye = np.eye(m)
+        if not solve(Hinv.copy(), eye, Hinv, np.empty((m, 2 * m))):
+            return np.inf
+    G = ws.G
+    G[:] = 0.0
+    for a in range(p):  # dK/dtheta_a = H_ff^-1 (dH_f_eta - dH_ff K), (52)
+        i, j = rows[a], cols[a]
+        if j < l:
+            continue
+        for u in range(m):
+            for v in range(l):
+                g = 0.0
+                if i < l:  # an H_f_eta entry: H[j, i] = theta_a / 2
+                    g += Hinv[u, j - l] * (0.5 if v == i else 0.0)
+                else:  # an H_ff entry
+                    fi, fj = i - l, j - l
+                    if fi == fj:
+                        g -= Hinv[u, fi] * K[b, fi, v]
+                    else:
+                        g -= 0.5 * (Hinv[u, fi] * K[b, fj, v] + Hinv[u, fj] * K[b, fi, v])
+                G[a, u, v] = g
+    var = 0.0
+    norm = 0.0
+    for u in range(m):
+        for v in range(n):
+            norm += K[b, u, v] * K[b, u, v]
+            s = 0.0
+            for a in range(p):
+                if G[a, u, v] == 0.0:
+                    continue
+                for c in range(p):
+                    s += G[a, u, v] * Z[a, c] * G[c, u, v]
+            var += max(s, 0.0)
+    return math.sqrt(s2 * var) / max(math.sqrt(norm), 1e-12)
+
+def average_run_length(h: float, k: float) -> float:
+    """Siegmund's approximation of the in-control average run length of a one-sided CUSUM of unit-variance
+    Gaussian samples with reference ``k`` and threshold ``h``."""
+    hp = h + 1.166
+    return (math.exp(2 * k * hp) - 2 * k * hp - 1) / (2 * k * k)
+
+def cusum_threshold(false_alarm: float, k: float = 0.5) -> float:
+    """The threshold h whose in-control average run length is ``1 / false_alarm`` (bisection of
+    :func:`average_run_length`)."""
+    target = 1.0 / false_alarm
+    lo, hi = 0.0, 200.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if average_run_length(mid, k) < target else (lo, mid)
+    return 0.5 * (lo + hi)
