@@ -20,6 +20,7 @@ class CopyState(NamedTuple):
     gmom: np.ndarray
     K0: np.ndarray
     guard: np.ndarray
+    Ksafe: np.ndarray
 
 
 # The step and workspace compiled again for this module, uncached: a cached function of the package

@@ -13,7 +13,8 @@ from ..engine.protocol import CriticKernel, register
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative, check_positive, check_symmetric_pd
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices, policy_map
-from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
+from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, improve,
+                    initial_gain, new_guard, report, safe_gains, watchdog)
 
 __all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "add_sample", "evaluate", "LSTDQCritic", "KERNEL"]
 
@@ -31,6 +32,7 @@ class LSTDQState(NamedTuple):
     gmom: np.ndarray
     K0: np.ndarray
     guard: np.ndarray
+    Ksafe: np.ndarray  # (B, 2, m, l): the gain known to contract and the candidate (toolkit.critics.guard.fallback)
 
 
 class LSTDQSettings(NamedTuple):
@@ -40,6 +42,11 @@ class LSTDQSettings(NamedTuple):
     max_gain_step: float
     require_h_pd: bool
     watchdog: float
+    fallback: bool  # the guard's fallback to a gain known to contract (toolkit.critics.guard.fallback)
+    growth: float
+    grow_steps: int
+    fallback_hold: int
+    fallback_mean: float
 
 
 class SolveWorkspace(NamedTuple):
@@ -151,6 +158,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     (:func:`evaluate`), and policy improvement (22)/(52)."""
     if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
         return
+    fallback(b, k, eta_next, r0, st.K, st.Ksafe, se, st.guard)  # a growing loop returns to a contracting gain
     lam, reg = se.forgetting, se.reg
     mom, cmom, gmom, K = st.mom, st.cmom, st.gmom, st.K
     rows, cols, z, phi, chi, T = ws.rows, ws.cols, ws.z, ws.phi, ws.chi, ws.T
@@ -183,7 +191,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     mu = reg * trace / p + 1e-300
     evaluate(mom, cmom, gmom, st.theta, b, T, False, 0.0, (mu, 0.0), ws.system)  # (21) policy evaluation in closed form
     h_from_theta_into(st.theta, b, rows, cols, ws.H)  # (37) H from theta
-    improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
+    if not holding(st.guard, b):
+        improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
 KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace))
@@ -235,6 +244,10 @@ class LSTDQCritic(CompiledMethod):
         Once ``|eta|`` exceeds ``watchdog * |eta(0)|`` the run stops learning and applies ``K0`` (100).
     max_gain_step : float, optional
         The largest step of the gain towards an accepted one, relative to ``max(|K|, 1)`` (0.5).
+    fallback, growth, grow_steps : optional
+        The guard's fallback (:func:`toolkit.critics.guard.fallback`; off: the numbers of the critic as
+        calibrated): a state grown by ``growth`` over ``grow_steps`` rising steps returns the gain to the
+        last one measured not to grow, held for a memory (4, 5).
 
     Raises
     ------
@@ -259,13 +272,15 @@ class LSTDQCritic(CompiledMethod):
 
     def __init__(self, l: int, m: int, batch: int = 1, *, forgetting: float = 0.9, reg: float = 1e-6,
                  H0=None, gain_limit: float = 1e3,
-                 require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = 0.5):
+                 require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = 0.5,
+                 fallback: bool = False, growth: float = 4.0, grow_steps: int = 5):
         self.basis = QuadraticBasis(l, m)
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
         settings = LSTDQSettings(forgetting=check_in_open_closed("forgetting", forgetting, 0.0, 1.0),
                                  reg=check_nonnegative("reg", reg), gain_limit=check_positive("gain_limit", gain_limit),
                                  max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
-                                 require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
+                                 require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog),
+                                 **fallback_settings(fallback, growth, grow_steps, 1.0 / max(1.0 - forgetting, 1e-9)))
         p = self.basis.size
         K0 = initial_gain(H0, l)  # (52) for the initial model
         state = LSTDQState(
@@ -274,7 +289,7 @@ class LSTDQCritic(CompiledMethod):
             mom=np.zeros((batch, 1, p, p)), cmom=np.zeros((batch, 1, p, l * (l + 1) // 2)),
             gmom=np.zeros((batch, 1, p)),
             K0=np.broadcast_to(K0, (batch, m, l)).copy(),
-            guard=new_guard(batch))
+            guard=new_guard(batch), Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))))
         super().__init__(state, settings, batch)
 
     @property
@@ -282,4 +297,6 @@ class LSTDQCritic(CompiledMethod):
         return self.state.theta
 
     def diagnostics(self):
-        return [report(self.state.guard, b, self.settings.watchdog) for b in range(self.batch)]
+        return [dict(report(self.state.guard, b, self.settings.watchdog),
+                     **(fallback_report(self.state.guard, b) if self.settings.fallback else {}))
+                for b in range(self.batch)]

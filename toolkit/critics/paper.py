@@ -16,7 +16,8 @@ from . import ewrls
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices
 from .exploration import factor as exploration_factor, initial_factor
-from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
+from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, improve,
+                    initial_gain, new_guard, report, safe_gains, watchdog)
 
 __all__ = ["PaperState", "PaperSettings", "PaperCritic", "KERNEL"]
 
@@ -39,6 +40,7 @@ class PaperState(NamedTuple):
     K0: np.ndarray
     guard: np.ndarray
     schedule: np.ndarray  # (B,) of SCHEDULE: samples since the start or the last reset (42), the next noise factor
+    Ksafe: np.ndarray  # (B, 2, m, l): the gain known to contract and the candidate (toolkit.critics.guard.fallback)
 
 
 class PaperSettings(NamedTuple):
@@ -55,6 +57,11 @@ class PaperSettings(NamedTuple):
     explore_half: float
     explore_change: float  # in the first explore_change_steps samples after a reset (42)
     explore_change_steps: int
+    fallback: bool  # the guard's fallback to a gain known to contract (toolkit.critics.guard.fallback)
+    growth: float
+    grow_steps: int
+    fallback_hold: int
+    fallback_mean: float
 
 
 class PaperWorkspace(NamedTuple):
@@ -85,6 +92,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     step (40)-(41) on ``phi(z(k))`` with the reset (42), and the impedance law (52)."""
     if watchdog(b, k, eta, r0, eta_next, st.K, st.K0, se.watchdog, st.guard):
         return
+    fallback(b, k, eta_next, r0, st.K, st.Ksafe, se, st.guard)  # a growing loop returns to a contracting gain
     lam = se.forgetting
     theta, K = st.theta, st.K
     rows, cols, z, zn, phi, Wphi = ws.rows, ws.cols, ws.z, ws.zn, ws.phi, ws.Wphi
@@ -120,7 +128,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec.since = 0 if st.resets[b] != resets else rec.since + 1
     rec.explore = exploration_factor(rec.since, rec.since, st.resets[b] > 0, se)  # (43) the next step's factor
     h_from_theta_into(theta, b, rows, cols, ws.H)  # (37) H(k) from theta
-    improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (52) K = H_ff^-1 H_f_eta
+    if not holding(st.guard, b):
+        improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (52) K = H_ff^-1 H_f_eta
 
 
 @njit(**JIT)
@@ -175,6 +184,10 @@ class PaperCritic(CompiledMethod):
         ``explore_start`` in the first ``explore_start_steps`` samples, then
         ``sqrt(1 + (explore_info^2 - 1) / sqrt(1 + n / explore_half))``, and ``explore_change`` in the
         first ``explore_change_steps`` samples after a reset (42). The defaults keep the noise as drawn.
+    fallback, growth, grow_steps : optional
+        The guard's fallback (:func:`toolkit.critics.guard.fallback`; off: the numbers as tuned): a state
+        grown by ``growth`` over ``grow_steps`` rising steps returns the gain to the last one measured not
+        to grow, held for a memory ``1 / (1 - forgetting)`` (4, 5).
 
     Raises
     ------
@@ -201,7 +214,8 @@ class PaperCritic(CompiledMethod):
                  rho1: float = 1e-3, H0=None, gain_limit: float = 1e3,
                  require_h_pd: bool = True, watchdog: float = 100.0, max_gain_step: float = float("inf"),
                  explore_start: float = 1.0, explore_start_steps: int = 0, explore_info: float = 1.0,
-                 explore_half: float = 100.0, explore_change: float = 1.0, explore_change_steps: int = 0):
+                 explore_half: float = 100.0, explore_change: float = 1.0, explore_change_steps: int = 0,
+                 fallback: bool = False, growth: float = 4.0, grow_steps: int = 5):
         # the exploration schedule (43) of toolkit.critics.exploration; these defaults keep the noise as drawn
         self.basis = QuadraticBasis(l, m)
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
@@ -216,7 +230,8 @@ class PaperCritic(CompiledMethod):
                                  explore_half=check_positive("explore_half", explore_half),
                                  explore_change=check_nonnegative("explore_change", explore_change),
                                  explore_change_steps=check_nonnegative_int("explore_change_steps",
-                                                                            explore_change_steps))
+                                                                            explore_change_steps),
+                                 **fallback_settings(fallback, growth, grow_steps, 1.0 / max(1.0 - forgetting, 1e-9)))
         p = self.basis.size
         K0 = initial_gain(H0, l)  # (52) for the initial model psi(0)
         schedule = np.zeros(batch, dtype=SCHEDULE)
@@ -229,9 +244,10 @@ class PaperCritic(CompiledMethod):
             info_bound=np.full(batch, 1.0 / settings.rho0),
             K0=np.broadcast_to(K0, (batch, m, l)).copy(),
             guard=new_guard(batch),
-            schedule=schedule)
+            schedule=schedule, Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))))
         super().__init__(state, settings, batch)
 
     def diagnostics(self):
-        return [dict(report(self.state.guard, b, self.settings.watchdog), covariance_resets=int(self.state.resets[b]))
+        return [dict(report(self.state.guard, b, self.settings.watchdog), covariance_resets=int(self.state.resets[b]),
+                     **(fallback_report(self.state.guard, b) if self.settings.fallback else {}))
                 for b in range(self.batch)]

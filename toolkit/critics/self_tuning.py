@@ -6,7 +6,8 @@ time over the memory, ``theta(t) = theta0 + tau(t) theta1``, exponentially weigh
 policy evaluation (21) in closed form and the gain (22)/(52) through the shared guard
 (:mod:`toolkit.critics.guard`). What is new is how it decides:
 
-* memory: ``lambda = 1 - 1/memory`` of (39) (``memory`` in samples);
+* memory: ``lambda = 1 - 1/(memory p)`` of (39) (``memory`` in units of the regressor's size
+  ``p = d(d+1)/2``: the information about p unknowns needs a multiple of p samples);
 * per-sample weight ``w = (|z|^2 + w_eps)^-2``: the residual of a quadratic form scales with ``|z|^2``,
   so ``w res^2`` is the squared residual per unit of excitation, the same size for every sample
   (homoscedastic least squares);
@@ -25,11 +26,13 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   the in-control average run length, ``ARL0 = (exp(2 k h') - 2 k h' - 1) / (2 k^2)``,
   ``h' = h + 1.166``, set to ``1 / false_alarm``; on an alarm the sums are reset (covariance
   resetting, as (42) does for EWRLS), theta restarts from H0 and the exploration from its budget;
-* a fallback that never keeps a destabilising gain: when the smoothed energy of the measured
-  ``eta`` rises ``grow_steps`` steps in a row by more than ``growth^2`` in all, the critic returns
-  to the last gain under which that energy fell ``grow_steps`` steps in a row (initially ``K0``), holds
-  it ``memory`` samples while the estimator keeps learning, and explores at its budget; the guard's
-  watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good) stays as the last resort.
+* a fallback that never keeps a destabilising gain, the guard's (:func:`toolkit.critics.guard.fallback`):
+  when the smoothed energy of the measured ``eta`` grows geometrically (by ``growth^2`` over
+  ``grow_steps`` rising steps) the gain returns to the last one under which that energy did not grow
+  over ``grow_steps`` steps, never to one not measured so (``K0`` included), and is held ``memory``
+  samples (longer after each failed retry) while the estimator keeps learning; the critic explores at
+  its budget after every trip. The guard's watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good)
+  stays as the last resort.
 
 Every quantity compared with another is a ratio of the same units (``w res^2`` against its own
 running scale, ``se_rel`` relative to ``|K1|``), so multiplying S and R by one factor scales theta
@@ -52,30 +55,29 @@ from ..validation import as_matrix, check_in_open_closed, check_nonnegative_int,
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .drift_estimator import age_window, improve_at
-from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
+from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, initial_gain,
+                    new_guard, report, safe_gains, watchdog)
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
-from .self_tuning_checks import cusum_step, cusum_threshold, growth_step, relative_gain_error
+from .self_tuning_checks import cusum_step, cusum_threshold, relative_gain_error
 
 __all__ = ["TRACK", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
 
 TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("changes", np.int64),
-                  ("first_change", np.int64), ("last_change", np.int64), ("trips", np.int64), ("first_trip", np.int64),
-                  ("hold", np.int64), ("up", np.int64), ("down", np.int64), ("cd_n", np.int64),
+                  ("first_change", np.int64), ("last_change", np.int64), ("cd_n", np.int64),
                   ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
-                  ("explore", np.float64), ("se_rel", np.float64), ("lnorm", np.float64), ("base", np.float64),
-                  ("elong", np.float64), ("exc_p", np.float64), ("exc_x", np.float64)], align=True)
+                  ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64)],
+                 align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
-re-trigger of (46); the change test's alarms (count, first, last step), the fallback's trips (count,
-first step), the samples the fallback still holds its gain, the growth monitor's rising and falling
-streaks; the change test's sample count, statistic, running mean and variance of the log residual;
-the residual variance ``s2``; the exploration factor of the next step, the gain's relative standard
-error, the log of eta's smoothed energy, its value at the start of a rise and its mean over five
-memories; the window's excitation of p and of x (K2 is held while p is unexcited)."""
+re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
+running mean and variance of the log residual; the residual variance ``s2``; the exploration factor
+of the next step, the gain's relative standard error; the window's excitation of p and of x (K2 is
+held while p is unexcited). The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
     ``cmom`` (3, p, r), ``gmom`` (2, p) of the drift estimator, ``theta_init`` (37) of H0, ``track``
-    (:data:`TRACK`), the initial gain ``K0``, the last gain known to contract ``Ksafe`` and the guard."""
+    (:data:`TRACK`), the initial gain ``K0``, the guard and the fallback's gains ``Ksafe`` (2, m, l) (the gain
+    known to contract and the candidate, :func:`toolkit.critics.guard.fallback`)."""
 
     K: np.ndarray
     theta: np.ndarray
@@ -85,8 +87,8 @@ class SelfTuningState(NamedTuple):
     theta_init: np.ndarray
     track: np.ndarray
     K0: np.ndarray
-    Ksafe: np.ndarray
     guard: np.ndarray
+    Ksafe: np.ndarray
 
 
 class SelfTuningSettings(NamedTuple):
@@ -99,9 +101,6 @@ class SelfTuningSettings(NamedTuple):
     cd_forgetting: float  # forgetting of the log residual's running mean and variance
     cd_warm: int  # samples after the start / a change before the test may fire
     cd_skip: int  # samples after a re-trigger of (46) left out of the test
-    growth: float  # fallback: the factor of a rise of |eta| that counts as geometric growth
-    grow_steps: int  # ... over at least this many consecutive rising steps
-    hold_steps: int  # samples the fallback holds the safe gain
     first_improve: int  # samples before the first improvement: the unknowns of (21), 2p
     se_every: int  # samples between two estimates of the standard error
     w_eps: float
@@ -112,6 +111,11 @@ class SelfTuningSettings(NamedTuple):
     max_gain_step: float
     require_h_pd: bool
     watchdog: float
+    fallback: bool  # the guard's fallback (toolkit.critics.guard.fallback): on
+    growth: float  # the factor of a rise of |eta| that counts as geometric growth
+    grow_steps: int  # ... over at least this many consecutive rising steps
+    fallback_hold: int  # samples the fallback holds the safe gain (memory)
+    fallback_mean: float  # forgetting of the monitor's reference mean (five memories)
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -182,36 +186,14 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec = st.track[b]
     # --- time: every step since the last sample ages the window (39) ---------------------------------
     gap = 1 if rec.last_k < 0 else k - rec.last_k
-    norm_next = 0.0
-    for i in range(l):
-        norm_next += eta_next[r0, i] * eta_next[r0, i]
-    norm_next = math.sqrt(norm_next)
-    if gap > 1 or rec.last_k < 0:  # a re-trigger of (46) (or the start): the monitor restarts on the new eta
+    if gap > 1 or rec.last_k < 0:  # a re-trigger of (46) (or the start)
         rec.after_retrigger = 0
-        rec.up = 0
-        rec.down = 0
-        rec.lnorm = math.log(max(norm_next * norm_next, 1e-300))
-        rec.elong = rec.lnorm
-        grown = 0
-    else:
-        grown = growth_step(rec, norm_next, se)
     rec.last_k = k
     for _ in range(gap):
         age_window(st.theta, st.mom, st.cmom, st.gmom, b, lam, True)  # (39) and the drift model's anchor
     # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
-    if grown == 1:
-        rec.trips += 1
-        if rec.first_trip < 0:
-            rec.first_trip = k
-        for i in range(m):
-            for j in range(l):
-                K[b, i, j] = st.Ksafe[b, i, j]
-        rec.hold = se.hold_steps
+    if fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard) > 0:
         rec.explore = se.explore_max
-    elif grown == 2 and rec.hold <= 0:
-        for i in range(m):
-            for j in range(l):
-                st.Ksafe[b, i, j] = K[b, i, j]
     # --- the sample ----------------------------------------------------------------------------------
     z2 = 0.0
     for i in range(l):
@@ -270,9 +252,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         trace += mom[0, a, a]
     mu0 = se.reg * trace / p + 1e-300
     mu1 = se.reg_drift * trace / p + 1e-300
-    can_improve = rec.since >= se.first_improve and rec.hold <= 0
-    if rec.hold > 0:
-        rec.hold -= 1
+    held = holding(st.guard, b)
+    can_improve = rec.since >= se.first_improve and not held
     for sw in range(2):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
@@ -286,7 +267,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         policy_map(K, b, rows, cols, ws.Mp, T)
         se_rel = relative_gain_error(b, theta, mom, cmom, K, n, l, lam, rec.s2, ws)
         rec.se_rel = se_rel
-        if rec.hold <= 0:
+        if not held:
             target = se.explore_max if not np.isfinite(se_rel) else rec.explore * se_rel / se.accuracy
             rec.explore = min(se.explore_max, max(1.0, math.sqrt(rec.explore * min(target, se.explore_max))))
 
@@ -305,11 +286,11 @@ class SelfTuningCritic(CompiledMethod):
     """Drift LSTD-Q (:class:`toolkit.critics.drift.DriftCritic`'s estimator) whose settings a user can reason
     about; the module docstring has the equations.
 
-    Derived, not set: ``first_improve = 2p`` (the unknowns of (21) with the drift model), the fallback's
-    hold ``= memory``, the change test's running scale over ``5 memory`` samples, its warm-up
-    ``max(5 memory, 4p)`` (the initial learning transient), the samples it leaves out after a re-trigger
-    of (46) ``memory`` (the window has to see the new reference first), the standard error re-estimated
-    every ``p`` samples.
+    Derived, not set (``M = memory p`` the memory in samples): ``first_improve = 2p`` (the unknowns of
+    (21) with the drift model), the fallback's hold ``M``, the change test's running scale over ``5 M``
+    samples, its warm-up ``max(5 M, 4p)`` (the initial learning transient), the samples it leaves out
+    after a re-trigger of (46) ``M`` (the window has to see the new reference first), the standard error
+    re-estimated every ``p`` samples.
 
     Parameters
     ----------
@@ -318,7 +299,8 @@ class SelfTuningCritic(CompiledMethod):
     batch : int, optional
         The number of runs stepped together (1).
     memory : float, optional
-        The window of (39) in samples, ``lambda = 1 - 1/memory`` (6: ablation on the tuning family).
+        The window of (39) in units of the regressor's size ``p = d(d+1)/2``: ``memory p`` samples,
+        ``lambda = 1 - 1/(memory p)`` (1: ablation on the tuning family; 6 samples at n = 1, 21 at n = 2).
     accuracy : float, optional
         The relative standard error of K1 the exploration aims at (0.005: half the K1 median gate).
     explore_max : float, optional
@@ -349,15 +331,15 @@ class SelfTuningCritic(CompiledMethod):
     --------
     >>> from toolkit.critics.self_tuning import SelfTuningCritic
     >>> critic = SelfTuningCritic(3, 1, 1, batch=2)
-    >>> critic.K.shape, round(critic.settings.forgetting, 4)
-    ((2, 1, 3), 0.8333)
+    >>> critic.K.shape, round(critic.settings.forgetting, 4)  # p = 10: a memory of 10 samples
+    ((2, 1, 3), 0.9)
     """
 
     name = "self-tuning"
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 memory: float = 6.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 memory: float = 1.0,  # in units of p: docs/studies/self-tuning.md, ablation on family seeds 0-99
                  accuracy: float = 0.005,  # half the K1 median gate: docs/studies/self-tuning.md
                  explore_max: float = 5.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
                  false_alarm: float = 1e-6,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
@@ -374,35 +356,34 @@ class SelfTuningCritic(CompiledMethod):
         if n >= l:
             raise InputError(f"n: the dimension of x must be below l = {l} (eta = [x; p]), got {n}")
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
-        memory = check_range("memory", memory, 2.0, 1e9)
-        false_alarm = check_in_open_closed("false_alarm", false_alarm, 0.0, 0.5)
         p = self.basis.size
+        memory = check_range("memory", memory, 2.0 / p, 1e8) * p  # in samples: at least 2
+        false_alarm = check_in_open_closed("false_alarm", false_alarm, 0.0, 0.5)
         r = l * (l + 1) // 2
         settings = SelfTuningSettings(
             n=n, forgetting=1.0 - 1.0 / memory, accuracy=check_positive("accuracy", accuracy),
             explore_max=check_range("explore_max", explore_max, 1.0, 1e4),
             cd_threshold=cusum_threshold(false_alarm, 1.0), cd_reference=1.0, cd_forgetting=1.0 - 1.0 / (5.0 * memory),
             cd_warm=int(max(5 * memory, 4 * p)), cd_skip=int(memory),
-            growth=check_range("growth", growth, 1.0 + 1e-9, 1e12),
-            grow_steps=check_range("grow_steps", grow_steps, 2, 10 ** 6, True), hold_steps=int(memory),
             first_improve=2 * p, se_every=p, w_eps=check_range("w_eps", w_eps, 0.0, 1e3),
             reg=check_range("reg", reg, 0.0, 1.0), reg_drift=check_range("reg_drift", reg_drift, 0.0, 1e3),
             k2_hold=check_range("k2_hold", k2_hold, 0.0, 1.0), gain_limit=check_positive("gain_limit", gain_limit),
             max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
-            require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog))
+            require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog),
+            **fallback_settings(True, growth, grow_steps, memory))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = np.zeros(batch, dtype=TRACK)
         track["last_k"] = -1
-        track["first_change"] = track["last_change"] = track["first_trip"] = -1
+        track["first_change"] = track["last_change"] = -1
         track["explore"] = settings.explore_max  # nothing known yet: the budget
         state = SelfTuningState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
             theta=np.concatenate([np.broadcast_to(theta0, (batch, p)), np.zeros((batch, p))], axis=1),
             mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
             theta_init=np.broadcast_to(theta0, (batch, p)).copy(), track=track,
-            K0=np.broadcast_to(K0, (batch, m, l)).copy(), Ksafe=np.broadcast_to(K0, (batch, m, l)).copy(),
-            guard=new_guard(batch))
+            K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch),
+            Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))))
         super().__init__(state, settings, batch)
 
     @property
@@ -415,10 +396,9 @@ class SelfTuningCritic(CompiledMethod):
         for b in range(self.batch):
             rec = self.state.track[b]
             out.append(dict(report(self.state.guard, b, self.settings.watchdog),
+                            **fallback_report(self.state.guard, b),
                             changes_detected=int(rec["changes"]),
                             first_change_step=None if rec["first_change"] < 0 else int(rec["first_change"]),
-                            fallback_trips=int(rec["trips"]),
-                            first_fallback_step=None if rec["first_trip"] < 0 else int(rec["first_trip"]),
                             gain_relative_se_last=float(rec["se_rel"]),
                             exploration_factor_last=float(rec["explore"])))
         return out

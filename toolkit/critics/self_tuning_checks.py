@@ -1,6 +1,6 @@
 """The self-tuning critic's decisions (:mod:`toolkit.critics.self_tuning` has the equations): the change
-test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate), the
-growth monitor of its fallback, and the relative standard error of its gain K1."""
+test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate) and
+the relative standard error of its gain K1 (its fallback is the guard's, :func:`toolkit.critics.guard.fallback`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from numba import njit
 from ..engine.config import JIT
 from ..engine.linalg import solve
 
-__all__ = ["LOG_FLOOR", "cusum_step", "growth_step", "relative_gain_error", "average_run_length", "cusum_threshold"]
+__all__ = ["LOG_FLOOR", "cusum_step", "relative_gain_error", "average_run_length", "cusum_threshold"]
 
 LOG_FLOOR = 1e-300
 """Added to ``w res^2`` before its log: a residual that is exactly zero stays finite."""
@@ -42,41 +42,6 @@ def cusum_step(rec, rn2, se):
             rec.lvar = c * (rec.lvar + (1.0 - c) * dev * dev)
     rec.cd_n += 1
     return fired
-
-
-@njit(**JIT)
-def growth_step(rec, norm_next, se):
-    """The growth monitor on the measured ``|eta(k+1)|``: the log of its smoothed energy
-    ``E = (E + |eta|^2) / 2`` (E falls at most by half per step, so a zero crossing of the state is no
-    rise from nothing); returns 1 when that log rose ``grow_steps`` steps in a row by more than
-    ``2 log(growth)`` above both its value before the rise and its mean over five memories outside rises,
-    ``elong`` (the amplitude grew geometrically by ``growth``, beyond what the noise of a contracting loop does), 2 when
-    it fell ``grow_steps`` steps in a row (the current gain contracts), else 0. A sample whose energy
-    exceeds ``growth^4`` times that mean trips at once (a fast divergence does not wait for the streak).
-    ``rec.lnorm`` holds log E."""
-    prev = rec.lnorm
-    e2 = max(norm_next * norm_next, 1e-300)
-    rec.lnorm = math.log(0.5 * math.exp(prev) + 0.5 * e2)
-    if rec.lnorm > prev:
-        if rec.up == 0:
-            rec.base = prev
-        rec.up += 1
-        rec.down = 0
-        rise = rec.lnorm - max(rec.base, rec.elong)
-        fast = math.log(e2) - rec.elong > 4.0 * math.log(se.growth)  # growth^2 in one sample: no noise does that
-        if (rec.up >= se.grow_steps and rise > 2.0 * math.log(se.growth)) or fast:
-            rec.up = 0
-            return 1
-    else:
-        rec.down += 1
-        rec.up = 0
-    if rec.up == 0:  # the reference: the energy's mean over 5 memories, outside a rise (a rise is not absorbed)
-        c = se.cd_forgetting
-        rec.elong = math.log(c * math.exp(rec.elong) + (1.0 - c) * e2)
-    if rec.down >= se.grow_steps:
-        rec.down = 0
-        return 2
-    return 0
 
 
 @njit(**JIT)
