@@ -1,6 +1,7 @@
 """The self-tuning critic: only S1/R1 matters (a scaled problem gives the same gains), its fallback
-fires on a destabilising gain and returns to the last contracting one, and its change test's
-false-alarm rate on a stationary residual is the rate it was set to."""
+(the guard's, tests/test_fallback.py) fires on a destabilising gain and returns to the last contracting
+one, its change test's false-alarm rate on a stationary residual is the rate it was set to, and its
+memory is in units of the regressor's size."""
 
 from dataclasses import replace
 
@@ -10,7 +11,7 @@ from numba import njit
 
 from toolkit.critics import registry
 from toolkit.critics.self_tuning import TRACK, SelfTuningCritic
-from toolkit.critics.self_tuning_checks import average_run_length, cusum_step, cusum_threshold, growth_step
+from toolkit.critics.self_tuning_checks import average_run_length, cusum_step, cusum_threshold
 from toolkit.errors import InputError
 from toolkit.model.tasks import TaskFamily, draw_tasks
 from toolkit.study.checks import case_statistics
@@ -26,18 +27,9 @@ def _cusum_alarms(rn2, track, se):
     return alarms
 
 
-@njit
-def _growth_events(norms, track, se):
-    out = np.zeros(norms.shape[0], np.int64)
-    track[0].lnorm = track[0].elong = 2.0 * np.log(norms[0])
-    for i in range(1, norms.shape[0]):
-        out[i] = growth_step(track[0], norms[i], se)
-    return out
-
-
 def _track():
     track = np.zeros(1, dtype=TRACK)
-    track["first_change"] = track["first_trip"] = -1
+    track["first_change"] = -1
     return track
 
 
@@ -67,21 +59,6 @@ def test_change_test_fires_on_a_jump_of_the_residual():
     track = _track()
     assert _cusum_alarms(before, track, se) <= 1
     assert _cusum_alarms(after, track, se) >= 1
-
-
-def test_growth_monitor_fires_on_geometric_growth_and_certifies_contraction():
-    se = SelfTuningCritic(2, 1, 1).settings
-    for rate, within in ((1.3, se.grow_steps + 2), (1.1, 25)):  # |eta| x1.3 (x1.1) per step
-        events = _growth_events(rate ** np.arange(60), _track(), se)
-        assert (events == 1).any() and int(np.argmax(events == 1)) <= within, rate
-    events = _growth_events(0.9 ** np.arange(40), _track(), se)
-    assert (events == 2).any() and not (events == 1).any()
-    rng = np.random.default_rng(0)  # a contracting loop driven by noise: trips at most 2e-3 per step
-    x, norms = 0.0, []
-    for _ in range(20000):
-        x = 0.9 * x + rng.standard_normal()
-        norms.append(abs(x) + 1e-3)
-    assert np.sum(_growth_events(np.array(norms), _track(), se) == 1) <= 2e-3 * len(norms)
 
 
 def _task():
@@ -133,7 +110,15 @@ def test_fallback_returns_to_the_contracting_gain():
 
 def test_settings_are_checked():
     with pytest.raises(InputError, match="memory"):
-        SelfTuningCritic(2, 1, 1, memory=1.0)
+        SelfTuningCritic(2, 1, 1, memory=0.3)  # p = 6: 1.8 samples
     with pytest.raises(InputError, match="false_alarm"):
         SelfTuningCritic(2, 1, 1, false_alarm=0.0)
     assert "self-tuning" in registry.names("critic")
+
+
+def test_memory_is_in_units_of_the_regressor_size():
+    """One axis (l = 2, m = 1: p = 6) and two coupled axes (l = 4, m = 2: p = 21): the same setting, a
+    memory of p samples."""
+    for l, m, n, p in ((2, 1, 1, 6), (4, 2, 2, 21)):
+        se = SelfTuningCritic(l, m, n).settings
+        assert se.forgetting == pytest.approx(1.0 - 1.0 / p) and se.fallback_hold == p and se.first_improve == 2 * p

@@ -139,6 +139,9 @@ def test_parse_method_and_family_options():
         gen.parse_method("nonsense")
     with pytest.raises(InputError, match="KEY=NUMBER"):
         gen.parse_method("lstdq:forgetting")
+    assert gen.parse_method("lstdq:fallback=true").params == {"fallback": True}  # a flag of the method
+    with pytest.raises(InputError, match="KEY=NUMBER"):
+        gen.parse_method("lstdq:noise=true")
     assert gen.parse_family_options(["steps=600", "R1=[0.1, 1]"]) == {"steps": 600, "R1": (0.1, 1)}
 
 

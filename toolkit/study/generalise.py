@@ -92,8 +92,8 @@ def parse_method(text: str) -> MethodChoice:
             number = json.loads(value)
         except json.JSONDecodeError:
             number = None
-        if not eq or isinstance(number, bool) or not isinstance(number, (int, float)):
-            raise InputError(f"--method {text!r}: expected NAME[:KEY=NUMBER,...], got the item {item!r}")
+        if not eq or not isinstance(number, (int, float)) or (key.strip() == "noise" and isinstance(number, bool)):
+            raise InputError(f"--method {text!r}: expected NAME[:KEY=NUMBER|true|false,...], got the item {item!r}")
         if key.strip() == "noise":
             noise = float(number)
         else:
