@@ -145,3 +145,23 @@ def test_the_option_is_checked(value):
 
     with pytest.raises(InputError, match="fallback"):
         LSTDQCritic(2, 1, fallback=value)
+
+
+@pytest.mark.slow  # a 6000-step family task, its ground truth and lstdq's fused driver (cold: minutes)
+def test_lstdq_with_the_fallback_leaves_a_destabilising_gain_on_a_family_task():
+    """family1-task75 (a tuning family seed; two coupled axes, a step of the damping x0.69): lstdq keeps a
+    destabilising gain it accepted at about step 1250 for 60 steps, until its watchdog (cost ratio 2417);
+    with the fallback one trip returns it to a contracting gain: 23 unstable steps, cost ratio 3.58."""
+    from toolkit.model.tasks import TaskFamily, draw_tasks
+    from toolkit.study.checks import case_statistics
+    from toolkit.study.run import run
+
+    task = draw_tasks(TaskFamily(), 1, 76)[75]
+    stats, diagnostics = {}, {}
+    for on in (False, True):
+        res = run(task.scenario(), "lstdq", seeds=[task.noise_seed], params={"fallback": on}, traces=False)
+        stats[on], diagnostics[on] = case_statistics(res), res.diagnostics[0]
+    assert stats[False]["unstable_all"] > 50 and stats[False]["cost_ratio"] > 1e3
+    assert diagnostics[False]["watchdog_step"] is not None
+    assert stats[True]["unstable_all"] < 30 and stats[True]["cost_ratio"] < 5.0  # measured 23 and 3.58
+    assert diagnostics[True]["fallback_trips"] >= 1 and diagnostics[True]["watchdog_step"] is None
