@@ -69,12 +69,14 @@ def test_only_s1_over_r1_matters():
     """S, R and the prior H0 times 16 (exact in binary): the same gains, errors and cost ratio, since
     theta scales and every decision is a ratio. With the default prior H0 = I, which does not scale
     with the weights (its pull is the Tikhonov term and the first 2p samples), S and R times 10 move
-    the K1 error by about 1e-4 of itself (measured 5e-5)."""
+    the K1 error a little: this task has two coupled axes (p = 21), and with the memory of 21 samples
+    the K1 median moved by 2.3e-3 of itself, the K1 p95 by 3e-9, the cost ratio by 1e-6 (at a memory
+    of 6 samples: 5e-5), so the bound is 5e-3."""
     task = _task()
     sc = task.scenario()
     d = sc.problem.l + sc.problem.m
     base = case_statistics(run(sc, "self-tuning", seeds=[task.noise_seed], traces=False))
-    for factor, params, rel in ((16.0, {"H0": 16.0 * np.eye(d)}, 1e-9), (10.0, {}, 1e-3)):
+    for factor, params, rel in ((16.0, {"H0": 16.0 * np.eye(d)}, 1e-9), (10.0, {}, 5e-3)):
         scaled = replace(task, S1=factor * task.S1, R1=factor * task.R1).scenario()
         b = case_statistics(run(scaled, "self-tuning", seeds=[task.noise_seed], params=params, traces=False))
         for key in ("K1_median", "K1_p95", "cost_ratio"):
