@@ -45,7 +45,7 @@ def test_the_default_critic_interpreted_equals_compiled(tmp_path):
 
 
 @slow
-@pytest.mark.parametrize("method", ["lstdq", "paper", "indirect", "lqr", "time-invariant"])
+@pytest.mark.parametrize("method", ["lstdq", "paper", "indirect", "lqr", "time-invariant", "self-tuning"])
 def test_every_method_interpreted_equals_compiled(tmp_path, method):
     _same(tmp_path, "--scenario", "episodic", "--method", method, "--steps", "400")
 
