@@ -14,6 +14,7 @@ from ..validation import as_matrix, check_in_open_closed, check_nonnegative, che
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices, policy_map
 from .guard import GainWorkspace, gain_workspace, improve, initial_gain, new_guard, report, watchdog
+from .lstdq_lanes import LANES
 
 __all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "add_sample", "evaluate", "LSTDQCritic", "KERNEL"]
 
@@ -186,7 +187,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
-KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace))
+KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, soa=LANES))
 
 
 class LSTDQCritic(CompiledMethod):

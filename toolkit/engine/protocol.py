@@ -17,7 +17,9 @@ A compiled method is a :class:`CriticKernel`:
   standard normal, :mod:`toolkit.engine.noise`) and applies ``exploration(state, b) * e``, so a critic
   decides its own excitation and the run's ``sigma`` scales its schedule. Without one the factor is
   1.0, exactly (so such a method's traces do not change). A Python loop reads the same factor from
-  :meth:`toolkit.critics.base.CompiledMethod.exploration_scale`.
+  :meth:`toolkit.critics.base.CompiledMethod.exploration_scale`;
+* ``soa`` (optional): a :class:`toolkit.engine.soa.LaneKernel`, the same step on a tile of runs laid
+  out as structure of arrays, which the ensemble then runs in :func:`toolkit.engine.soa.run_block_lanes`.
 
 :func:`register` records a kernel under its ``state`` class. The loop of Algorithm 2
 (:func:`toolkit.engine.fused.run_one`) and :func:`observe` call :func:`critic_step`,
@@ -54,6 +56,7 @@ class CriticKernel(NamedTuple):
     schedule: bool = False
     inline: bool = True
     exploration: Callable | None = None
+    soa: object = None  # a toolkit.engine.soa.LaneKernel: the step on a tile of runs, for the lanes' driver
 
 
 _KERNELS: dict[type, CriticKernel] = {}

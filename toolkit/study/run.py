@@ -25,7 +25,7 @@ import numpy as np
 from ..critics import registry
 from ..critics.base import CompiledMethod
 from ..critics.baselines import LQRMethod
-from ..engine import fused
+from ..engine import fused, soa
 from ..engine.noise import exploration_noise
 from ..engine.stepwise import Trace, simulate
 from ..errors import InputError
@@ -129,7 +129,7 @@ def _check_noise_scale(sigma: float, scenario: Scenario) -> None:
 def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None, noise: float | None = None, *,
         traces: bool = True, block: int = DEFAULT_BLOCK, threads: int | None = None,
         progress: Progress | None = None, divergence_bound: float = DIVERGENCE_BOUND, robot=None,
-        robot_options=None) -> RunResult:
+        robot_options=None, lanes: bool = True) -> RunResult:
     """``method`` on ``scenario`` for every seed, scored against the ground truth: Algorithm 2.
 
     Each seed draws its exploration noise (43) from its own generator, so seed s gives the same
@@ -165,6 +165,10 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         ``lqr`` reference stays the ideal loop.
     robot_options : RobotOptions, optional
         The robot's inner loop and sensors.
+    lanes : bool, optional
+        Without traces, run a method that has a tile step (``lstdq``) in the lanes' driver
+        (:func:`toolkit.engine.soa.run_block_lanes`, the same numbers, faster) (True); False: the
+        per-run driver :func:`toolkit.engine.fused.run_block`.
 
     Returns
     -------
@@ -223,7 +227,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
         if isinstance(runner, CompiledMethod):
             with fused.KERNEL_LOCK:
                 rows, cost, cost_lqr, diverged = fused_block(runner, inputs, scoring, noise_b, divergence_bound,
-                                                             reference=name != "lqr")
+                                                             reference=name != "lqr", lanes=lanes)
             if name == "lqr":
                 cost_lqr = cost
         else:
@@ -317,15 +321,17 @@ def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInp
 
 
 def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple, noise: np.ndarray,
-                bound: float, score: bool = True, reference: bool = True):
+                bound: float, score: bool = True, reference: bool = True, lanes: bool = True):
     """One call of :func:`toolkit.engine.fused.run_block` for the block (with the ``lqr`` reference run
     in the same pass when ``reference``); the runner's state is updated in place. Returns the rows, the
-    costs, the reference costs (NaN without) and the divergence steps."""
+    costs, the reference costs (NaN without) and the divergence steps. A method with a tile step runs
+    in the lanes' driver :func:`toolkit.engine.soa.run_block_lanes` (the same numbers) unless ``lanes``
+    is False."""
     B = noise.shape[0]
     x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
     outputs = fused.new_outputs(B)
     truth, steps = scoring
-    driver = fused.driver_for(runner.state)
+    driver = soa.run_block_lanes if lanes and soa.has_lanes(runner.state) else fused.driver_for(runner.state)
     driver(runner.state, runner.settings, inputs._replace(x0=x0), fused.Block(noise, float(bound), 0),
            truth if score else None, steps, truth.K_opt if reference else None, outputs)
     return summary_rows(outputs.summary), outputs.cost, outputs.cost_ref, outputs.diverged

@@ -1,0 +1,137 @@
+"""The lanes' ensemble driver (structure of arrays, toolkit.engine.soa) gives the numbers of the per-run
+driver (toolkit.engine.fused.run_block), bitwise: each lane runs the per-run arithmetic in its order,
+and every branch of the LSTD-Q step (the watchdog, the guard's rejections, the gain-step limit, a run
+that stops) fires alike in both.
+
+Bitwise, not to a tolerance: the lanes' solve, Cholesky test, score and step do the per-run functions'
+operations in their order (a row swap or an early return becomes a select), so no operation's order
+changed and nothing needs 1e-10.
+"""
+
+import numpy as np
+import pytest
+
+from toolkit.critics import registry
+from toolkit.engine import fused, soa
+from toolkit.engine.lanes import TILE, is_pd_lanes, solve_lanes
+from toolkit.engine.linalg import is_pd_shifted, solve_small
+from toolkit.engine.noise import exploration_noise
+from toolkit.model.scenarios import build_scenario
+from toolkit.study.run import engine_inputs, run
+from toolkit.truth.ground_truth import cached_ground_truth
+
+
+def _both(scenario, steps, seeds, params=None, bound=1e100):
+    """The block run by both drivers from the same state: ``(state, outputs)`` of each."""
+    sc = build_scenario(scenario, steps=steps)
+    truth = cached_ground_truth(sc.problem)
+    inputs, (tr, scoring) = engine_inputs(sc, truth)
+    B = len(seeds)
+    noise = exploration_noise(seeds, steps, sc.problem.m, registry.spec("lstdq").default_noise)
+    inputs = inputs._replace(x0=np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1]))))
+    out = []
+    for driver in (fused.run_block, soa.run_block_lanes):
+        runner = registry.make("lstdq", sc, truth, B, params or {})
+        outputs = fused.new_outputs(B)
+        driver(runner.state, runner.settings, inputs, fused.Block(noise, float(bound), 0), tr, scoring, tr.K_opt, outputs)
+        out.append((runner.state, outputs))
+    return out
+
+
+def _assert_bitwise(both):
+    (sa, oa), (sb, ob) = both
+    for name in oa.summary.dtype.names:
+        assert np.array_equal(oa.summary[name], ob.summary[name], equal_nan=True), name
+    for name in ("cost", "cost_ref", "diverged"):
+        assert np.array_equal(getattr(oa, name), getattr(ob, name), equal_nan=True), name
+    for name in sa._fields:
+        a, b = getattr(sa, name), getattr(sb, name)
+        if a.dtype.names:
+            for field in a.dtype.names:
+                assert np.array_equal(a[field], b[field]), f"guard.{field}"
+        else:
+            assert np.array_equal(a, b, equal_nan=True), name
+
+
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, steps, seeds", [("paper", 500, range(21)), ("episodic", 600, range(40, 59))])
+def test_the_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds):
+    """21 and 19 seeds: a batch that is not a multiple of the tile (16), so the last tile has spare lanes."""
+    both = _both(scenario, steps, list(seeds))
+    _assert_bitwise(both)
+    guard = both[1][0].guard
+    assert (guard["rejected"] > 0).any() and (guard["clipped"] > 0).any() and (guard["h_not_pd_steps"] > 0).any()
+    assert np.isfinite(both[1][1].summary["K1_relerr_median"]).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case, params, bound, fired", [
+    ("gain-limit", {"gain_limit": 3.0}, 1e100, lambda s, o: (s.guard["first_reason"] == 4).any()),
+    ("watchdog", {"watchdog": 0.9}, 1e100, lambda s, o: (s.guard["fell_back"] >= 0).all()),
+    ("watchdog-late", {"watchdog": 1.5}, 1e100, lambda s, o: ((s.guard["fell_back"] > 0).any()
+                                                             and (s.guard["fell_back"] < 0).any())),
+    ("diverged", {}, 0.55, lambda s, o: (o.diverged >= 0).any() and (o.diverged < 0).any()),
+])
+def test_every_branch_fires_alike_in_the_lanes(case, params, bound, fired):
+    """The guard's gain limit, the watchdog (at once and later, in some lanes of a tile only), and runs
+    that stop beside runs that go on (the divergence bound 0.55 on |x|, x(0) = 0.4)."""
+    both = _both("paper", 500, list(range(20)), params, bound)
+    assert fired(*both[1]), case  # the branch does fire
+    _assert_bitwise(both)
+
+
+@pytest.mark.slow
+def test_run_takes_the_lanes_and_can_be_told_not_to():
+    sc = build_scenario("paper", steps=300)
+    fast = run(sc, "lstdq", seeds=range(5), traces=False)
+    per_run = run(sc, "lstdq", seeds=range(5), traces=False, lanes=False)
+    assert fast.metrics == per_run.metrics and fast.diagnostics == per_run.diagnostics
+
+
+def test_only_methods_with_a_tile_step_take_the_lanes():
+    sc = build_scenario("paper", steps=10)
+    assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state)
+    assert not soa.has_lanes(registry.make("drift", sc, None, 1, {}).state)  # an exploration schedule, no tile step
+
+
+def _lanes(mats):
+    """(count, ...) -> (..., TILE), the spare lanes repeating the last."""
+    a = np.stack([mats[min(t, len(mats) - 1)] for t in range(TILE)], axis=-1)
+    return np.ascontiguousarray(a)
+
+
+def test_the_lanes_solve_is_the_per_run_solve_lane_by_lane():
+    """Pivoting, no pivoting, a zero pivot and a NaN: each lane's result and flag are those of
+    :func:`toolkit.engine.linalg.solve`, bitwise."""
+    rng = np.random.default_rng(5)
+    p, r = 6, 2
+    cases = [rng.standard_normal((p, p + r)) for _ in range(12)]
+    cases[1][:, :p] += 10 * np.eye(p)  # diagonally dominant: no swap
+    cases[2][:, 3] = 0.0  # singular
+    cases[3][0, 0] = np.nan
+    cases[4][:, :p] = np.eye(p)[::-1]  # every column swaps
+    M = _lanes(cases)
+    X = np.zeros((p, r, TILE))
+    ok = np.zeros(TILE, np.int64)
+    solve_lanes(M, p, r, X, ok, np.zeros(TILE, np.int64), np.zeros(TILE))
+    for t, case in enumerate(cases):
+        Xt = np.zeros((p, r))
+        good = solve_small(case[:, :p].copy(), case[:, p:].copy(), Xt)
+        assert bool(ok[t]) == good, t
+        if good:
+            assert np.array_equal(X[:, :, t], Xt), t
+    assert not ok[2] and not ok[3] and ok[4]
+
+
+def test_the_lanes_cholesky_test_is_the_per_run_test():
+    rng = np.random.default_rng(6)
+    mats = []
+    for t in range(TILE):
+        a = rng.standard_normal((3, 3))
+        mats.append(a @ a.T + (0.5 if t % 2 else -2.0) * np.eye(3))
+    ok = np.zeros(TILE, np.int64)
+    is_pd_lanes(_lanes(mats), 3, np.zeros((3, 3, TILE)), ok, np.zeros(TILE))
+    expected = [is_pd_shifted(m, 0.0) for m in mats]
+    assert ok.astype(bool).tolist() == expected and any(expected) and not all(expected)

@@ -1,0 +1,189 @@
+"""The guard of :mod:`toolkit.critics.guard` on a tile of lanes (the last axis of every array, TILE
+long): the watchdog and the guarded policy improvement (22)/(52), lane by lane the arithmetic and the
+branches of :func:`toolkit.critics.guard.watchdog` and :func:`toolkit.critics.guard.improve`, the
+branches as selects."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..engine.config import INLINE, JIT
+from .guard import GAIN_NOT_FINITE, GAIN_TOO_LARGE, H_NOT_PD, HFF_NOT_PD
+from ..engine.lanes import TILE, is_pd_lanes, solve_lanes
+
+
+class GuardLanes(NamedTuple):
+    """Per lane the fields of a :data:`toolkit.critics.guard.GUARD` record (int64 / float64 (TILE,))."""
+
+    rejected: np.ndarray
+    clipped: np.ndarray
+    h_not_pd_steps: np.ndarray
+    first_step: np.ndarray
+    first_reason: np.ndarray
+    fell_back: np.ndarray
+    limit: np.ndarray
+
+
+class GainLanes(NamedTuple):
+    """The workspace of :func:`improve_lanes`: ``L`` (d, d, TILE), ``Hff`` (m, m, TILE), ``Ms`` (m, m + l,
+    TILE) the solve's, ``Knew`` (m, l, TILE), and (TILE,) int64 ``okH``, ``okF``, ``okS``, ``piv``,
+    ``reason`` and float ``s``, ``best``, ``norm``, ``step``, ``old``."""
+
+    L: np.ndarray
+    Hff: np.ndarray
+    Ms: np.ndarray
+    Knew: np.ndarray
+    okH: np.ndarray
+    okF: np.ndarray
+    okS: np.ndarray
+    piv: np.ndarray
+    reason: np.ndarray
+    s: np.ndarray
+    best: np.ndarray
+    norm: np.ndarray
+    step: np.ndarray
+    old: np.ndarray
+
+
+@njit(**JIT)
+def guard_lanes():
+    i = lambda: np.zeros(TILE, np.int64)  # noqa: E731
+    return GuardLanes(i(), i(), i(), np.full(TILE, -1, np.int64), i(), np.full(TILE, -1, np.int64), np.zeros(TILE))
+
+
+@njit(**JIT)
+def gain_lanes(l, m):
+    d = l + m
+    i = np.zeros
+    return GainLanes(np.zeros((d, d, TILE)), np.zeros((m, m, TILE)), np.zeros((m, m + l, TILE)), np.zeros((m, l, TILE)),
+                     i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64),
+                     i(TILE), i(TILE), i(TILE), i(TILE), i(TILE))
+
+
+@njit(**INLINE)
+def load_guard(guard, b0, count, gl):
+    """Lanes t < count from records ``guard[b0 + t]``; the rest repeat the last."""
+    for t in range(TILE):
+        rec = guard[b0 + min(t, count - 1)]
+        gl.rejected[t] = rec.rejected
+        gl.clipped[t] = rec.clipped
+        gl.h_not_pd_steps[t] = rec.h_not_pd_steps
+        gl.first_step[t] = rec.first_step
+        gl.first_reason[t] = rec.first_reason
+        gl.fell_back[t] = rec.fell_back
+        gl.limit[t] = rec.limit
+
+
+@njit(**INLINE)
+def store_guard(guard, b0, count, gl):
+    for t in range(count):
+        rec = guard[b0 + t]
+        rec.rejected = gl.rejected[t]
+        rec.clipped = gl.clipped[t]
+        rec.h_not_pd_steps = gl.h_not_pd_steps[t]
+        rec.first_step = gl.first_step[t]
+        rec.first_reason = gl.first_reason[t]
+        rec.fell_back = gl.fell_back[t]
+        rec.limit = gl.limit[t]
+
+
+@njit(**INLINE)
+def watchdog_lanes(k, eta, eta_next, K, K0, factor, gl, go, learn, scale, big):
+    """:func:`toolkit.critics.guard.watchdog` in every lane where ``go`` (TILE,) is 1: ``learn`` (TILE,)
+    receives 1 where the lane learns this step (``go``, and no trip now or before). ``eta``, ``eta_next``
+    (l, TILE), ``K``, ``K0`` (m, l, TILE); ``scale``, ``big`` (TILE,) workspaces."""
+    l, T = eta.shape[0], eta.shape[1]
+    m = K.shape[0]
+    for t in range(T):
+        scale[t] = 0.0
+        big[t] = 0.0
+    for i in range(l):
+        for t in range(T):
+            scale[t] = max(scale[t], abs(eta[i, t]))  # |eta(0)|, max norm
+            v = abs(eta_next[i, t])
+            big[t] = np.inf if (not np.isfinite(v) or big[t] == np.inf) else max(big[t], v)
+    for t in range(T):
+        live = go[t] != 0 and gl.fell_back[t] < 0
+        limit = factor * max(scale[t], 1e-12) if gl.limit[t] <= 0.0 else gl.limit[t]
+        gl.limit[t] = limit if live else gl.limit[t]
+        trip = live and big[t] > limit  # |eta(k+1)| beyond factor |eta(0)|: learning stops, K0 applies
+        gl.fell_back[t] = k if trip else gl.fell_back[t]
+        learn[t] = 1 if (live and not trip) else 0
+        big[t] = 1.0 if trip else 0.0
+    for i in range(m):
+        for j in range(l):
+            for t in range(T):
+                K[i, j, t] = K0[i, j, t] if big[t] != 0.0 else K[i, j, t]
+
+
+@njit(**INLINE)
+def improve_lanes(k, H, l, K, settings, gl, learn, w):
+    """:func:`toolkit.critics.guard.improve` (22)/(52) ``K = H_ff^-1 H_f_eta`` in every lane where
+    ``learn`` is 1, kept only where it is safe; ``H`` (d, d, TILE), ``K`` (m, l, TILE), ``w`` a
+    :class:`GainLanes`. Each branch of the per-run function is a select here: H not positive definite
+    (counted; a rejection when ``require_h_pd``), H_ff not positive definite or its solve singular,
+    the gain not finite, its norm over ``gain_limit`` (rejections: the gain stays, the first recorded),
+    and the trust region (a step longer than ``max_gain_step * max(|K|, 1)`` is clipped, counted)."""
+    gain_limit, max_gain_step, require = settings.gain_limit, settings.max_gain_step, settings.require_h_pd
+    d = H.shape[0]
+    m = d - l
+    T = H.shape[2]
+    L, Hff, Ms, Knew = w.L, w.Hff, w.Ms, w.Knew
+    reason = w.reason
+    is_pd_lanes(H, d, L, w.okH, w.s)  # Lemma 2: H > 0
+    for t in range(T):
+        bad = w.okH[t] == 0
+        gl.h_not_pd_steps[t] += 1 if (bad and learn[t] != 0) else 0
+        reason[t] = H_NOT_PD if (bad and require) else 0
+    for i in range(m):
+        for j in range(m):
+            for t in range(T):
+                Hff[i, j, t] = H[l + i, l + j, t]  # (14) the f-f block
+                Ms[i, j, t] = H[l + i, l + j, t]
+        for j in range(l):
+            for t in range(T):
+                Ms[i, m + j, t] = H[l + i, j, t]  # (14) the f-eta block
+    is_pd_lanes(Hff, m, L, w.okF, w.s)
+    solve_lanes(Ms, m, l, Knew, w.okS, w.piv, w.best)  # (52) K_new = H_ff^-1 H_f_eta
+    for t in range(T):
+        r = reason[t]
+        r = HFF_NOT_PD if (r == 0 and w.okF[t] == 0) else r
+        r = HFF_NOT_PD if (r == 0 and w.okS[t] == 0) else r
+        reason[t] = r
+        w.norm[t] = 0.0
+        w.step[t] = 0.0
+        w.old[t] = 0.0
+    for i in range(m):
+        for j in range(l):
+            for t in range(T):
+                kn = Knew[i, j, t]
+                w.norm[t] += kn * kn
+                dk = kn - K[i, j, t]
+                w.step[t] += dk * dk
+                w.old[t] += K[i, j, t] * K[i, j, t]
+    for t in range(T):
+        norm = np.sqrt(w.norm[t])
+        r = reason[t]
+        if r == 0:
+            r = GAIN_NOT_FINITE if not np.isfinite(norm) else (GAIN_TOO_LARGE if norm > gain_limit else 0)
+        reason[t] = r
+        on = learn[t] != 0
+        rejected = on and r != 0
+        gl.rejected[t] += 1 if rejected else 0
+        first = rejected and gl.first_step[t] < 0
+        gl.first_step[t] = k if first else gl.first_step[t]
+        gl.first_reason[t] = r if first else gl.first_reason[t]
+        radius = max_gain_step * max(np.sqrt(w.old[t]), 1.0)  # the trust region
+        root = np.sqrt(w.step[t])
+        clip = root > radius
+        accept = on and r == 0
+        gl.clipped[t] += 1 if (accept and clip) else 0
+        w.s[t] = (radius / root if clip else 1.0) if accept else 0.0  # alpha; 0: the gain stays
+    for i in range(m):
+        for j in range(l):
+            for t in range(T):
+                v = K[i, j, t] + w.s[t] * (Knew[i, j, t] - K[i, j, t])
+                K[i, j, t] = v if w.s[t] != 0.0 else K[i, j, t]

@@ -1,0 +1,217 @@
+"""The LSTD-Q critic's step (:func:`toolkit.critics.lstdq.step`) on a tile of TILE runs, structure of
+arrays: every per-run array with the run (the lane) as its last axis, for the lanes' ensemble driver
+(:func:`toolkit.engine.soa.run_block_lanes`).
+
+How it maps to the per-run step, branch by branch (each a select per lane, so all fire alike):
+
+* the watchdog (:func:`toolkit.critics.guard.watchdog`): :func:`toolkit.critics.guard_lanes.watchdog_lanes`,
+  a lane that trips applies K0 and learns no more (``learn`` 0 for good);
+* the weighted sums (39)/(21), :func:`toolkit.critics.lstdq.add_sample`: written only where ``learn``;
+* policy evaluation (21), :func:`toolkit.critics.lstdq.evaluate`: the same system, solved by
+  :func:`toolkit.engine.lanes.solve_lanes` (the pivoted elimination of :func:`toolkit.engine.linalg.solve`);
+  a lane whose system is singular keeps its theta;
+* the guarded improvement (22)/(52), :func:`toolkit.critics.guard.improve`:
+  :func:`toolkit.critics.guard_lanes.improve_lanes`, with the same rejections (H or H_ff not positive
+  definite, a singular H_ff, a gain not finite or over ``gain_limit``) and the gain-step limit.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..engine.config import INLINE, JIT
+from .basis import dimensions, indices
+from .guard_lanes import GainLanes, GuardLanes, gain_lanes, guard_lanes, improve_lanes, load_guard, store_guard, watchdog_lanes
+from ..engine.lanes import TILE, solve_lanes
+from ..engine.soa import LaneKernel
+
+
+class LSTDQLanes(NamedTuple):
+    """A tile's state (``K``, ``K0`` (m, l, TILE), ``theta`` (p, TILE), ``mom`` (p, p, TILE), ``cmom``
+    (p, r, TILE), ``gmom`` (p, TILE), the guard's record per lane) and the step's workspace."""
+
+    K: np.ndarray
+    K0: np.ndarray
+    theta: np.ndarray
+    mom: np.ndarray
+    cmom: np.ndarray
+    gmom: np.ndarray
+    guard: GuardLanes
+    rows: np.ndarray
+    cols: np.ndarray
+    learn: np.ndarray
+    z: np.ndarray
+    phi: np.ndarray
+    chi: np.ndarray
+    Mp: np.ndarray
+    Tm: np.ndarray
+    A: np.ndarray
+    X: np.ndarray
+    H: np.ndarray
+    mu: np.ndarray
+    gain: GainLanes
+
+
+@njit(**JIT)
+def lanes_workspace(l, m):
+    d, p, r = dimensions(l, m)
+    rows, cols = indices(d)
+    z = np.zeros
+    Mp = np.zeros((d, l, TILE))
+    for i in range(l):
+        for t in range(TILE):
+            Mp[i, i, t] = 1.0  # [I; -K]: the identity block
+    return LSTDQLanes(z((m, l, TILE)), z((m, l, TILE)), z((p, TILE)), z((p, p, TILE)), z((p, r, TILE)), z((p, TILE)),
+                      guard_lanes(), rows, cols, z(TILE, np.int64), z((d, TILE)), z((p, TILE)), z((r, TILE)), Mp, z((p, r, TILE)),
+                      z((p, p + 1, TILE)), z((p, 1, TILE)), z((d, d, TILE)), z(TILE), gain_lanes(l, m))
+
+
+@njit(**JIT)
+def load_lanes(st, b0, count, w):
+    """Runs ``b0 .. b0 + count - 1`` of the state ``st`` (a :class:`toolkit.critics.lstdq.LSTDQState`)
+    into lanes 0 .. count - 1 of ``w``; the lanes after repeat the last run (computed, never stored)."""
+    m, l = st.K.shape[1], st.K.shape[2]
+    p, r = st.cmom.shape[2], st.cmom.shape[3]
+    for t in range(TILE):
+        b = b0 + min(t, count - 1)
+        for i in range(m):
+            for j in range(l):
+                w.K[i, j, t] = st.K[b, i, j]
+                w.K0[i, j, t] = st.K0[b, i, j]
+        for a in range(p):
+            w.theta[a, t] = st.theta[b, a]
+            w.gmom[a, t] = st.gmom[b, 0, a]
+            for j in range(p):
+                w.mom[a, j, t] = st.mom[b, 0, a, j]
+            for j in range(r):
+                w.cmom[a, j, t] = st.cmom[b, 0, a, j]
+    load_guard(st.guard, b0, count, w.guard)
+
+
+@njit(**JIT)
+def store_lanes(st, b0, count, w):
+    """Lanes 0 .. count - 1 of ``w`` back into runs ``b0 ..`` of the state ``st``."""
+    m, l = st.K.shape[1], st.K.shape[2]
+    p, r = st.cmom.shape[2], st.cmom.shape[3]
+    for t in range(count):
+        b = b0 + t
+        for i in range(m):
+            for j in range(l):
+                st.K[b, i, j] = w.K[i, j, t]
+        for a in range(p):
+            st.theta[b, a] = w.theta[a, t]
+            st.gmom[b, 0, a] = w.gmom[a, t]
+            for j in range(p):
+                st.mom[b, 0, a, j] = w.mom[a, j, t]
+            for j in range(r):
+                st.cmom[b, 0, a, j] = w.cmom[a, j, t]
+    store_guard(st.guard, b0, count, w.guard)
+
+
+@njit(**INLINE)
+def step_lanes(k, eta, f, g, eta_next, go, se, w):
+    """:func:`toolkit.critics.lstdq.step` in every lane where ``go`` (TILE,) is 1, on the lanes'
+    transitions ``eta`` (l, TILE), ``f`` (m, TILE), ``g`` (TILE,), ``eta_next`` (l, TILE).
+
+    The per-run step, lane by lane, in the same order of operations (so bitwise the same numbers):
+    the watchdog (a lane that trips applies K0 and learns no more: :func:`watchdog_lanes`); the
+    features (38) of ``z = [eta; f]`` and the monomials ``chi`` of ``eta(k+1)``; the weighted sums
+    (39)/(21) (``mom = lambda mom + phi phi'``, ...) written only where the lane learns; ``T(K)`` of (23);
+    the Tikhonov weight ``reg trace / p``; policy evaluation (21) ``(M0 - C0 T' + mu I) theta = g0 + mu
+    theta`` by the pivoted solve (a lane whose solve is singular keeps its theta, as the per-run step
+    does); ``H`` (37) of theta; the guarded improvement (22)/(52) (:func:`improve_lanes`: its rejections,
+    the gain-step limit)."""
+    K, mom, cmom, gmom, theta = w.K, w.mom, w.cmom, w.gmom, w.theta
+    learn, phi, chi, Mp, Tm, A, X, H, mu = w.learn, w.phi, w.chi, w.Mp, w.Tm, w.A, w.X, w.H, w.mu
+    rows, cols = w.rows, w.cols
+    lam, reg = se.forgetting, se.reg
+    l = eta.shape[0]
+    m = f.shape[0]
+    p = rows.shape[0]
+    r = chi.shape[0]
+    T = eta.shape[1]  # the lanes: a length known at run time, so the loops over lanes vectorise
+    gw = w.gain
+    watchdog_lanes(k, eta, eta_next, K, w.K0, se.watchdog, w.guard, go, learn, gw.norm, gw.step)
+    z = w.z
+    for i in range(l):
+        for t in range(T):
+            z[i, t] = eta[i, t]  # (23) z(k) = [xi(k); u(k)]
+    for i in range(m):
+        for t in range(T):
+            z[l + i, t] = f[i, t]
+    for a in range(p):  # (38) phi(k) = the monomials z_i z_j of z(k) = [xi(k); u(k)] (23)
+        ra, ca = rows[a], cols[a]
+        for t in range(T):
+            phi[a, t] = z[ra, t] * z[ca, t]
+    j = 0
+    for c in range(l):
+        for e in range(c, l):
+            for t in range(T):
+                chi[j, t] = eta_next[c, t] * eta_next[e, t]  # monomials of eta(k+1): psi = T(K) chi
+            j += 1
+    for a in range(p):  # (39) lambda^(k-i) weighting and the new sample: the sums of (21)
+        for j in range(p):
+            for t in range(T):
+                v = mom[a, j, t] * lam + phi[a, t] * phi[j, t]
+                mom[a, j, t] = v if learn[t] != 0 else mom[a, j, t]
+        for j in range(r):
+            for t in range(T):
+                v = cmom[a, j, t] * lam + phi[a, t] * chi[j, t]
+                cmom[a, j, t] = v if learn[t] != 0 else cmom[a, j, t]
+        for t in range(T):
+            v = gmom[a, t] * lam + phi[a, t] * g[t]
+            gmom[a, t] = v if learn[t] != 0 else gmom[a, t]
+    for i in range(m):  # (23) M = [I; -K]
+        for j in range(l):
+            for t in range(T):
+                Mp[l + i, j, t] = -K[i, j, t]
+    for i in range(p):  # (23) T(K): phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
+        ri, ci = rows[i], cols[i]
+        j = 0
+        for c in range(l):
+            for t in range(T):
+                Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, c, t]
+            j += 1
+            for e in range(c + 1, l):
+                for t in range(T):
+                    Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, e, t] + Mp[ri, e, t] * Mp[ci, c, t]
+                j += 1
+    for t in range(T):
+        mu[t] = 0.0
+    for a in range(p):
+        for t in range(T):
+            mu[t] += mom[a, a, t]
+    for t in range(T):
+        mu[t] = reg * mu[t] / p + 1e-300  # Tikhonov towards the previous estimate, times trace / p
+    for a in range(p):  # (21)/(38) sum w phi (phi - psi)' theta = sum w phi g, + mu (theta - theta_prev)
+        for i in range(p):
+            for t in range(T):
+                A[a, i, t] = mom[a, i, t]
+            for j in range(r):
+                for t in range(T):
+                    A[a, i, t] -= cmom[a, j, t] * Tm[i, j, t]
+        for t in range(T):
+            A[a, a, t] += mu[t]
+            A[a, p, t] = gmom[a, t] + mu[t] * theta[a, t]
+    solve_lanes(A, p, 1, X, gw.okS, gw.piv, gw.best)  # (21) policy evaluation in closed form
+    for a in range(p):
+        for t in range(T):
+            keep = learn[t] == 0 or gw.okS[t] == 0  # a singular system keeps theta
+            theta[a, t] = theta[a, t] if keep else X[a, 0, t]
+    for i in range(p):  # (37) H from theta
+        ri, ci = rows[i], cols[i]
+        for t in range(T):
+            v = theta[i, t]
+            if ri == ci:
+                H[ri, ri, t] = v
+            else:
+                H[ri, ci, t] = 0.5 * v
+                H[ci, ri, t] = 0.5 * v
+    improve_lanes(k, H, l, K, se, w.guard, learn, gw)  # (22)/(52) K = H_ff^-1 H_f_eta
+
+
+LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes)
+"""The LSTD-Q step on a tile of runs, registered with :data:`toolkit.critics.lstdq.KERNEL`."""

@@ -1,0 +1,79 @@
+"""The score of a tile's gains against the ground truth at one step (:func:`toolkit.engine.score.score_one`
+lane by lane), into that step's row of the tile's score arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .config import INLINE
+from .score import score_one_inline
+from .lanes import TILE
+
+
+@njit(**INLINE)
+def _pivot_ok(a):
+    return abs(a) > 0.0 and np.isfinite(abs(a))
+
+
+@njit(**INLINE)
+def score_lanes(K, k, truth, sws, Kone, out, row):
+    """:func:`toolkit.engine.score.score_one` of every lane's gain ``K`` (m, l, TILE) at step k against
+    ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`) into ``out[:, row, :]`` (``out`` (5, rows,
+    TILE): the K1 and K2 errors, the frozen-time suboptimality, the K1 errors against the frozen DARE
+    and the forward recursion).
+
+    For ``n = q = 1`` (the scalar environment and reference) the lanes run the per-run function's
+    arithmetic in its order, its three 1 x 1 Stein equations and its early returns as selects; any
+    other size calls the per-run function lane by lane (``sws`` its workspace, ``Kone`` (1, m, l))."""
+    n = truth.Ae.shape[1]
+    m, l, T = K.shape[0], K.shape[1], K.shape[2]
+    if n != 1 or l != 2 or m != 1 or not truth.u_stable:
+        for t in range(T):
+            for i in range(m):
+                for j in range(l):
+                    Kone[0, i, j] = K[i, j, t]
+            e1, e2, sub, ez, ef = score_one_inline(Kone, 0, k, truth, sws)
+            out[0, row, t] = e1
+            out[1, row, t] = e2
+            out[2, row, t] = sub
+            out[3, row, t] = ez
+            out[4, row, t] = ef
+        return
+    Ae, Be, S, R, U = truth.Ae[k, 0, 0], truth.Be[k, 0, 0], truth.S, truth.R[0, 0], truth.U[0, 0]
+    K1o, K2o = truth.K_opt[k, 0, 0], truth.K_opt[k, 0, 1]
+    K1z, K1f = truth.K_frozen[k, 0, 0], truth.K_forward[k, 0, 0]
+    s1, s2 = np.sqrt(0.0 + K1o * K1o), np.sqrt(0.0 + K2o * K2o)  # the optimum's norms, the same in every lane
+    sz, sf = np.sqrt(0.0 + K1z * K1z), np.sqrt(0.0 + K1f * K1f)
+    S00, S01, S11 = S[0, 0], S[0, 1], S[1, 1]
+    lhs3 = 1.0 - U * U  # the Stein equation of P22: (1 - U U) P22 = ...
+    ok3 = _pivot_ok(lhs3)
+    cost = truth.frozen_cost[k]
+    for t in range(T):
+        K1, K2 = K[0, 0, t], K[0, 1, t]
+        d1, d2, dz, df = K1 - K1o, K2 - K2o, K1 - K1z, K1 - K1f
+        out[0, row, t] = np.sqrt(0.0 + d1 * d1) / s1  # |K1 - K1*| / |K1*|
+        out[1, row, t] = np.sqrt(0.0 + d2 * d2) / s2
+        out[3, row, t] = np.sqrt(0.0 + dz * dz) / sz
+        out[4, row, t] = np.sqrt(0.0 + df * df) / sf
+        F = Ae - Be * K1  # (47) Acl = [[F, C], [0, U]], F = Ae - Be K1
+        C = 0.0 - Be * K2  # C = -Be K2
+        Q00 = S00 + K1 * R * K1  # Q = S + K' R K
+        Q01 = S01 + K1 * R * K2
+        Q11 = S11 + K2 * R * K2
+        lhs1 = 1.0 - F * F  # P11 = Q11 + F' P11 F and P = I + F' P F
+        ok = _pivot_ok(lhs1)
+        P11 = Q00 / lhs1
+        PI = 1.0 / lhs1
+        PI = 0.5 * (PI + PI)
+        ok = ok and PI - 0.0 > 0.0  # Lyapunov: F is Schur stable
+        J = 0.0 + P11
+        sol2 = Q01 + (0.0 + F * P11 * C)  # P12 - F' P12 U = Q12 + F' P11 C
+        lhs2 = 1.0 - F * U
+        ok = ok and _pivot_ok(lhs2)
+        P12 = sol2 / lhs2
+        T22 = Q11 + C * (0.0 + P11 * C)  # P22 - U' P22 U = Q22 + C' P11 C + U' P21 C + C' P12 U
+        sol3 = T22 + (0.0 + (U * P12 * C + C * P12 * U))
+        P22 = sol3 / lhs3
+        J += P22
+        out[2, row, t] = J / cost - 1.0 if (ok and ok3) else np.inf
