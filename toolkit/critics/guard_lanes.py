@@ -5,96 +5,56 @@ branches as selects."""
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from numba import njit
 
-from ..engine.config import INLINE, JIT
+from ..engine.config import INLINE
 from .guard import GAIN_NOT_FINITE, GAIN_TOO_LARGE, H_NOT_PD, HFF_NOT_PD
 from ..engine.lanes import TILE, is_pd_lanes, solve_lanes
 
 
-class GuardLanes(NamedTuple):
-    """Per lane the fields of a :data:`toolkit.critics.guard.GUARD` record (int64 / float64 (TILE,))."""
-
-    rejected: np.ndarray
-    clipped: np.ndarray
-    h_not_pd_steps: np.ndarray
-    first_step: np.ndarray
-    first_reason: np.ndarray
-    fell_back: np.ndarray
-    limit: np.ndarray
-
-
-class GainLanes(NamedTuple):
-    """The workspace of :func:`improve_lanes`: ``L`` (d, d, TILE), ``Hff`` (m, m, TILE), ``Ms`` (m, m + l,
-    TILE) the solve's, ``Knew`` (m, l, TILE), and (TILE,) int64 ``okH``, ``okF``, ``okS``, ``piv``,
-    ``reason`` and float ``s``, ``best``, ``norm``, ``step``, ``old``."""
-
-    L: np.ndarray
-    Hff: np.ndarray
-    Ms: np.ndarray
-    Knew: np.ndarray
-    okH: np.ndarray
-    okF: np.ndarray
-    okS: np.ndarray
-    piv: np.ndarray
-    reason: np.ndarray
-    s: np.ndarray
-    best: np.ndarray
-    norm: np.ndarray
-    step: np.ndarray
-    old: np.ndarray
-
-
-@njit(**JIT)
-def guard_lanes():
-    i = lambda: np.zeros(TILE, np.int64)  # noqa: E731
-    return GuardLanes(i(), i(), i(), np.full(TILE, -1, np.int64), i(), np.full(TILE, -1, np.int64), np.zeros(TILE))
-
-
-@njit(**JIT)
-def gain_lanes(l, m):
-    d = l + m
-    i = np.zeros
-    return GainLanes(np.zeros((d, d, TILE)), np.zeros((m, m, TILE)), np.zeros((m, m + l, TILE)), np.zeros((m, l, TILE)),
-                     i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64), i(TILE, np.int64),
-                     i(TILE), i(TILE), i(TILE), i(TILE), i(TILE))
+GUARD_FIELDS = ("rejected", "clipped", "h_not_pd_steps", "first_step", "first_reason", "fell_back", "limit")
+"""The fields of a :data:`toolkit.critics.guard.GUARD` record; a critic's lanes hold each as an array
+(TILE,) of the same name (int64, ``limit`` float64), beside the improvement's workspace: ``L`` (d, d,
+TILE), ``Hff`` (m, m, TILE), ``Ms`` (m, m + l, TILE) the solve's, ``Knew`` (m, l, TILE), int64 (TILE,)
+``okH``, ``okF``, ``okS``, ``piv``, ``reason`` and float (TILE,) ``s``, ``best``, ``norm``, ``step``, ``old``.
+(Fields of the critic's one named tuple, not a nested one: a write through a named tuple nested in
+another did not reach the array in the inlined step.)"""
 
 
 @njit(**INLINE)
-def load_guard(guard, b0, count, gl):
+def load_guard(guard, b0, count, w):
     """Lanes t < count from records ``guard[b0 + t]``; the rest repeat the last."""
     for t in range(TILE):
         rec = guard[b0 + min(t, count - 1)]
-        gl.rejected[t] = rec.rejected
-        gl.clipped[t] = rec.clipped
-        gl.h_not_pd_steps[t] = rec.h_not_pd_steps
-        gl.first_step[t] = rec.first_step
-        gl.first_reason[t] = rec.first_reason
-        gl.fell_back[t] = rec.fell_back
-        gl.limit[t] = rec.limit
+        w.rejected[t] = rec.rejected
+        w.clipped[t] = rec.clipped
+        w.h_not_pd_steps[t] = rec.h_not_pd_steps
+        w.first_step[t] = rec.first_step
+        w.first_reason[t] = rec.first_reason
+        w.fell_back[t] = rec.fell_back
+        w.limit[t] = rec.limit
 
 
 @njit(**INLINE)
-def store_guard(guard, b0, count, gl):
+def store_guard(guard, b0, count, w):
     for t in range(count):
         rec = guard[b0 + t]
-        rec.rejected = gl.rejected[t]
-        rec.clipped = gl.clipped[t]
-        rec.h_not_pd_steps = gl.h_not_pd_steps[t]
-        rec.first_step = gl.first_step[t]
-        rec.first_reason = gl.first_reason[t]
-        rec.fell_back = gl.fell_back[t]
-        rec.limit = gl.limit[t]
+        rec.rejected = w.rejected[t]
+        rec.clipped = w.clipped[t]
+        rec.h_not_pd_steps = w.h_not_pd_steps[t]
+        rec.first_step = w.first_step[t]
+        rec.first_reason = w.first_reason[t]
+        rec.fell_back = w.fell_back[t]
+        rec.limit = w.limit[t]
 
 
 @njit(**INLINE)
-def watchdog_lanes(k, eta, eta_next, K, K0, factor, gl, go, learn, scale, big):
-    """:func:`toolkit.critics.guard.watchdog` in every lane where ``go`` (TILE,) is 1: ``learn`` (TILE,)
-    receives 1 where the lane learns this step (``go``, and no trip now or before). ``eta``, ``eta_next``
-    (l, TILE), ``K``, ``K0`` (m, l, TILE); ``scale``, ``big`` (TILE,) workspaces."""
+def watchdog_lanes(k, eta, eta_next, factor, go, w):
+    """:func:`toolkit.critics.guard.watchdog` in every lane where ``go`` (TILE,) is 1, on the critic's
+    lanes ``w`` (its gains ``K``, ``K0`` (m, l, TILE), the guard's fields): ``w.learn`` (TILE,) receives 1
+    where the lane learns this step (``go``, and no trip now or before). ``eta``, ``eta_next`` (l, TILE)."""
+    K, K0, learn, scale, big = w.K, w.K0, w.learn, w.norm, w.step  # norm, step: free until improve_lanes
     l, T = eta.shape[0], eta.shape[1]
     m = K.shape[0]
     for t in range(T):
@@ -106,11 +66,11 @@ def watchdog_lanes(k, eta, eta_next, K, K0, factor, gl, go, learn, scale, big):
             v = abs(eta_next[i, t])
             big[t] = np.inf if (not np.isfinite(v) or big[t] == np.inf) else max(big[t], v)
     for t in range(T):
-        live = go[t] != 0 and gl.fell_back[t] < 0
-        limit = factor * max(scale[t], 1e-12) if gl.limit[t] <= 0.0 else gl.limit[t]
-        gl.limit[t] = limit if live else gl.limit[t]
+        live = go[t] != 0 and w.fell_back[t] < 0
+        limit = factor * max(scale[t], 1e-12) if w.limit[t] <= 0.0 else w.limit[t]
+        w.limit[t] = limit if live else w.limit[t]
         trip = live and big[t] > limit  # |eta(k+1)| beyond factor |eta(0)|: learning stops, K0 applies
-        gl.fell_back[t] = k if trip else gl.fell_back[t]
+        w.fell_back[t] = k if trip else w.fell_back[t]
         learn[t] = 1 if (live and not trip) else 0
         big[t] = 1.0 if trip else 0.0
     for i in range(m):
@@ -120,10 +80,10 @@ def watchdog_lanes(k, eta, eta_next, K, K0, factor, gl, go, learn, scale, big):
 
 
 @njit(**INLINE)
-def improve_lanes(k, H, l, K, settings, gl, learn, w):
+def improve_lanes(k, H, l, settings, w):
     """:func:`toolkit.critics.guard.improve` (22)/(52) ``K = H_ff^-1 H_f_eta`` in every lane where
-    ``learn`` is 1, kept only where it is safe; ``H`` (d, d, TILE), ``K`` (m, l, TILE), ``w`` a
-    :class:`GainLanes`. Each branch of the per-run function is a select here: H not positive definite
+    ``w.learn`` is 1, kept only where it is safe; ``H`` (d, d, TILE), ``w`` the critic's lanes (its
+    gains ``K`` (m, l, TILE), the guard's fields and the workspace of :data:`GUARD_FIELDS`). Each branch of the per-run function is a select here: H not positive definite
     (counted; a rejection when ``require_h_pd``), H_ff not positive definite or its solve singular,
     the gain not finite, its norm over ``gain_limit`` (rejections: the gain stays, the first recorded),
     and the trust region (a step longer than ``max_gain_step * max(|K|, 1)`` is clipped, counted)."""
@@ -131,12 +91,12 @@ def improve_lanes(k, H, l, K, settings, gl, learn, w):
     d = H.shape[0]
     m = d - l
     T = H.shape[2]
-    L, Hff, Ms, Knew = w.L, w.Hff, w.Ms, w.Knew
+    L, Hff, Ms, Knew, K, learn = w.L, w.Hff, w.Ms, w.Knew, w.K, w.learn
     reason = w.reason
     is_pd_lanes(H, d, L, w.okH, w.s)  # Lemma 2: H > 0
     for t in range(T):
         bad = w.okH[t] == 0
-        gl.h_not_pd_steps[t] += 1 if (bad and learn[t] != 0) else 0
+        w.h_not_pd_steps[t] += 1 if (bad and learn[t] != 0) else 0
         reason[t] = H_NOT_PD if (bad and require) else 0
     for i in range(m):
         for j in range(m):
@@ -172,15 +132,15 @@ def improve_lanes(k, H, l, K, settings, gl, learn, w):
         reason[t] = r
         on = learn[t] != 0
         rejected = on and r != 0
-        gl.rejected[t] += 1 if rejected else 0
-        first = rejected and gl.first_step[t] < 0
-        gl.first_step[t] = k if first else gl.first_step[t]
-        gl.first_reason[t] = r if first else gl.first_reason[t]
+        w.rejected[t] += 1 if rejected else 0
+        first = rejected and w.first_step[t] < 0
+        w.first_step[t] = k if first else w.first_step[t]
+        w.first_reason[t] = r if first else w.first_reason[t]
         radius = max_gain_step * max(np.sqrt(w.old[t]), 1.0)  # the trust region
         root = np.sqrt(w.step[t])
         clip = root > radius
         accept = on and r == 0
-        gl.clipped[t] += 1 if (accept and clip) else 0
+        w.clipped[t] += 1 if (accept and clip) else 0
         w.s[t] = (radius / root if clip else 1.0) if accept else 0.0  # alpha; 0: the gain stays
     for i in range(m):
         for j in range(l):

@@ -24,14 +24,17 @@ from numba import njit
 
 from ..engine.config import INLINE, JIT
 from .basis import dimensions, indices
-from .guard_lanes import GainLanes, GuardLanes, gain_lanes, guard_lanes, improve_lanes, load_guard, store_guard, watchdog_lanes
+from .guard_lanes import improve_lanes, load_guard, store_guard, watchdog_lanes
 from ..engine.lanes import TILE, solve_lanes
 from ..engine.soa import LaneKernel
 
 
 class LSTDQLanes(NamedTuple):
-    """A tile's state (``K``, ``K0`` (m, l, TILE), ``theta`` (p, TILE), ``mom`` (p, p, TILE), ``cmom``
-    (p, r, TILE), ``gmom`` (p, TILE), the guard's record per lane) and the step's workspace."""
+    """A tile's state: ``K``, ``K0`` (m, l, TILE), ``theta`` (p, TILE), ``mom`` (p, p, TILE), ``cmom``
+    (p, r, TILE), ``gmom`` (p, TILE), the guard's record per lane (the arrays of
+    :data:`toolkit.critics.guard_lanes.GUARD_FIELDS`); and the step's workspace (``learn`` the lanes
+    that learn this step, ``z``, ``phi``, ``chi``, ``Mp`` = ``[I; -K]``, ``Tm`` = ``T(K)``, the system
+    ``A`` (p, p + 1, TILE), its solution ``X``, ``H``, ``mu``, and the improvement's)."""
 
     K: np.ndarray
     K0: np.ndarray
@@ -39,7 +42,13 @@ class LSTDQLanes(NamedTuple):
     mom: np.ndarray
     cmom: np.ndarray
     gmom: np.ndarray
-    guard: GuardLanes
+    rejected: np.ndarray
+    clipped: np.ndarray
+    h_not_pd_steps: np.ndarray
+    first_step: np.ndarray
+    first_reason: np.ndarray
+    fell_back: np.ndarray
+    limit: np.ndarray
     rows: np.ndarray
     cols: np.ndarray
     learn: np.ndarray
@@ -52,11 +61,25 @@ class LSTDQLanes(NamedTuple):
     X: np.ndarray
     H: np.ndarray
     mu: np.ndarray
-    gain: GainLanes
+    L: np.ndarray
+    Hff: np.ndarray
+    Ms: np.ndarray
+    Knew: np.ndarray
+    okH: np.ndarray
+    okF: np.ndarray
+    okS: np.ndarray
+    piv: np.ndarray
+    reason: np.ndarray
+    s: np.ndarray
+    best: np.ndarray
+    norm: np.ndarray
+    step: np.ndarray
+    old: np.ndarray
 
 
 @njit(**JIT)
 def lanes_workspace(l, m):
+    """The lanes of a tile for ``eta`` of dimension l and ``f`` of m (:class:`LSTDQLanes`)."""
     d, p, r = dimensions(l, m)
     rows, cols = indices(d)
     z = np.zeros
@@ -64,9 +87,14 @@ def lanes_workspace(l, m):
     for i in range(l):
         for t in range(TILE):
             Mp[i, i, t] = 1.0  # [I; -K]: the identity block
+    i64 = np.int64
     return LSTDQLanes(z((m, l, TILE)), z((m, l, TILE)), z((p, TILE)), z((p, p, TILE)), z((p, r, TILE)), z((p, TILE)),
-                      guard_lanes(), rows, cols, z(TILE, np.int64), z((d, TILE)), z((p, TILE)), z((r, TILE)), Mp, z((p, r, TILE)),
-                      z((p, p + 1, TILE)), z((p, 1, TILE)), z((d, d, TILE)), z(TILE), gain_lanes(l, m))
+                      z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE),
+                      rows, cols, z(TILE, i64), z((d, TILE)), z((p, TILE)), z((r, TILE)), Mp, z((p, r, TILE)),
+                      z((p, p + 1, TILE)), z((p, 1, TILE)), z((d, d, TILE)), z(TILE),
+                      z((d, d, TILE)), z((m, m, TILE)), z((m, m + l, TILE)), z((m, l, TILE)),
+                      z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64),
+                      z(TILE), z(TILE), z(TILE), z(TILE), z(TILE))
 
 
 @njit(**JIT)
@@ -88,7 +116,7 @@ def load_lanes(st, b0, count, w):
                 w.mom[a, j, t] = st.mom[b, 0, a, j]
             for j in range(r):
                 w.cmom[a, j, t] = st.cmom[b, 0, a, j]
-    load_guard(st.guard, b0, count, w.guard)
+    load_guard(st.guard, b0, count, w)
 
 
 @njit(**JIT)
@@ -108,7 +136,7 @@ def store_lanes(st, b0, count, w):
                 st.mom[b, 0, a, j] = w.mom[a, j, t]
             for j in range(r):
                 st.cmom[b, 0, a, j] = w.cmom[a, j, t]
-    store_guard(st.guard, b0, count, w.guard)
+    store_guard(st.guard, b0, count, w)
 
 
 @njit(**INLINE)
@@ -133,8 +161,7 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
     p = rows.shape[0]
     r = chi.shape[0]
     T = eta.shape[1]  # the lanes: a length known at run time, so the loops over lanes vectorise
-    gw = w.gain
-    watchdog_lanes(k, eta, eta_next, K, w.K0, se.watchdog, w.guard, go, learn, gw.norm, gw.step)
+    watchdog_lanes(k, eta, eta_next, se.watchdog, go, w)
     z = w.z
     for i in range(l):
         for t in range(T):
@@ -188,6 +215,11 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
         mu[t] = reg * mu[t] / p + 1e-300  # Tikhonov towards the previous estimate, times trace / p
     for a in range(p):  # (21)/(38) sum w phi (phi - psi)' theta = sum w phi g, + mu (theta - theta_prev)
         for i in range(p):
+            if r == 3:  # l = 2: the three monomials of eta(k+1) in one pass over the lanes, in the same order
+                for t in range(T):
+                    A[a, i, t] = mom[a, i, t] - cmom[a, 0, t] * Tm[i, 0, t] - cmom[a, 1, t] * Tm[i, 1, t] \
+                        - cmom[a, 2, t] * Tm[i, 2, t]
+                continue
             for t in range(T):
                 A[a, i, t] = mom[a, i, t]
             for j in range(r):
@@ -196,10 +228,10 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
         for t in range(T):
             A[a, a, t] += mu[t]
             A[a, p, t] = gmom[a, t] + mu[t] * theta[a, t]
-    solve_lanes(A, p, 1, X, gw.okS, gw.piv, gw.best)  # (21) policy evaluation in closed form
+    solve_lanes(A, p, 1, X, w.okS, w.piv, w.best)  # (21) policy evaluation in closed form
     for a in range(p):
         for t in range(T):
-            keep = learn[t] == 0 or gw.okS[t] == 0  # a singular system keeps theta
+            keep = learn[t] == 0 or w.okS[t] == 0  # a singular system keeps theta
             theta[a, t] = theta[a, t] if keep else X[a, 0, t]
     for i in range(p):  # (37) H from theta
         ri, ci = rows[i], cols[i]
@@ -210,7 +242,7 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
             else:
                 H[ri, ci, t] = 0.5 * v
                 H[ci, ri, t] = 0.5 * v
-    improve_lanes(k, H, l, K, se, w.guard, learn, gw)  # (22)/(52) K = H_ff^-1 H_f_eta
+    improve_lanes(k, H, l, se, w)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
 LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes)

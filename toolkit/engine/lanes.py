@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .config import INLINE, JIT
+from .config import INLINE
 
 TILE = 16
 """Lanes per tile: runs stepped together (16 doubles: four AVX2 vectors)."""
@@ -40,7 +40,10 @@ def solve_lanes(M, p, r, X, ok, piv, best):
         for t in range(T):
             good = (best[t] > 0.0) and np.isfinite(best[t])
             ok[t] = ok[t] if good else 0
-        for i in range(c + 1, p):  # swap rows c and piv where piv == i
+        swaps = 0
+        for t in range(T):
+            swaps += 1 if piv[t] != c else 0
+        for i in range(c + 1, p if swaps > 0 else 0):  # swap rows c and piv where piv == i (none: no lane pivots)
             for j in range(c, p + r):
                 for t in range(T):
                     s = piv[t] == i

@@ -8,7 +8,6 @@ from numba import njit
 
 from .config import INLINE
 from .score import score_one_inline
-from .lanes import TILE
 
 
 @njit(**INLINE)
