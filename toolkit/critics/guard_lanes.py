@@ -18,8 +18,7 @@ GUARD_FIELDS = ("rejected", "clipped", "h_not_pd_steps", "first_step", "first_re
 (TILE,) of the same name (int64, ``limit`` float64), beside the improvement's workspace: ``L`` (d, d,
 TILE), ``Hff`` (m, m, TILE), ``Ms`` (m, m + l, TILE) the solve's, ``Knew`` (m, l, TILE), int64 (TILE,)
 ``okH``, ``okF``, ``okS``, ``piv``, ``reason`` and float (TILE,) ``s``, ``best``, ``norm``, ``step``, ``old``.
-(Fields of the critic's one named tuple, not a nested one: a write through a named tuple nested in
-another did not reach the array in the inlined step.)"""
+(Fields of the critic's one named tuple: the watchdog and the improvement take that tuple.)"""
 
 
 @njit(**INLINE)

@@ -87,7 +87,7 @@ def _lanes_of(state):
     return None if cls is None or _KERNELS[cls].soa is None else _KERNELS[cls].soa
 
 
-@overload(lanes_workspace, inline="always")
+@overload(lanes_workspace)
 def _lanes_workspace(state, l, m):
     lanes = _lanes_of(state)
     if lanes is None:
@@ -96,7 +96,7 @@ def _lanes_workspace(state, l, m):
     return lambda state, l, m: workspace(l, m)
 
 
-@overload(lanes_load, inline="always")
+@overload(lanes_load)
 def _lanes_load(state, b0, count, w):
     lanes = _lanes_of(state)
     if lanes is None:
@@ -105,7 +105,7 @@ def _lanes_load(state, b0, count, w):
     return lambda state, b0, count, w: load(state, b0, count, w)
 
 
-@overload(lanes_store, inline="always")
+@overload(lanes_store)
 def _lanes_store(state, b0, count, w):
     lanes = _lanes_of(state)
     if lanes is None:
@@ -114,7 +114,9 @@ def _lanes_store(state, b0, count, w):
     return lambda state, b0, count, w: store(state, b0, count, w)
 
 
-@overload(lanes_step, inline="always")
+# Called, not inlined at the IR level: inlined (``overload(..., inline="always")``), the tile step's writes
+# to the lanes' arrays did not reach them (the guard's counts stayed at their loaded values).
+@overload(lanes_step)
 def _lanes_step(state, k, eta, f, g, eta_next, go, settings, w):
     lanes = _lanes_of(state)
     if lanes is None:
