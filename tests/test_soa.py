@@ -68,15 +68,17 @@ def test_the_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case, params, bound, fired", [
-    ("gain-limit", {"gain_limit": 3.0}, 1e100, lambda s, o: (s.guard["first_reason"] == 4).any()),
+    # by default a run has about 10 rejections (H not positive definite); over the limit, most steps are
+    ("gain-limit", {"gain_limit": 3.0}, 1e100, lambda s, o: (s.guard["rejected"] > 250).any()),
     ("watchdog", {"watchdog": 0.9}, 1e100, lambda s, o: (s.guard["fell_back"] >= 0).all()),
-    ("watchdog-late", {"watchdog": 1.5}, 1e100, lambda s, o: ((s.guard["fell_back"] > 0).any()
+    ("watchdog-late", {"watchdog": 1.02}, 1e100, lambda s, o: ((s.guard["fell_back"] > 0).any()
                                                              and (s.guard["fell_back"] < 0).any())),
-    ("diverged", {}, 0.55, lambda s, o: (o.diverged >= 0).any() and (o.diverged < 0).any()),
+    ("diverged", {}, 0.41, lambda s, o: (o.diverged >= 0).any() and (o.diverged < 0).any()),
 ])
 def test_every_branch_fires_alike_in_the_lanes(case, params, bound, fired):
-    """The guard's gain limit, the watchdog (at once and later, in some lanes of a tile only), and runs
-    that stop beside runs that go on (the divergence bound 0.55 on |x|, x(0) = 0.4)."""
+    """The guard's gain limit, the watchdog (at once in every lane; at step 2 in one lane of a tile, never
+    in the others), and a run that stops beside runs that go on (the bound 0.41 on |x|, x(0) = 0.4:
+    seed 8 passes it at step 3)."""
     both = _both("paper", 500, list(range(20)), params, bound)
     assert fired(*both[1]), case  # the branch does fire
     _assert_bitwise(both)
