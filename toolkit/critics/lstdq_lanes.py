@@ -1,4 +1,4 @@
-"""The LSTD-Q critic's step (:func:`toolkit.critics.lstdq.step`) on a tile of TILE runs, structure of
+"""The LSTD-Q critic's step (``toolkit.critics.lstdq.step``) on a tile of TILE runs, structure of
 arrays: every per-run array with the run (the lane) as its last axis, for the lanes' ensemble driver
 (:func:`toolkit.engine.soa.run_block_lanes`).
 
@@ -141,7 +141,7 @@ def store_lanes(st, b0, count, w):
 
 @njit(**INLINE)
 def step_lanes(k, eta, f, g, eta_next, go, se, w):
-    """:func:`toolkit.critics.lstdq.step` in every lane where ``go`` (TILE,) is 1, on the lanes'
+    """``toolkit.critics.lstdq.step`` in every lane where ``go`` (TILE,) is 1, on the lanes'
     transitions ``eta`` (l, TILE), ``f`` (m, TILE), ``g`` (TILE,), ``eta_next`` (l, TILE).
 
     The per-run step, lane by lane, in the same order of operations (so bitwise the same numbers):

@@ -185,7 +185,7 @@ def command_lanes(x, P, k, K, E, kc, eta, f):
 
 @njit(**INLINE)
 def reference_command_lanes(x, P, k, K, E, kc, eta, f):
-    """:func:`command_lanes` with the one gain ``K[k]`` (N, m, l) of every lane (the ``lqr`` reference)."""
+    """``command_lanes`` with the one gain ``K[k]`` (N, m, l) of every lane (the ``lqr`` reference)."""
     n, T = x.shape[0], x.shape[1]
     q = P.shape[1]
     m = f.shape[0]
