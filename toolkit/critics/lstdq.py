@@ -15,6 +15,7 @@ from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, h_from_theta_into, indices, policy_map
 from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, improve,
                     initial_gain, new_guard, report, safe_gains, watchdog)
+from .lstdq_lanes import LANES
 
 __all__ = ["LSTDQState", "LSTDQSettings", "SolveWorkspace", "solve_workspace", "add_sample", "evaluate", "LSTDQCritic", "KERNEL"]
 
@@ -195,7 +196,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
-KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace))
+KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, soa=LANES))
 
 
 class LSTDQCritic(CompiledMethod):
