@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from toolkit.critics import registry
-from toolkit.engine import fused
+from toolkit.engine import fused, soa
 from toolkit.jit import interpreted
 from toolkit.model.scenarios import build_scenario
 from toolkit.study.run import engine_inputs, fused_block, run
@@ -33,7 +33,8 @@ def test_the_traced_run_the_scored_ensemble_and_the_bare_one_share_one_compiled_
     fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)  # bench's bare ensemble
     state_cls = type(runner.state)
     assert len(_variants(fused.run_one, 1, state_cls)) == 1, fused.run_one.signatures
-    assert len(_variants(fused.run_block, 0, state_cls)) == 1, fused.run_block.signatures
+    ensemble = soa.run_block_lanes if soa.has_lanes(runner.state, runner.settings) else fused.run_block
+    assert len(_variants(ensemble, 0, state_cls)) == 1, ensemble.signatures
 
 
 def test_the_empty_arguments_have_the_types_of_the_real_ones():
