@@ -91,3 +91,16 @@ def test_a_compile_says_what_it_compiles_and_how_long_it_took():
     with compile_notice(stream=quiet):
         assert njit(slow_to_compile)(2) == 3  # a fraction of a second: no line
     assert quiet.getvalue() == ""
+
+
+def test_no_record_field_is_shadowed_by_an_attribute_of_numpys_record():
+    """Interpreted, a kernel reads ``rec.field`` from NumPy's record view, where an attribute of
+    ``np.record`` (``base``, ``size``, ``shape``, ...) wins over a field of the same name."""
+    import numpy as np
+
+    from toolkit.critics import baselines, drift, guard, paper, self_tuning
+    from toolkit.engine import score
+
+    attributes = set(dir(np.record))
+    for dtype in (guard.GUARD, drift.TRACK, paper.SCHEDULE, baselines.INDIRECT_TRACK, self_tuning.TRACK, score.SUMMARY):
+        assert not set(dtype.names) & attributes, sorted(set(dtype.names) & attributes)

@@ -48,7 +48,7 @@ GUARD = np.dtype([("rejected", np.int64), ("clipped", np.int64), ("h_not_pd_step
                   ("limit", np.float64), ("last_k", np.int64), ("up", np.int64), ("window", np.int64),
                   ("hold", np.int64), ("strikes", np.int64), ("safe", np.int64), ("trips", np.int64),
                   ("first_trip", np.int64), ("unsafe_trips", np.int64), ("certified", np.int64),
-                  ("lnorm", np.float64), ("base", np.float64), ("elong", np.float64), ("lwin", np.float64)],
+                  ("lnorm", np.float64), ("rise_from", np.float64), ("elong", np.float64), ("lwin", np.float64)],
                  align=True)
 """Per run: rejected and clipped updates, steps with H not positive definite, the first rejection
 (step and reason, -1 for none), the watchdog's step (-1 for none) and its limit on ``|eta|``; the
@@ -220,9 +220,9 @@ def _growth(rec, e2, settings):
     tripped = False
     if rec.lnorm > prev:
         if rec.up == 0:
-            rec.base = prev
+            rec.rise_from = prev
         rec.up += 1
-        rise = rec.lnorm - max(rec.base, rec.elong)
+        rise = rec.lnorm - max(rec.rise_from, rec.elong)
         fast = np.log(e2) - rec.elong > 4.0 * log_growth  # growth^2 in one sample: no noise does that
         if (rec.up >= settings.grow_steps and rise > 2.0 * log_growth) or fast:
             rec.up = 0
