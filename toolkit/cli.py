@@ -301,7 +301,8 @@ def _choose_engine(argv: list[str]) -> None:
     ``--engine``/``OCC_ENGINE`` asks for it, or, on ``auto``, for a run of at most
     :data:`INTERPRET_MAX_STEPS` steps. Only for the command line itself (:func:`main` without ``argv``): a
     process that calls :func:`main` with arguments (a test, a notebook) keeps its kernels as it imported them.
-    A bad value is left to the full parser, which names it."""
+    A bad ``OCC_ENGINE`` is refused here, by name; a bad ``--engine`` or ``--steps`` is left to the full
+    parser, which names it."""
     if not argv or argv[0] != "simulate" or "numba" in sys.modules:
         return
     pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
