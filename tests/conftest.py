@@ -1,3 +1,4 @@
+import fcntl
 import os
 import sys
 from pathlib import Path
@@ -13,11 +14,27 @@ def compiled_drivers(request):
     """For a session of more than 50 tests (the suite, the fast lane): every method's drivers compiled
     (or loaded from the cache) first, one process per core, so that a fresh clone's cold compile runs
     two at a time instead of one test after another (``occ compile``). ``OCC_TEST_PRECOMPILE=0`` skips
-    it; a session of a few tests compiles on first use."""
+    it; a session of a few tests compiles on first use.
+
+    Under pytest-xdist (``-n``) every worker has this session fixture: a lock file in the pytest cache
+    lets one worker compile (with a process per core) while the others wait, then load the cache."""
     if request.session.testscollected > 50 and os.environ.get("OCC_TEST_PRECOMPILE", "1") != "0":
         from toolkit.study.precompile import precompile
 
-        precompile(workers=os.cpu_count() or 1)
+        lock = request.config.cache.mkdir("occ") / "precompile.lock"
+        with open(lock, "w") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            precompile(workers=os.cpu_count() or 1)
+
+
+def pytest_collection_modifyitems(items):
+    """Under ``pytest -n N --dist loadgroup`` (the README's command) a test file runs on one worker, as
+    ``--dist loadfile`` would (its module fixtures are built once), except the files that name their own
+    group: the notebooks and the site's build share one (``docs``), so the build reads the notebooks'
+    executions from the docs' cache in collection order. Without pytest-xdist the marker does nothing."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
 
 
 @pytest.fixture(scope="session")

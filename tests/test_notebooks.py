@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.xdist_group("docs")  # the site's build (tests/test_site.py) follows on this worker
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
 DOCS_CACHE = ROOT / "docs" / "_build" / ".jupyter_cache"

@@ -10,6 +10,7 @@ files identical to an uninterrupted run, except the wall-time field ``wall_s`` o
 from __future__ import annotations
 
 import json
+import os
 import random
 import signal
 import subprocess
@@ -168,6 +169,28 @@ def test_sigterm_of_reproduce_leaves_no_temporary_folder_and_no_old_report(tmp_p
     assert json.loads((out / "report.json").read_text())["status"] == "interrupted"
     assert sorted(p.name for p in out.iterdir() if p.name != MARKER) == ["report.json"]
     assert not list(tmp_path.glob(".rep.*")), list(tmp_path.glob(".rep.*"))
+
+
+@pytest.mark.slow  # a cold compile started, then stopped: about 10 s
+def test_sigterm_of_reproduce_while_it_compiles_marks_it_interrupted_and_stops_the_compiles(tmp_path):
+    """Was: a signal during the compile ahead (before the run's ``try``) left the status "running" with
+    exit 130, and the pool's exit waited for the compiles in its workers to finish."""
+    out = tmp_path / "rep"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}  # every driver compiles: minutes
+    proc = subprocess.Popen([*PY, "reproduce", "--out", str(out), "--no-progress"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 60
+    while not (out / "report.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # the compile's workers are started and busy
+    assert proc.poll() is None, "reproduce ended before the kill"
+    assert json.loads((out / "report.json").read_text())["status"] == "running"
+    stopped = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - stopped < 30, "the compiles ran on after the signal"
+    assert json.loads((out / "report.json").read_text())["status"] == "interrupted"
 
 
 def test_a_closed_pipe_ends_quietly():

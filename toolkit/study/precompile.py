@@ -11,13 +11,14 @@ two workers halve the wait on two cores). ``occ compile`` and ``occ reproduce`` 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import shutdown
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import build_scenario
@@ -105,9 +106,10 @@ def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
         for name in names:
             report(warm_method(name))
         return done
-    with ProcessPoolExecutor(max_workers=min(workers, len(names)),
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(warm_method, name) for name in names]
-        for fut in as_completed(futures):
-            report(fut.result())
+    # A pool whose exit terminates its workers: an interrupt (Ctrl-C, SIGTERM of occ reproduce) ends the
+    # compiles at once instead of waiting minutes for them; a worker also ends if this process is killed.
+    with multiprocessing.get_context("spawn").Pool(min(workers, len(names)), initializer=shutdown.worker_start,
+                                                   initargs=(os.getpid(),)) as pool:
+        for item in pool.imap_unordered(warm_method, names):
+            report(item)
     return done

@@ -149,11 +149,11 @@ def reproduce(out, show_progress: bool = True) -> dict:
     result_set = ResultSet(out, "report.json", "reproduce")
     tmp = result_set.begin({"command": "reproduce"})
     t_start = time.perf_counter()
-    precompile(workers=os.cpu_count() or 1, stream=None if show_progress else False)  # the drivers, cores at once
     tasks = len(WEIGHT_CASES) * 2 + 2 + len(EPISODIC) + 2 + 2
     bar = Progress(tasks, label="reproduce Section IV", enabled=show_progress)
     rows, files = [], []
-    try:
+    try:  # from the status "running" on, whatever ends the run (the compile's minutes included) marks it
+        precompile(workers=os.cpu_count() or 1, stream=None if show_progress else False)  # the drivers, cores at once
         # --- paper scenario, the three weight cases (Figs. 2-10) ---------------------------------
         dt = build_scenario("paper").spec.sample_time
         by_case = {}
