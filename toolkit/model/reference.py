@@ -93,6 +93,19 @@ class Reference:
         ``valid[i]`` is False where ``p(start+i+1)`` is a re-trigger rather than ``U p(start+i)``.
         ``p_start`` is ``p(start)`` (default: ``p0`` at ``start = 0``; a long run passes the last state).
         """
+        key = (steps, start, None if p_start is None else np.asarray(p_start, dtype=float).tobytes())
+        memo = self.__dict__.setdefault("_states_memo", {})  # a pure function of the frozen fields: kept, copied out
+        if key not in memo:
+            if len(memo) >= 4:
+                memo.pop(next(iter(memo)))
+            memo[key] = self._compute_states(steps, start, p_start)
+        p, valid = memo[key]
+        return p.copy(), valid.copy()
+
+    def __getstate__(self) -> dict:  # a pickled reference (a sweep's worker) leaves the memo behind
+        return {k: v for k, v in self.__dict__.items() if k != "_states_memo"}
+
+    def _compute_states(self, steps: int, start: int, p_start) -> tuple[np.ndarray, np.ndarray]:
         p = np.empty((steps + 1, self.q))
         valid = np.ones(steps, dtype=bool)
         p[0] = self.p0 if p_start is None else p_start
