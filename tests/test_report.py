@@ -31,6 +31,29 @@ def test_verify_case_file(tmp_path, capsys):
     assert "short" in capsys.readouterr().out
 
 
+def test_verify_on_two_processes_gives_the_rows_of_one():
+    """``occ verify`` runs cases on one process per core: the same rows, in the cases' order (wall time aside)."""
+    from toolkit.study.verify import Case, verify
+
+    cases = [Case("short-lqr", method="lqr", seeds=2), Case("short-critic", R1=0.05, seeds=3),
+             Case("short-episodic", scenario="episodic", method="lqr", seeds=1)]
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    one, two = verify(cases), verify(cases, workers=2)
+    assert [r["case"] for r in two] == ["short-lqr", "short-critic", "short-episodic"]
+    assert drop(two) == drop(one)
+
+
+def test_a_divergence_pickles_whole():
+    """A worker process's DivergenceError reaches its parent with its fields (was: unpickling failed)."""
+    import pickle
+
+    from toolkit.errors import DivergenceError
+
+    back = pickle.loads(pickle.dumps(DivergenceError(11, "the position is beyond 1e100", state_size=4e109)))
+    assert (back.step, back.reason, back.state_size, str(back)) == (
+        11, "the position is beyond 1e100", 4e109, "diverged at step 11 (state size max|eta| = 4e+109): the position is beyond 1e100")
+
+
 @pytest.mark.parametrize("text, match", [
     ('[[case]]\nname = "x"\nlambda = 0.9\n', "unknown fields"),
     ('[[case]]\nscenario = "paper"\n', "'name' is required"),

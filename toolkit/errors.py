@@ -61,3 +61,6 @@ class DivergenceError(RuntimeError):
         self.state_size = None if state_size is None else float(state_size)
         size = "" if state_size is None else f" (state size max|eta| = {self.state_size:.3g})"
         super().__init__(f"diverged at step {step}{size}: {reason}")
+
+    def __reduce__(self):  # pickled by its fields: a worker process's error reaches its parent whole
+        return (type(self), (self.step, self.reason, self.state_size))

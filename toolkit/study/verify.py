@@ -3,16 +3,20 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..model.tasks import TaskFamily, draw_tasks
+from ..shutdown import worker_start
 from ..validation import check_nonnegative_int
 from .checks import TOLERANCES, case_statistics, within_tolerance
 from .certify import across_seeds as certificates_across_seeds
@@ -223,13 +227,17 @@ def _verify_family(case: Case) -> dict:
             "wall_s": float(sum(r.wall_s for r in rows))}
 
 
-def verify(cases) -> list[dict]:
+def verify(cases, workers: int = 1) -> list[dict]:
     """Run each case (without traces) and compare its statistics with their tolerances.
 
     Parameters
     ----------
     cases : iterable of Case
         The cases (:data:`CASES` holds the gated ones).
+    workers : int, optional
+        Processes running cases at once (1: in this process; ``occ verify`` takes one per core). The
+        largest case starts first; each worker's ensembles get an equal share of the cores' threads. The
+        rows are the same, in the order of ``cases``.
 
     Returns
     -------
@@ -249,7 +257,41 @@ def verify(cases) -> list[dict]:
     >>> result["passed"], result["stats"]["K1_median"]
     (True, 0.0)
     """
-    return [verify_case(c) for c in cases]
+    cases = list(cases)
+    workers = check_nonnegative_int("workers", workers, minimum=1)
+    if workers == 1 or len(cases) < 2:
+        return [verify_case(c) for c in cases]
+    workers = min(workers, len(cases))
+    order = sorted(range(len(cases)), key=lambda i: -_case_steps(cases[i]))
+    rows: list = [None] * len(cases)
+    # A pool whose exit terminates its workers: an interrupt ends the cases at once; a worker ends with its
+    # parent even if that is killed (shutdown.worker_start).
+    with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_start,
+                                                   initargs=(os.getpid(), max(1, _cores() // workers))) as pool:
+        for i, row in pool.imap_unordered(_indexed_case, [(i, cases[i]) for i in order]):
+            rows[i] = row
+    return rows
+
+
+def _case_steps(case: Case) -> int:
+    """The seed-steps of a case (what it costs, roughly): the largest runs first."""
+    if case.scenario == "family":
+        return case.tasks * case.seeds * TaskFamily().steps
+    return case.seeds * build_scenario(case.scenario).steps
+
+
+def _indexed_case(item: tuple) -> tuple:
+    i, case = item
+    return i, verify_case(case)
+
+
+def _worker_start(parent: int, threads: int) -> None:
+    worker_start(parent)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def table(rows: list[dict]) -> str:
