@@ -41,15 +41,17 @@ class Compiled:
 
 
 def warm_method(name: str) -> Compiled:
-    """Compile (or load from the cache) every driver ``name`` runs: the ensemble and the traced path on
-    a :data:`WARM_STEPS`-step ``paper`` scenario, and the episodic profile's re-triggered reference (one
-    compiled variant of the loop serves them all), and the per-step entry a Python loop calls (the
-    robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
+    """Compile (or load from the cache) every driver ``name`` runs: the ensemble (in lanes and per run, for
+    a method that has lanes) and the traced path on a :data:`WARM_STEPS`-step ``paper`` scenario, and the
+    episodic profile's re-triggered reference (one compiled variant of the loop serves them all), and the
+    per-step entry a Python loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one
+    transition."""
     start = time.perf_counter()
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
         run(sc, name, seeds=(0,), traces=False)
         run(sc, name, seeds=(0,), traces=True)
+    run(sc, name, seeds=(0,), traces=False, lanes=False)  # a method with lanes: its per-run ensemble too (the fallback's)
     method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
     l, m = sc.problem.l, sc.problem.m
     eta = np.full((1, l), 0.4)
