@@ -6,7 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from toolkit.model.scenarios import build_scenario
+# Under pytest-xdist (``-n N``) each worker, and the occ processes its tests start, gets an equal share of
+# the cores for Numba's threads: two workers with a thread per core each would oversubscribe the cores (the
+# OpenMP threads spin while they wait). Read by Numba at its import, which comes after this.
+_XDIST_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _XDIST_WORKERS > 1:
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // _XDIST_WORKERS)))
+
+from toolkit.model.scenarios import build_scenario  # noqa: E402 - after the thread count is set
 
 
 @pytest.fixture(scope="session", autouse=True)
