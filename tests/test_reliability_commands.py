@@ -30,7 +30,6 @@ def _bench_choices() -> list[str]:
 CHEAP = {  # the cheapest invocation of each subcommand; {out} and {config} are filled in
     "simulate": ["simulate", "--method", "lqr", "--steps", "20", "--out", "{out}", "--no-progress"],
     "compare": ["compare", "--scenario", "paper", "--seeds", "1", "--method", "lqr"],
-    "reproduce": ["reproduce", "--out", "{out}", "--no-progress"],
     "verify": ["verify", "--case", "lstdq_paper_S1-1_R1-0.2", "--seeds", "1"],
     "sweep": ["sweep", "--config", "{config}", "--out", "{out}", "--workers", "1", "--no-progress"],
     "tune": ["tune", "--method", "paper", "--trials", "2", "--batch", "2", "--seeds", "1000", "--steps", "30",
@@ -48,9 +47,19 @@ BENCH = {
     "generalise": ["bench", "generalise", "--tasks", "1", "--method", "lqr:noise=0", "--family-option", "steps=200",
                    "--family-option", "warmup=20", "--no-figures", "--no-progress"],
 }
-SLOW = {"reproduce", "bench core", "bench robot", "bench dimension", "bench longrun"}
+SLOW = {"bench core", "bench robot", "bench dimension", "bench longrun"}
+ELSEWHERE = {"reproduce": ("test_report.py", "test_reproduce_writes_every_figure_and_the_report")}
+"""Subcommands whose cheapest run is a whole study another test runs already (and checks more of)."""
 
-CASES = [c for c in _subcommands() if c != "bench"] + [f"bench {w}" for w in _bench_choices()]
+CASES = [c for c in _subcommands() if c != "bench" and c not in ELSEWHERE] + [f"bench {w}" for w in _bench_choices()]
+
+
+def test_the_subcommands_run_elsewhere_are_run_there():
+    from pathlib import Path
+
+    for command, (file, test) in ELSEWHERE.items():
+        text = (Path(__file__).parent / file).read_text()
+        assert f"def {test}(" in text and f'main(["{command}"' in text, (command, file, test)
 
 
 def _args(case: str, tmp_path) -> list[str]:
@@ -71,7 +80,7 @@ def _args(case: str, tmp_path) -> list[str]:
 def test_every_subcommand_runs(tmp_path, capsys, case):
     code = main(_args(case, tmp_path))
     out, err = capsys.readouterr()
-    assert code in (0, 1) if case in ("verify", "reproduce") else code == 0, err  # 1: a check failed, not an error
+    assert code in (0, 1) if case == "verify" else code == 0, err  # 1: a check failed, not an error
     assert "internal error" not in err and "Traceback" not in err, err
     if case == "bench longrun":
         record = json.loads(out.strip().splitlines()[-1])
