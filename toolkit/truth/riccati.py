@@ -223,7 +223,11 @@ def _doubling(A, G, S, tol, max_iter, H, done):
     changes by at most ``tol`` relative (``done``), or stops where ``H`` is not finite or above 1e150 (no
     stabilising solution: not ``done``). ``W = I + G H`` is factored once (Gaussian elimination with partial
     pivoting) for both ``W^-1 A`` and ``W^-1 G``; every product is a loop over the l x l entries, in scratch
-    arrays allocated once (NumPy's calls cost more than the arithmetic of a 2 x 2 system)."""
+    arrays allocated once (NumPy's calls cost more than the arithmetic of a 2 x 2 system).
+
+    The engine's :func:`toolkit.engine.dare.dare_gain` (``indirect``'s DARE at every step) is the same
+    iteration, kept apart on purpose: this is the ground truth the engine's is checked against (and both
+    against python-control's ``dare``), and the truth's layer does not import the engine's."""
     N, l = A.shape[0], A.shape[1]
     Ak, Gk, Hk, Hn = np.empty((l, l)), np.empty((l, l)), np.empty((l, l)), np.empty((l, l))
     W, V, T = np.empty((l, l)), np.empty((l, 2 * l)), np.empty((l, l))
