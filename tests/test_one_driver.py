@@ -50,3 +50,24 @@ def test_the_empty_arguments_have_the_types_of_the_real_ones():
     assert numba.typeof(fused.no_scoring()) == numba.typeof(scoring)
     assert numba.typeof(fused.no_reference(pb.m, pb.l)) == numba.typeof(np.ascontiguousarray(truth.K_opt))
     assert fused.no_truth(pb.n, pb.l - pb.n, pb.m).K_opt.shape[0] == 0
+
+
+def test_occ_reproduce_compiles_ahead_only_what_it_runs():
+    """Its compile ahead leaves out the per-step entry of the methods it does not put on the arm and the
+    per-run ensemble of a method with lanes (the fallback's), minutes of compile for lstdq and paper."""
+    import subprocess
+    import sys
+
+    code = """if True:
+        from toolkit.critics import registry
+        from toolkit.engine import fused, protocol
+        from toolkit.study.precompile import precompile
+        precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,),
+                   per_run=False)
+        states = lambda d: sorted({a.instance_class.__name__ for s in d.signatures for a in s if hasattr(a, "instance_class")})
+        print(" ".join(states(protocol.observe)), "|", " ".join(states(fused.run_block)))
+    """
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    stepped, per_run = out.split("|")
+    assert "LSTDQState" not in stepped and "DriftState" in stepped, out
+    assert "LSTDQState" not in per_run, out

@@ -40,26 +40,32 @@ class Compiled:
     wall_s: float
 
 
-def warm_method(name: str) -> Compiled:
-    """Compile (or load from the cache) every driver ``name`` runs: the ensemble (in lanes and per run, for
-    a method that has lanes) and the traced path on a :data:`WARM_STEPS`-step ``paper`` scenario, and the
-    episodic profile's re-triggered reference (one compiled variant of the loop serves them all), and the
-    per-step entry a Python loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one
-    transition."""
+def warm_method(name: str, per_step: bool = True, per_run: bool = True) -> Compiled:
+    """Compile (or load from the cache) the drivers ``name`` runs: the ensemble and the traced path on a
+    :data:`WARM_STEPS`-step ``paper`` scenario and the episodic profile's re-triggered reference (one
+    compiled variant of the loop serves them all); with ``per_run``, for a method that has lanes, its
+    per-run ensemble too (the guard's fallback runs there); with ``per_step``, the per-step entry a Python
+    loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
     start = time.perf_counter()
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
         run(sc, name, seeds=(0,), traces=False)
         run(sc, name, seeds=(0,), traces=True)
-    run(sc, name, seeds=(0,), traces=False, lanes=False)  # a method with lanes: its per-run ensemble too (the fallback's)
-    method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
-    l, m = sc.problem.l, sc.problem.m
-    eta = np.full((1, l), 0.4)
-    method.observe(0, eta, np.zeros((1, m)), np.zeros(1), 0.99 * eta, True)
+    if per_run:
+        run(sc, name, seeds=(0,), traces=False, lanes=False)
+    if per_step:
+        method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
+        l, m = sc.problem.l, sc.problem.m
+        eta = np.full((1, l), 0.4)
+        method.observe(0, eta, np.zeros((1, m)), np.zeros(1), 0.99 * eta, True)
     return Compiled(name, time.perf_counter() - start)
 
 
-def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
+def _warm(job: tuple) -> Compiled:
+    return warm_method(*job)
+
+
+def precompile(methods=None, workers: int = 2, stream=None, per_step=None, per_run: bool = True) -> list[Compiled]:
     """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
     once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
 
@@ -71,6 +77,11 @@ def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
         Processes compiling at once (1: in this process).
     stream : file, None or False
         Where the progress lines go (None: stderr; False: nowhere).
+    per_step : iterable of str, optional
+        The methods whose per-step entry (the robot loop's) is compiled too (default: all of ``methods``;
+        ``occ reproduce`` runs the arm with the recommended critic only).
+    per_run : bool, optional
+        Also a lanes method's per-run ensemble, which only the guard's fallback runs (True).
 
     Returns
     -------
@@ -89,6 +100,8 @@ def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
         An unknown method name, or ``workers`` below 1.
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
+    stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
+    jobs = [(name, name in stepping, bool(per_run)) for name in names]
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream
@@ -105,13 +118,13 @@ def precompile(methods=None, workers: int = 2, stream=None) -> list[Compiled]:
         print(f"compile: the drivers of {', '.join(names)} ({min(workers, len(names))} at once; once per "
               "installation, cached after)", file=out, flush=True)
     if workers == 1 or len(names) == 1:
-        for name in names:
-            report(warm_method(name))
+        for job in jobs:
+            report(_warm(job))
         return done
     # A pool whose exit terminates its workers: an interrupt (Ctrl-C, SIGTERM of occ reproduce) ends the
     # compiles at once instead of waiting minutes for them; a worker also ends if this process is killed.
     with multiprocessing.get_context("spawn").Pool(min(workers, len(names)), initializer=shutdown.worker_start,
                                                    initargs=(os.getpid(),)) as pool:
-        for item in pool.imap_unordered(warm_method, names):
+        for item in pool.imap_unordered(_warm, jobs):
             report(item)
     return done
