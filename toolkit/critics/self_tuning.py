@@ -54,25 +54,28 @@ from ..jit import records
 from ..validation import as_matrix, check_in_open_closed, check_nonnegative_int, check_positive, check_range, \
     check_symmetric_pd
 from .base import CompiledMethod
-from .basis import QuadraticBasis, dimensions, indices, policy_map
+from .basis import QuadraticBasis, dimensions, h_at, indices, policy_map
 from .drift_estimator import age_window, improve_at
 from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, initial_gain,
                     new_guard, report, safe_gains, watchdog)
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
-from .self_tuning_checks import cusum_step, cusum_threshold, relative_gain_error
+from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, cusum_step, cusum_threshold, excited_basis,
+                                 excited_definite, regulator_definite, relative_gain_error)
 
 __all__ = ["TRACK", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
 
 TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("changes", np.int64),
                   ("first_change", np.int64), ("last_change", np.int64), ("cd_n", np.int64),
                   ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
-                  ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64)],
+                  ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64),
+                  ("gz", np.float64), ("zz", np.float64), ("h_rejected", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
 running mean and variance of the log residual; the residual variance ``s2``; the exploration factor
 of the next step, the gain's relative standard error; the window's excitation of p and of x (K2 is
-held while p is unexcited). The fallback's record is the guard's."""
+held while p is unexcited); the window's sums of ``w g`` and ``w |z|^2`` (the prior's scale); the gain
+steps refused by ``h_test``. The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
@@ -90,6 +93,7 @@ class SelfTuningState(NamedTuple):
     K0: np.ndarray
     guard: np.ndarray
     Ksafe: np.ndarray
+    zmom: np.ndarray  # (B, d, d): sum lambda^i w z z' over the window, the directions the data excite
 
 
 class SelfTuningSettings(NamedTuple):
@@ -117,6 +121,9 @@ class SelfTuningSettings(NamedTuple):
     grow_steps: int  # ... over at least this many consecutive rising steps
     fallback_hold: int  # samples the fallback holds the safe gain (memory)
     fallback_mean: float  # forgetting of the monitor's reference mean (five memories)
+    h_test: int  # what (52) requires positive definite: an index of H_TESTS
+    excited_tol: float  # h_test "excited": the relative eigenvalue of zmom below which a direction is unexcited
+    prior: float  # Tikhonov weight towards s I (s the window's utility per |z|^2), relative to trace(M0)/p
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -136,6 +143,9 @@ class SelfTuningWorkspace(NamedTuple):
     Hinv: np.ndarray
     H: np.ndarray
     gw: GainWorkspace
+    Hs: np.ndarray  # (d, d): the block of H that h_test checks, its Cholesky factor, the excited directions
+    Ls: np.ndarray
+    U: np.ndarray
 
 
 @njit(**JIT)
@@ -145,7 +155,8 @@ def workspace(state, settings, l, m):
     return SelfTuningWorkspace(rows, cols, np.empty(d), np.empty(p), np.empty(r), np.empty((p, r)), np.zeros((d, l)),
                                solve_workspace(2 * p), np.empty((p, p)), np.empty((p, p)), np.empty((p, p)),
                                np.empty((p, 2 * p)), np.empty((p, m, l)), np.empty((m, m)), np.empty((d, d)),
-                               gain_workspace(l, m))
+                               gain_workspace(l, m), np.empty((d, d)), np.empty((d, d)),
+                               np.empty((d, d)))
 
 
 @njit(**JIT)
@@ -165,6 +176,20 @@ def _restart(st, b):
         gmom[b, 1, a] = 0.0
         theta[b, a] = theta_init[b, a]
         theta[b, p + a] = 0.0
+    st.zmom[b, :, :] = 0.0
+    st.track[b].gz = 0.0
+    st.track[b].zz = 0.0
+
+
+@njit(**JIT)
+def _refuse(guard, b, k):
+    """A gain step refused for H not positive definite where it is determined: the guard's record."""
+    rec = guard[b]
+    rec.rejected += 1
+    rec.h_not_pd_steps += 1
+    if rec.first_step < 0:
+        rec.first_step = k
+        rec.first_reason = 1  # H not positive definite (Lemma 2)
 
 
 @njit(**JIT)
@@ -192,6 +217,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec.last_k = k
     for _ in range(gap):
         age_window(st.theta, st.mom, st.cmom, st.gmom, b, lam, True)  # (39) and the drift model's anchor
+        st.zmom[b] *= lam
     # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
     if fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard) > 0:
         rec.explore = se.explore_max
@@ -237,6 +263,12 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     rec.s2 = rn2 if rec.since == 0 else lam * rec.s2 + delta * rn2  # the residual variance over the memory
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
     add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)  # the sums of (21)
+    zmom = st.zmom[b]
+    for i in range(l + m):
+        for j in range(l + m):
+            zmom[i, j] += w * z[i] * z[j]  # the excited directions of z
+    rec.gz = lam * rec.gz + w * g
+    rec.zz = lam * rec.zz + w * z2
     ex_p = 0.0
     ex_x = 0.0
     for i in range(n, l):
@@ -253,14 +285,31 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         trace += mom[0, a, a]
     mu0 = se.reg * trace / p + 1e-300
     mu1 = se.reg_drift * trace / p + 1e-300
+    mup = se.prior * trace / p
     held = holding(st.guard, b)
     can_improve = rec.since >= se.first_improve and not held
+    excited = -1  # the excited directions of this step's window, once needed
     for sw in range(2):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
-        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
+        if mup > 0.0 and rec.zz > 0.0:  # towards s I as well: mu0 |theta - prev|^2 + mup |theta - s I|^2
+            scale = rec.gz / rec.zz  # the utility per unit |z|^2: H >= diag(S, R) has this size
+            for a in range(p):
+                theta[a] = (mu0 * theta[a] + (mup * scale if rows[a] == cols[a] else 0.0)) / (mu0 + mup)
+        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0 + mup, mu1), ws.system)  # (21)
         if not can_improve:
             break
+        if se.h_test > H_INPUTS:  # Lemma 2 on the part of H the gain and the data determine
+            h_at(theta, delta, p, rows, cols, ws.H)
+            definite = se.h_test == H_EXCITED or regulator_definite(ws.H, l, n, ws.Hs, ws.Ls)
+            if definite and se.h_test >= H_EXCITED:
+                if excited < 0:
+                    excited = excited_basis(zmom, se.excited_tol, ws.U)
+                definite = excited_definite(ws.H, ws.U, excited, ws.Hs, ws.Ls)
+            if not definite:
+                _refuse(st.guard, b, k)
+                rec.h_rejected += 1
+                break
         if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
             break
     # --- exploration (43) from the gain's standard error -----------------------------------------------
@@ -351,7 +400,7 @@ class SelfTuningCritic(CompiledMethod):
                  reg_drift: float = 5.912e-4,  # drift's calibration (benchmarks/calibration/drift_gates)
                  k2_hold: float = 1e-3,  # as drift (docs/studies/critic11.md)
                  H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 1e4,
-                 max_gain_step: float = 0.5):  # the guard as every critic's; the watchdog the last resort only
+                 max_gain_step: float = 0.5, h_test: int = 0, excited_tol: float = 1e-4, prior: float = 0.0):  # the guard as every critic's; the watchdog the last resort only
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
@@ -370,8 +419,10 @@ class SelfTuningCritic(CompiledMethod):
             reg=check_range("reg", reg, 0.0, 1.0), reg_drift=check_range("reg_drift", reg_drift, 0.0, 1e3),
             k2_hold=check_range("k2_hold", k2_hold, 0.0, 1.0), gain_limit=check_positive("gain_limit", gain_limit),
             max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
-            require_h_pd=bool(require_h_pd), watchdog=check_positive("watchdog", watchdog),
-            **fallback_settings(True, growth, grow_steps, memory))
+            require_h_pd=bool(require_h_pd) and h_test == H_FULL, watchdog=check_positive("watchdog", watchdog),
+            **fallback_settings(True, growth, grow_steps, memory),
+            h_test=int(check_range("h_test", h_test, 0, len(H_TESTS) - 1, True)) if require_h_pd else H_INPUTS,
+            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), prior=check_range("prior", prior, 0.0, 1e6))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = records(batch, TRACK)
@@ -384,7 +435,7 @@ class SelfTuningCritic(CompiledMethod):
             mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
             theta_init=np.broadcast_to(theta0, (batch, p)).copy(), track=track,
             K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch),
-            Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))))
+            Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))), zmom=np.zeros((batch, l + m, l + m)))
         super().__init__(state, settings, batch)
 
     @property
@@ -401,5 +452,6 @@ class SelfTuningCritic(CompiledMethod):
                             changes_detected=int(rec["changes"]),
                             first_change_step=None if rec["first_change"] < 0 else int(rec["first_change"]),
                             gain_relative_se_last=float(rec["se_rel"]),
+                            h_test=H_TESTS[self.settings.h_test], h_test_rejections=int(rec["h_rejected"]),
                             exploration_factor_last=float(rec["explore"])))
         return out

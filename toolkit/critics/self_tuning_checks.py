@@ -10,9 +10,18 @@ import numpy as np
 from numba import njit
 
 from ..engine.config import JIT
-from ..engine.linalg import solve
+from ..engine.linalg import is_pd, solve
 
-__all__ = ["LOG_FLOOR", "cusum_step", "relative_gain_error", "average_run_length", "cusum_threshold"]
+__all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "relative_gain_error", "regulator_definite", "excited_basis",
+           "excited_definite", "average_run_length", "cusum_threshold"]
+
+H_TESTS = ("full", "inputs", "regulator", "excited", "regulator-excited")
+"""What the gain step (52) requires positive definite (``h_test``, an index of this tuple): ``full`` all of
+H (Lemma 2, the guard's test), ``inputs`` only H_ff (the guard's test of (52) alone), ``regulator`` the
+block of ``[x; f]`` (Lemma 2 on the invariant subspace p = 0, :func:`regulator_definite`), ``excited`` H on
+the span of the samples ``z`` (Lemma 2 where the data determine H, :func:`excited_definite`),
+``regulator-excited`` both of the last two."""
+H_FULL, H_INPUTS, H_REGULATOR, H_EXCITED, H_BOTH = 0, 1, 2, 3, 4
 
 LOG_FLOOR = 1e-300
 """Added to ``w res^2`` before its log: a residual that is exactly zero stays finite."""
@@ -118,6 +127,58 @@ def relative_gain_error(b, theta, mom, cmom, K, n, l, lam, s2, ws):
                     s += G[a, u, v] * Z[a, c] * G[c, u, v]
             var += max(s, 0.0)
     return math.sqrt(s2 * var) / max(math.sqrt(norm), 1e-12)
+
+@njit(**JIT)
+def regulator_definite(H, l, n, Hs, Ls):
+    """Lemma 2 on the invariant subspace ``p = 0``: the block of ``z = [x; 0; f]`` of H positive definite.
+
+    The subspace ``p = 0`` is invariant under (47) (``A = diag(Ae, U)``, ``B = [Be; 0]``), so the
+    Q-function restricted to it is the Q-function of the regulation of x alone, whose H (the ``[x; f]``
+    rows and columns of (14)) is positive definite by Lemma 2 of that problem. The closed loop's
+    eigenvalues are those of ``Ae - Be K1`` and of ``U``: K1, the gain of that block, decides stability,
+    and the ``p`` rows (estimated only while the decaying reference excites them) do not enter it.
+    ``Hs``, ``Ls`` (d, d) are workspaces."""
+    m = H.shape[0] - l
+    k = n + m
+    for i in range(k):
+        ii = i if i < n else l + i - n
+        for j in range(k):
+            Hs[i, j] = H[ii, j if j < n else l + j - n]  # the [x; f] rows and columns of (14)
+    return is_pd(Hs[:k, :k], 0.0, Ls)
+
+
+@njit(**JIT)
+def excited_basis(zmom, tol, U):
+    """The directions of z the window's samples excite: the eigenvectors of ``zmom = sum lambda^i w z z'``
+    (d, d) whose eigenvalues exceed ``tol`` times the largest, into the first columns of ``U`` (d, d).
+    Returns their number."""
+    d = zmom.shape[0]
+    ev, V = np.linalg.eigh(zmom)
+    floor = tol * ev[d - 1]
+    k = 0
+    for c in range(d):
+        if ev[c] > floor:
+            for i in range(d):
+                U[i, k] = V[i, c]
+            k += 1
+    return k
+
+
+@njit(**JIT)
+def excited_definite(H, U, k, Hs, Ls):
+    """Lemma 2 where the data determine H: ``U' H U`` positive definite for the k excited directions
+    ``U[:, :k]`` (:func:`excited_basis`); along a direction z never takes, ``z' H z`` is the prior's and
+    the regularisation's, not the data's."""
+    d = H.shape[0]
+    for a in range(k):
+        for c in range(k):
+            s = 0.0
+            for i in range(d):
+                for j in range(d):
+                    s += U[i, a] * H[i, j] * U[j, c]
+            Hs[a, c] = s  # U' H U
+    return is_pd(Hs[:k, :k], 0.0, Ls)
+
 
 def average_run_length(h: float, k: float) -> float:
     """Siegmund's approximation of the in-control average run length of a one-sided CUSUM of unit-variance
