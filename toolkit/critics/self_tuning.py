@@ -32,7 +32,11 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   over ``grow_steps`` steps, never to one not measured so (``K0`` included), and is held ``memory``
   samples (longer after each failed retry) while the estimator keeps learning; the critic explores at
   its budget after every trip. The guard's watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good)
-  stays as the last resort.
+  stays as the last resort;
+* Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
+  definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
+  on the directions of z the window excites; the p rows, excited only while the decaying reference is,
+  leave the whole H indefinite on most steps of two coupled axes while the gain is right.
 
 Every quantity compared with another is a ratio of the same units (``w res^2`` against its own
 running scale, ``se_rel`` relative to ``|K1|``), so multiplying S and R by one factor scales theta
@@ -60,7 +64,7 @@ from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings,
                     new_guard, report, safe_gains, watchdog)
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, cusum_step, cusum_threshold, excited_basis,
-                                 excited_definite, regulator_definite, relative_gain_error)
+                                 excited_definite, refuse_gain, regulator_definite, relative_gain_error)
 
 __all__ = ["TRACK", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
 
@@ -68,14 +72,13 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
                   ("first_change", np.int64), ("last_change", np.int64), ("cd_n", np.int64),
                   ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
                   ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64),
-                  ("gz", np.float64), ("zz", np.float64), ("h_rejected", np.int64)],
+                  ("h_rejected", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
 running mean and variance of the log residual; the residual variance ``s2``; the exploration factor
 of the next step, the gain's relative standard error; the window's excitation of p and of x (K2 is
-held while p is unexcited); the window's sums of ``w g`` and ``w |z|^2`` (the prior's scale); the gain
-steps refused by ``h_test``. The fallback's record is the guard's."""
+held while p is unexcited); the gain steps refused by ``h_test``. The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
@@ -122,8 +125,7 @@ class SelfTuningSettings(NamedTuple):
     fallback_hold: int  # samples the fallback holds the safe gain (memory)
     fallback_mean: float  # forgetting of the monitor's reference mean (five memories)
     h_test: int  # what (52) requires positive definite: an index of H_TESTS
-    excited_tol: float  # h_test "excited": the relative eigenvalue of zmom below which a direction is unexcited
-    prior: float  # Tikhonov weight towards s I (s the window's utility per |z|^2), relative to trace(M0)/p
+    excited_tol: float  # the relative eigenvalue of zmom below which a direction of z is unexcited
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -177,19 +179,6 @@ def _restart(st, b):
         theta[b, a] = theta_init[b, a]
         theta[b, p + a] = 0.0
     st.zmom[b, :, :] = 0.0
-    st.track[b].gz = 0.0
-    st.track[b].zz = 0.0
-
-
-@njit(**JIT)
-def _refuse(guard, b, k):
-    """A gain step refused for H not positive definite where it is determined: the guard's record."""
-    rec = guard[b]
-    rec.rejected += 1
-    rec.h_not_pd_steps += 1
-    if rec.first_step < 0:
-        rec.first_step = k
-        rec.first_reason = 1  # H not positive definite (Lemma 2)
 
 
 @njit(**JIT)
@@ -267,8 +256,6 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     for i in range(l + m):
         for j in range(l + m):
             zmom[i, j] += w * z[i] * z[j]  # the excited directions of z
-    rec.gz = lam * rec.gz + w * g
-    rec.zz = lam * rec.zz + w * z2
     ex_p = 0.0
     ex_x = 0.0
     for i in range(n, l):
@@ -285,18 +272,13 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         trace += mom[0, a, a]
     mu0 = se.reg * trace / p + 1e-300
     mu1 = se.reg_drift * trace / p + 1e-300
-    mup = se.prior * trace / p
     held = holding(st.guard, b)
     can_improve = rec.since >= se.first_improve and not held
     excited = -1  # the excited directions of this step's window, once needed
     for sw in range(2):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
-        if mup > 0.0 and rec.zz > 0.0:  # towards s I as well: mu0 |theta - prev|^2 + mup |theta - s I|^2
-            scale = rec.gz / rec.zz  # the utility per unit |z|^2: H >= diag(S, R) has this size
-            for a in range(p):
-                theta[a] = (mu0 * theta[a] + (mup * scale if rows[a] == cols[a] else 0.0)) / (mu0 + mup)
-        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0 + mup, mu1), ws.system)  # (21)
+        evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
         if not can_improve:
             break
         if se.h_test > H_INPUTS:  # Lemma 2 on the part of H the gain and the data determine
@@ -307,7 +289,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
                     excited = excited_basis(zmom, se.excited_tol, ws.U)
                 definite = excited_definite(ws.H, ws.U, excited, ws.Hs, ws.Ls)
             if not definite:
-                _refuse(st.guard, b, k)
+                refuse_gain(st.guard, b, k)
                 rec.h_rejected += 1
                 break
         if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
@@ -367,6 +349,13 @@ class SelfTuningCritic(CompiledMethod):
         The prior of the Q-function (37) (identity), also the restart after a detected change.
     gain_limit, require_h_pd, watchdog, max_gain_step : optional
         The guard of the gain step (52), as every critic's; the watchdog (1e4) is the last resort only.
+        ``require_h_pd=False`` asks only H_ff positive definite (``h_test`` 1).
+    h_test : int, optional
+        What (52) requires positive definite, an index of ``H_TESTS`` (``full``, ``inputs``, ``regulator``,
+        ``excited``, ``regulator-excited``): 4, the last (docs/studies/self-tuning.md, section 10).
+    excited_tol : float, optional
+        The eigenvalue of ``sum lambda^i w z z'``, relative to its largest, below which a direction of z
+        counts as unexcited (1e-4).
 
     Raises
     ------
@@ -400,7 +389,9 @@ class SelfTuningCritic(CompiledMethod):
                  reg_drift: float = 5.912e-4,  # drift's calibration (benchmarks/calibration/drift_gates)
                  k2_hold: float = 1e-3,  # as drift (docs/studies/critic11.md)
                  H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 1e4,
-                 max_gain_step: float = 0.5, h_test: int = 0, excited_tol: float = 1e-4, prior: float = 0.0):  # the guard as every critic's; the watchdog the last resort only
+                 max_gain_step: float = 0.5,  # the guard as every critic's; the watchdog the last resort only
+                 h_test: int = 4,  # regulator-excited: docs/studies/self-tuning.md, section 10 (two coupled axes)
+                 excited_tol: float = 1e-4):  # docs/studies/self-tuning.md, section 10: flat from 1e-6 to 1e-2
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
@@ -422,7 +413,7 @@ class SelfTuningCritic(CompiledMethod):
             require_h_pd=bool(require_h_pd) and h_test == H_FULL, watchdog=check_positive("watchdog", watchdog),
             **fallback_settings(True, growth, grow_steps, memory),
             h_test=int(check_range("h_test", h_test, 0, len(H_TESTS) - 1, True)) if require_h_pd else H_INPUTS,
-            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), prior=check_range("prior", prior, 0.0, 1e6))
+            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = records(batch, TRACK)

@@ -1,6 +1,7 @@
 """The self-tuning critic's decisions (:mod:`toolkit.critics.self_tuning` has the equations): the change
-test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate) and
-the relative standard error of its gain K1 (its fallback is the guard's, :func:`toolkit.critics.guard.fallback`)."""
+test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate), the
+relative standard error of its gain K1, and Lemma 2 tested where H is determined (its fallback is the
+guard's, :func:`toolkit.critics.guard.fallback`)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from ..engine.config import JIT
 from ..engine.linalg import is_pd, solve
 
 __all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "relative_gain_error", "regulator_definite", "excited_basis",
-           "excited_definite", "average_run_length", "cusum_threshold"]
+           "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold"]
 
 H_TESTS = ("full", "inputs", "regulator", "excited", "regulator-excited")
 """What the gain step (52) requires positive definite (``h_test``, an index of this tuple): ``full`` all of
@@ -178,6 +179,18 @@ def excited_definite(H, U, k, Hs, Ls):
                     s += U[i, a] * H[i, j] * U[j, c]
             Hs[a, c] = s  # U' H U
     return is_pd(Hs[:k, :k], 0.0, Ls)
+
+
+@njit(**JIT)
+def refuse_gain(guard, b, k):
+    """Run b's gain step at step k refused for H not positive definite where it is determined, in the
+    guard's record (:data:`toolkit.critics.guard.GUARD`) as the guard records its own refusals."""
+    rec = guard[b]
+    rec.rejected += 1
+    rec.h_not_pd_steps += 1
+    if rec.first_step < 0:
+        rec.first_step = k
+        rec.first_reason = 1  # H not positive definite (Lemma 2)
 
 
 def average_run_length(h: float, k: float) -> float:
