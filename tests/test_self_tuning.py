@@ -124,3 +124,44 @@ def test_memory_is_in_units_of_the_regressor_size():
     for l, m, n, p in ((2, 1, 1, 6), (4, 2, 2, 21)):
         se = SelfTuningCritic(l, m, n).settings
         assert se.forgetting == pytest.approx(1.0 - 1.0 / p) and se.fallback_hold == p and se.first_improve == 2 * p
+
+
+def test_lemma2_where_h_is_determined_by_hand():
+    """Closed forms (l = 2, n = 1, m = 1; z = [x, p, f]): H with a negative p-p entry is indefinite, yet
+    its [x; f] block [[2, 1], [1, 2]] is positive definite, and so is H on the directions the data
+    excite when they never excite p; once p is excited the negative entry is seen."""
+    from toolkit.critics.self_tuning_checks import excited_basis, excited_definite, regulator_definite
+
+    H = np.array([[2.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 2.0]])
+    work = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    assert regulator_definite(H, 2, 1, work[0], work[1])
+    assert not regulator_definite(np.array([[1.0, 0.0, 2.0], [0.0, 1.0, 0.0], [2.0, 0.0, 1.0]]), 2, 1, *work[:2])
+    no_p = np.diag([1.0, 1e-9, 1.0])  # x and f excited, p at 1e-9 of them
+    assert excited_basis(no_p, 1e-4, work[2]) == 2
+    assert excited_definite(H, work[2], 2, work[0], work[1])
+    assert excited_basis(np.diag([1.0, 0.5, 1.0]), 1e-4, work[2]) == 3
+    assert not excited_definite(H, work[2], 3, work[0], work[1])
+
+
+def test_two_coupled_axes_learn_where_the_whole_h_is_indefinite():
+    """A two-axis task of the tuning family (family5-task15, two_axis_fraction 1): the whole estimated H
+    is indefinite on nearly every step (its p rows, which the decaying reference leaves unexcited), so
+    asking Lemma 2 of all of H (h_test 0, the guard's full test) refuses every gain step: K stays K0 and
+    its K1 error is 100 %. Asking it of the [x; f] block and of the excited directions (the default)
+    learns the gain: K1 median 0.48 %, cost ratio 1.012 when written; the gates are the family's."""
+    task = draw_tasks(TaskFamily(two_axis_fraction=1.0), 5, 16)[15]
+    sc = task.scenario()
+    full = run(sc, "self-tuning", seeds=[task.noise_seed], params={"h_test": 0}, traces=False)
+    assert case_statistics(full)["K1_median"] == pytest.approx(1.0)
+    assert full.diagnostics[0]["rejected_updates"] > 5000
+    learnt = run(sc, "self-tuning", seeds=[task.noise_seed], traces=False)
+    stats = case_statistics(learnt)
+    assert stats["K1_median"] <= 0.01 and stats["K1_p95"] <= 0.05 and stats["cost_ratio"] <= 1.05, stats
+    assert learnt.diagnostics[0]["h_test"] == "regulator-excited"
+
+
+def test_h_test_is_checked():
+    with pytest.raises(InputError, match="h_test"):
+        SelfTuningCritic(2, 1, 1, h_test=5)
+    assert SelfTuningCritic(2, 1, 1, require_h_pd=False).settings.h_test == 1  # H_ff only, as the guard's option
+    assert not SelfTuningCritic(2, 1, 1).settings.require_h_pd  # the guard leaves the test to h_test
