@@ -17,10 +17,11 @@ __all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "relative_gain_error", "regulat
            "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold"]
 
 H_TESTS = ("full", "inputs", "regulator", "excited", "regulator-excited")
-"""What the gain step (52) requires positive definite (``h_test``, an index of this tuple): ``full`` all of
-H (Lemma 2, the guard's test), ``inputs`` only H_ff (the guard's test of (52) alone), ``regulator`` the
-block of ``[x; f]`` (Lemma 2 on the invariant subspace p = 0, :func:`regulator_definite`), ``excited`` H on
-the span of the samples ``z`` (Lemma 2 where the data determine H, :func:`excited_definite`),
+"""What the gain step (52) requires positive definite (``h_test``, an index of this tuple): ``full`` all
+of H (Lemma 2, the guard's test), ``inputs`` only H_ff (the guard's test of (52) alone), ``regulator``
+the block of ``[x; f]`` (Lemma 2 on the invariant subspace p = 0,
+:func:`toolkit.critics.self_tuning_checks.regulator_definite`), ``excited`` H on the span of the samples
+``z`` (Lemma 2 where the data determine H, :func:`toolkit.critics.self_tuning_checks.excited_definite`),
 ``regulator-excited`` both of the last two."""
 H_FULL, H_INPUTS, H_REGULATOR, H_EXCITED, H_BOTH = 0, 1, 2, 3, 4
 
@@ -168,8 +169,8 @@ def excited_basis(zmom, tol, U):
 @njit(**JIT)
 def excited_definite(H, U, k, Hs, Ls):
     """Lemma 2 where the data determine H: ``U' H U`` positive definite for the k excited directions
-    ``U[:, :k]`` (:func:`excited_basis`); along a direction z never takes, ``z' H z`` is the prior's and
-    the regularisation's, not the data's."""
+    ``U[:, :k]`` (:func:`toolkit.critics.self_tuning_checks.excited_basis`); along a direction z never
+    takes, ``z' H z`` is the prior's and the regularisation's, not the data's."""
     d = H.shape[0]
     for a in range(k):
         for c in range(k):
