@@ -157,8 +157,8 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--method", default=None, choices=NAMES, metavar="METHOD", help="verify this method instead of each case's")
     ver.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: each case's, 20)")
     ver.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a method parameter")
-    ver.add_argument("--workers", type=int, default=1, help="cases run at once, one process each (default 1: the "
-                     "ensembles already use every core, and a process's start and cache loads cost what the rest saves)")
+    ver.add_argument("--workers", type=int, default=None, help="cases run at once, one process each (default: one "
+                     "per core; 1 on a machine busy with other work, where the extra processes' start costs more)")
 
     swp = _sub(sub, "sweep", "a grid of settings x seeds (TOML file): metrics.csv and figures",
                "Run every cell of a sweep file's grid for every seed, in chunks on local processes or a Dask "

@@ -149,7 +149,8 @@ def _verify(args) -> int:
     seeds = None if args.seeds is None else check_nonnegative_int("--seeds", args.seeds, minimum=1)
     chosen = [replace(c, method=args.method or c.method, seeds=c.seeds if seeds is None else seeds,
                       params={**c.params, **params}) for c in chosen]
-    rows = verify(chosen, workers=check_nonnegative_int("--workers", args.workers, minimum=1))
+    workers = (os.cpu_count() or 1) if args.workers is None else check_nonnegative_int("--workers", args.workers, minimum=1)
+    rows = verify(chosen, workers=workers)
     print(table(rows))
     failed = [r["case"] for r in rows if not r["passed"]]
     print(f"{len(rows) - len(failed)} of {len(rows)} cases within tolerance" + (f"; failed: {failed}" if failed else ""))
