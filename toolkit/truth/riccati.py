@@ -434,9 +434,9 @@ def frozen_dare(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray,
     .. math::
         P = A^T P A - A^T P B (R + B^T P B)^{-1} B^T P A + S
 
-    Batched over the leading axes of ``A`` and ``B`` (one DARE per step in a few dozen vectorised
-    matrix products, where python-control's ``dare`` costs about 0.4 ms a call; the tests check the
-    two agree).
+    Batched over the leading axes of ``A`` and ``B``: one DARE per step, each doubled in a compiled loop
+    until it converges (about 8 µs a step, where python-control's ``dare`` costs about 0.4 ms a call; the
+    tests check the two agree).
 
     Parameters
     ----------
