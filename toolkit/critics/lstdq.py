@@ -196,7 +196,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         improve(b, k, ws.H, l, K, se, st.guard, ws.gw)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
-KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, soa=LANES))
+KERNEL = register(CriticKernel("lstdq", LSTDQState, LSTDQSettings, step, workspace, soa=LANES,
+                               inline=False))  # called, not inlined (its ensemble runs in lanes): 72 s less compile
+# for the per-run drivers (the traced loop, the fallback's ensemble, the per-step entry), which pay 10-30 % per step
 
 
 class LSTDQCritic(CompiledMethod):
