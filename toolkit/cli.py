@@ -267,6 +267,22 @@ def main(argv=None) -> int:
     failed or an internal error, 2 bad input (argparse's too), 3 a run diverged, 130 interrupted (Ctrl-C,
     SIGTERM, SIGHUP: :mod:`toolkit.shutdown`, installed before anything else), 141 its output's reader
     closed the pipe (``occ ... | head``); 0 after ``--help``/``--version``."""
+    code = _main(argv)
+    if argv is None and code == 130:
+        # Interrupted on the command line, the cleanup done: end the process here. An interrupt raised while
+        # a C extension ran Python code (an import under Numba's first load, measured: 8 of 14 signals at
+        # one moment of a run) leaves CPython's "unhandled KeyboardInterrupt" flag set, and the interpreter
+        # would then end by killing itself with SIGINT (exit -2) instead of returning 130.
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(130)
+    return code
+
+
+def _main(argv) -> int:
     previous = shutdown.install()
     try:
         if argv is None:
