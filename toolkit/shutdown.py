@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-__all__ = ["install", "arm", "restore", "worker_start"]
+__all__ = ["install", "arm", "restore", "worker_start", "local_cores"]
 
 _SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name))
 _state = {"stopping": False, "armed": False}
@@ -90,3 +90,9 @@ def worker_start(parent: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="occ-parent-watchdog", daemon=True).start()
+
+
+def local_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one): how many local
+    worker processes a pool of ``occ`` starts by default."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

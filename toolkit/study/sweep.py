@@ -26,7 +26,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..progress import Progress
-from ..shutdown import worker_start
+from ..shutdown import local_cores, worker_start
 from ..validation import check_nonnegative_int
 from .figures import sweep_heatmap, sweep_lines
 from .certify import CERTIFICATE_COLUMNS, flat_certificate, seed_certificates
@@ -239,7 +239,7 @@ def run_sweep(config: SweepConfig, out, scheduler: str | None = None, workers: i
     (4, [], True)
     """
     out = prepare_out_dir(out)
-    cores = _cores()
+    cores = local_cores()
     workers = cores if workers is None else check_nonnegative_int("--workers", workers, minimum=1)
     own_client = None
     if scheduler is not None and client is None:
@@ -317,10 +317,6 @@ def _write_status(config: SweepConfig, out: Path, status: dict) -> None:
 
 def _steps_of(config: SweepConfig, chunk: dict) -> int:
     return _scenario_of(chunk).steps
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _on_processes(chunks: list[dict], workers: int, threads: int):

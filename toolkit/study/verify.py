@@ -16,7 +16,7 @@ from ..critics import registry
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..model.tasks import TaskFamily, draw_tasks
-from ..shutdown import worker_start
+from ..shutdown import local_cores, worker_start
 from ..validation import check_nonnegative_int
 from .checks import TOLERANCES, case_statistics, within_tolerance
 from .certify import across_seeds as certificates_across_seeds
@@ -267,7 +267,7 @@ def verify(cases, workers: int = 1) -> list[dict]:
     # A pool whose exit terminates its workers: an interrupt ends the cases at once; a worker ends with its
     # parent even if that is killed (shutdown.worker_start).
     with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_start,
-                                                   initargs=(os.getpid(), max(1, _cores() // workers))) as pool:
+                                                   initargs=(os.getpid(), max(1, local_cores() // workers))) as pool:
         for i, row in pool.imap_unordered(_indexed_case, [(i, cases[i]) for i in order]):
             rows[i] = row
     return rows
@@ -288,10 +288,6 @@ def _indexed_case(item: tuple) -> tuple:
 def _worker_start(parent: int, threads: int) -> None:
     worker_start(parent)
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def table(rows: list[dict]) -> str:
