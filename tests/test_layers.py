@@ -40,6 +40,7 @@ LAZY = {
     "numba": "numba takes 1 s",
     "numpy": "NumPy takes 0.15 s: occ --help and --version import none of it",
     "distributed": "Dask is an optional dependency",
+    "pinocchio": "Pinocchio takes 0.1 s (with coal): a run without a robot needs none of it",
 }
 """The packages an import inside a function may put off, and why (measured on the 2-core machine)."""
 

@@ -17,13 +17,11 @@ from .jit import interpreted
 from .model.scenarios import SCENARIOS, build_scenario
 from .progress import Progress
 from .robot.cli_args import from_args
-from .study import bench
 from .study.certify import certify_files
 from .study.compare import compare, markdown_table
 from .study.generalise import command as generalise
 from .study.precompile import precompile
 from .study.output import ResultSet, _json_safe, prepare_out_dir, summary, write_inner_log, write_summary, write_trace
-from .study.reproduce import reproduce
 from .study.run import run
 from .study.sweep import connect, run_sweep
 from .study.sweep_config import load_config
@@ -126,6 +124,8 @@ def _compare(args) -> int:
 
 
 def _reproduce(args) -> int:
+    from .study.reproduce import reproduce  # Pinocchio: only the robot's part of the report needs it
+
     report = reproduce(args.out, show_progress=not args.no_progress)
     for c in report["checks"]:
         print(f"{'PASS' if c['passed'] else 'FAIL' if c.get('gating', True) else 'FAIL (reported, not gating)'}: "
@@ -222,6 +222,8 @@ def _tune(args) -> int:
 
 
 def _bench(args) -> int:
+    from .study import bench  # Pinocchio: the robot benchmark's
+
     steps = None if args.steps is None else check_nonnegative_int("--steps", args.steps, minimum=1)
     if args.which == "core":
         bench.bench_core()
