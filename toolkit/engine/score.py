@@ -15,6 +15,7 @@ from numba import njit
 
 from .config import INLINE, JIT
 from .linalg import is_pd, solve
+from .order_statistics import two_ranks
 
 __all__ = ["ScoreTruth", "ScoreWorkspace", "StepScores", "Scoring", "SUMMARY", "RANK_MEDIAN", "RANK_P95",
            "RANK_MEDIAN_EXCITED", "RANK_P95_EXCITED", "score_workspace", "score_one", "score_one_inline", "score_gains",
@@ -274,49 +275,6 @@ of the K2 error where p is excited (``_excited``, over ``K2_excited_steps`` step
 warm-up (no suffix), the median K1 error against the frozen DARE and the forward recursion (7) (NaN
 where no step is); the settle step (-1: never); the unstable steps (all steps, and after the
 warm-up) and the first (-1: none)."""
-
-
-@njit(**JIT)
-def select(v, lo, hi, k):
-    """The value of rank k (0-based) among ``v[lo..hi]``, by Hoare's selection (reorders ``v[lo..hi]``
-    so that ``v[lo..k-1] <= v[k] <= v[k+1..hi]``)."""
-    while hi > lo:
-        mid = (lo + hi) // 2
-        a, b, c = v[lo], v[mid], v[hi]
-        pivot = max(min(a, b), min(max(a, b), c))  # median of three
-        i, j = lo, hi
-        while i <= j:
-            while v[i] < pivot:
-                i += 1
-            while v[j] > pivot:
-                j -= 1
-            if i <= j:
-                t = v[i]
-                v[i] = v[j]
-                v[j] = t
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            return v[k]
-    return v[k]
-
-
-@njit(**JIT)
-def two_ranks(values, mask, r_low, r_high, scratch):
-    """The values of ranks ``r_low < r_high`` among ``values[mask]`` (NaN, NaN when ``r_low < 0``: no values)."""
-    if r_low < 0:
-        return np.nan, np.nan
-    n = 0
-    for k in range(values.shape[0]):
-        if mask[k]:
-            scratch[n] = values[k]
-            n += 1
-    low = select(scratch, 0, n - 1, r_low)
-    return low, (select(scratch, r_low + 1, n - 1, r_high) if r_high > r_low else low)
 
 
 @njit(**JIT)
