@@ -19,7 +19,7 @@ from numba import njit
 
 from .config import JIT
 
-__all__ = ["select", "two_ranks", "SAMPLE", "SPREAD"]
+__all__ = ["select", "two_ranks", "SAMPLE", "SPREAD", "DIRECT"]
 
 SAMPLE = 256
 """Values sampled (evenly spaced in the run) to bracket a rank."""
