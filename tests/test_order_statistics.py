@@ -43,8 +43,9 @@ def test_two_ranks_are_numpys_order_statistics():
     checked = 0
     for v, mask, r_low, r_high in _cases(rng, 600):
         ordered = np.sort(v[mask])
-        low, high = two_ranks(v, mask, r_low, r_high, np.empty(v.shape[0]))
-        assert (low, high) == (ordered[r_low], ordered[r_high]), (v.shape[0], r_low, r_high)
+        for scratch in (np.empty(v.shape[0]), np.empty(3 * v.shape[0])):  # the brackets' own buffer, or the caller's
+            low, high = two_ranks(v, mask, r_low, r_high, scratch)
+            assert (low, high) == (ordered[r_low], ordered[r_high]), (v.shape[0], r_low, r_high, scratch.shape)
         checked += 1
     assert checked > 500
 

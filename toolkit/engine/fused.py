@@ -128,7 +128,7 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
     reference = K_ref.shape[0] > 0
     sws = score_workspace(n, q, m)
     Ns = N if score else 0
-    e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns)
+    e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(3 * Ns)
     c = 0.0
     Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
     for k in range(N):

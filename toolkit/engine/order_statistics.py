@@ -121,8 +121,8 @@ def _bracketed(x, n, r, buf):
 @njit(**JIT)
 def two_ranks(values, mask, r_low, r_high, scratch):
     """The values of ranks ``r_low <= r_high`` among ``values[mask]`` (NaN, NaN when ``r_low < 0``: no
-    values); ``scratch`` (N,) the work. The same numbers as :func:`select` on all of them, faster on long
-    runs (the module's docstring)."""
+    values); ``scratch`` the work, (3N,) (shorter, at least (N,): the brackets allocate their own). The
+    same numbers as :func:`select` on all of them, faster on long runs (the module's docstring)."""
     if r_low < 0:
         return np.nan, np.nan
     n = 0
@@ -131,7 +131,7 @@ def two_ranks(values, mask, r_low, r_high, scratch):
             scratch[n] = values[k]
             n += 1
     if n >= DIRECT:
-        buf = np.empty(2 * n)
+        buf = scratch[n:3 * n] if scratch.shape[0] >= 3 * n else np.empty(2 * n)
         ok, low = _bracketed(scratch, n, r_low, buf)
         ok2, high = _bracketed(scratch, n, r_high, buf) if (ok and r_high > r_low) else (ok, low)
         if ok2:

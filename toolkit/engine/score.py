@@ -284,7 +284,7 @@ def summarise_one(scores, scoring, scratch, out, b):
     and 95th percentile (the order statistics of ``scoring.ranks``: those of NumPy's ``inverted_cdf``) of
     the K1 error and the suboptimality after the warm-up, of the K2 error where ``scored2``; the settle
     step (-1 for never); the unstable steps, after the warm-up too, and the first (-1 for none).
-    ``scratch`` (N,) is the selection's workspace."""
+    ``scratch`` (3N,) is the selection's workspace (:func:`toolkit.engine.order_statistics.two_ranks`)."""
     e1, e2, sub, ez, ef = scores
     after, scored2, ranks, threshold = scoring
     N = e1.shape[0]
@@ -328,6 +328,6 @@ def summarise_rows(scores, scoring, out):
     arrays (B, N)) into ``out`` (B,) of :data:`SUMMARY`."""
     E1, E2, SUB, EZ, EF = scores
     B, N = E1.shape
-    scratch = np.empty(N)
+    scratch = np.empty(3 * N)
     for b in range(B):
         summarise_one(StepScores(E1[b], E2[b], SUB[b], EZ[b], EF[b]), scoring, scratch, out, b)

@@ -359,7 +359,7 @@ def run_tile(tile, state, settings, inputs, block, truth, scoring, K_ref, output
         if reference:
             outputs.cost_ref[b0 + t] = cost_ref[t]
     if score:
-        e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+        e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
         for t in range(count):
             if diverged[t] < 0:
                 for k in range(N):
