@@ -86,7 +86,7 @@ def plain(x, y, z, w): pass
 
 def test_the_finder_finds_the_kernels_of_the_package():
     names = {name for _, name, _, _ in toolkit_kernels()}
-    assert {"run_one", "run_block", "impedance_force", "improve_held", "task_step", "evaluate"} <= names
+    assert {"run_range", "run_tiles", "impedance_force", "improve_held", "task_step", "evaluate"} <= names
 
 
 def test_no_compiled_function_takes_more_than_ten_positional_arguments():

@@ -32,9 +32,9 @@ def test_the_traced_run_the_scored_ensemble_and_the_bare_one_share_one_compiled_
     noise = np.zeros((2, sc.steps, sc.problem.m))
     fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)  # bench's bare ensemble
     state_cls = type(runner.state)
-    assert len(_variants(fused.run_one, 1, state_cls)) == 1, fused.run_one.signatures
-    ensemble = soa.run_block_lanes if soa.has_lanes(runner.state, runner.settings) else fused.run_block
-    assert len(_variants(ensemble, 0, state_cls)) == 1, ensemble.signatures
+    assert len(_variants(fused.run_range, 1, state_cls)) == 1, fused.run_range.signatures
+    if soa.has_lanes(runner.state, runner.settings):
+        assert len(_variants(soa.run_tiles, 1, state_cls)) == 1, soa.run_tiles.signatures
 
 
 def test_the_empty_arguments_have_the_types_of_the_real_ones():
@@ -53,21 +53,24 @@ def test_the_empty_arguments_have_the_types_of_the_real_ones():
 
 
 def test_occ_reproduce_compiles_ahead_only_what_it_runs():
-    """Its compile ahead leaves out the per-step entry of the methods it does not put on the arm and the
-    per-run ensemble of a method with lanes (the fallback's), minutes of compile for lstdq and paper."""
+    """Its compile ahead leaves out the per-step entry of the methods it does not put on the arm (the robot
+    loop's, :func:`toolkit.engine.protocol.observe`), and every method's loop is one compiled kernel: the
+    traced path and the ensemble share :func:`toolkit.engine.fused.run_range`, and a method with lanes
+    adds its tile loop, :func:`toolkit.engine.soa.run_tiles`, nothing else."""
     import subprocess
     import sys
 
     code = """if True:
         from toolkit.critics import registry
-        from toolkit.engine import fused, protocol
+        from toolkit.engine import fused, protocol, soa
         from toolkit.study.precompile import precompile
-        precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,),
-                   per_run=False)
-        states = lambda d: sorted({a.instance_class.__name__ for s in d.signatures for a in s if hasattr(a, "instance_class")})
-        print(" ".join(states(protocol.observe)), "|", " ".join(states(fused.run_block)))
+        precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,))
+        states = lambda d: sorted({a.instance_class.__name__ for s in d.signatures for a in s
+                                   if getattr(a, "instance_class", None) in protocol._KERNELS})  # the methods' states
+        print(" ".join(states(protocol.observe)), "|", " ".join(states(fused.run_range)), "|", " ".join(states(soa.run_tiles)))
     """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    stepped, per_run = out.split("|")
+    stepped, loop, tiles = out.split("|")
     assert "LSTDQState" not in stepped and "DriftState" in stepped, out
-    assert "LSTDQState" not in per_run, out
+    assert {"DriftState", "LSTDQState"} <= set(loop.split()) <= {"DriftState", "LSTDQState", "ScheduleState"}, out
+    assert tiles.split() == ["LSTDQState"], out

@@ -1,6 +1,6 @@
 """One loop of Algorithm 2 around any plant: :func:`toolkit.engine.stepwise.run_plant` (the loop the
 robot in the loop runs, stepped from Python) on the ideal plant (1) gives the trace of the compiled loop
-(:func:`toolkit.engine.fused.run_one`) for every registered method, and the robot is that loop's plant.
+(:func:`toolkit.engine.fused.run_range`) for every registered method, and the robot is that loop's plant.
 
 Exact: the Python loop calls the compiled loop's own equations (``command_batch``, ``environment_batch``
 and ``utility_batch`` of :mod:`toolkit.engine.loop` around ``impedance_force``, ``environment_step`` and

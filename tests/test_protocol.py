@@ -52,7 +52,7 @@ def test_the_cached_kernels_share_the_package_stamp(tmp_path, monkeypatch):
 
     assert config.installed()
     stamp = config._package_stamp()
-    for kernel in (fused.run_block, drift.step, lstdq.step):
+    for kernel in (fused.run_range, drift.step, lstdq.step):
         locator = kernel._cache._impl.locator
         assert getattr(type(locator), "_occ_package_stamp", False), type(locator)
         assert locator.get_source_stamp() == stamp

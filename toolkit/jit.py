@@ -3,7 +3,8 @@
 ``JIT``: cached to disk (next to the sources), NumPy's error model (a division by zero gives ``inf``/``nan``
 as in NumPy and skips Python's per-division zero check). ``INLINE``: the same, inlined at the Numba IR
 level where a driver calls it in its inner loop (the array arguments of a call cost reference counting;
-inlined, Numba drops it). ``PARALLEL``: a driver whose ``prange`` loop Numba splits across its threads.
+inlined, Numba drops it). No kernel is ``parallel=True``: the ensemble's threads are Python's
+(:mod:`toolkit.engine.threads`), around kernels compiled with ``nogil=True``.
 :func:`records` allocates the structured arrays the kernels keep their records in, so that the kernels also run
 uncompiled (:func:`interpreted`).
 
@@ -15,9 +16,8 @@ import numpy as np
 
 JIT = dict(cache=True, error_model="numpy")
 INLINE = dict(error_model="numpy", inline="always")
-PARALLEL = dict(cache=True, error_model="numpy", parallel=True)
 
-__all__ = ["JIT", "INLINE", "PARALLEL", "interpreted", "records"]
+__all__ = ["JIT", "INLINE", "interpreted", "records"]
 
 
 def interpreted() -> bool:

@@ -61,7 +61,7 @@ class CompiledMethod(Method):
 
     The state is a ``NamedTuple`` of :data:`kernel`'s class and the step is compiled
     (:class:`toolkit.engine.protocol.CriticKernel`): the loop of Algorithm 2
-    (:func:`toolkit.engine.fused.run_one`, traced or in the ensemble) runs ``kernel.step`` on
+    (:func:`toolkit.engine.fused.run_range`, traced or in the ensemble) runs ``kernel.step`` on
     ``state`` and ``settings``; a Python loop (the robot's) steps it with ``observe``. The Python view
     is derived from the kernel: the gain is ``state.K``, the exploration its factor.
 

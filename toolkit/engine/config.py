@@ -1,5 +1,5 @@
 """The cache stamp shared by the compiled kernels of ``engine/``, ``critics/`` and ``robot/``; their
-compile flags (``JIT``, ``INLINE``, ``PARALLEL``) are ``toolkit.jit``'s, re-exported here.
+compile flags (``JIT``, ``INLINE``) are ``toolkit.jit``'s, re-exported here.
 
 The cache stamp. Numba keys a cached function on *its own* source file only, so a kernel that
 calls a critic's step from another file would keep running the old step after that file changed.
@@ -20,9 +20,9 @@ from pathlib import Path
 import numba
 from numba.core import caching
 
-from ..jit import INLINE, JIT, PARALLEL
+from ..jit import INLINE, JIT
 
-__all__ = ["JIT", "INLINE", "PARALLEL"]
+__all__ = ["JIT", "INLINE"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 _KERNEL_DIRS = tuple(_PACKAGE / d for d in ("engine", "critics", "robot"))  # robot/'s kernels call engine.linalg

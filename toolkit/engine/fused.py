@@ -1,10 +1,10 @@
-"""The one loop of Algorithm 2 (:func:`run_one`, all steps of one run in one compiled call) and the
-ensemble driver (:func:`run_block`: the runs of a block split across Numba's threads, each scored on
-the fly and reduced to its statistics).
+"""The one loop of Algorithm 2 (:func:`run_range`: all steps of a range of runs in one compiled call) and the
+ensemble driver (:func:`run_block`: the runs of a block in chunks on several threads, each scored on the
+fly and reduced to its statistics).
 
 Both run any method registered with :mod:`toolkit.engine.protocol` (its step is resolved, and
 inlined, from the type of ``state`` when the loop is compiled for it). The traced path
-(:func:`toolkit.engine.stepwise.simulate`) calls :func:`run_one` with a :class:`TraceArrays`, the
+(:func:`toolkit.engine.stepwise.simulate`) calls :func:`run_range` with a :class:`TraceArrays`, the
 ensemble without, so every branch of a critic's step runs in both and seed s of a block gives the
 numbers of a run of s alone (tests/test_one_loop.py).
 
@@ -12,7 +12,8 @@ One compiled driver per method: what a call leaves out (the score, the reference
 passed as the same named tuple with zero steps (:func:`no_truth`, :func:`no_scoring`, :func:`no_reference`,
 :func:`no_trace`), not as ``None``, so the argument types, and hence Numba's compiled variant, are the same
 for every call of a method: the traced run, the scored ensemble and the bare one share one compile
-(tests/test_one_driver.py counts them).
+(tests/test_one_driver.py counts them). The threads are Python's (:mod:`toolkit.engine.threads`), not
+Numba's ``prange``, whose parallel driver was a second compile of the whole loop.
 """
 
 from __future__ import annotations
@@ -21,16 +22,17 @@ import threading
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..jit import records
-from .config import JIT, PARALLEL
+from .config import JIT
 from .linalg import finite
 from .loop import cost_one, environment_step, impedance_force, utility
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
 from .score import SUMMARY, Scoring, ScoreTruth, StepScores, score_one_inline, score_workspace, summarise_one
+from .threads import split
 
-__all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_one", "run_block", "driver_for", "run_for",
+__all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_range", "run_block", "run_for",
            "new_outputs", "contiguous", "contiguous_fields", "no_truth", "no_scoring", "no_reference", "no_trace", "KERNEL_LOCK"]
 
 
@@ -86,13 +88,14 @@ class TraceArrays(NamedTuple):
     x_last: np.ndarray
 
 
-@njit(**JIT)
-def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, trace):
-    """All ``N`` steps of Algorithm 2 for run b of the block, in place on row b of ``state``: the one
-    loop every path runs (the ensemble calls it once per run, in parallel; the traced path once per
-    run with ``trace``).
+@njit(**JIT, nogil=True)
+def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outputs, trace):
+    """All ``N`` steps of Algorithm 2 for the runs ``b0 .. b1 - 1`` of the block (``runs = (b0, b1)``), one
+    after the other, in place on their rows of ``state``: the one loop every path runs (the ensemble calls
+    it on chunks of its runs from several threads, :func:`run_block`; the traced path once per run with
+    ``trace``). Compiled without the GIL, so that the threads run at once.
 
-    At each step k: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
+    At each step k of run b: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
     the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; one of zero steps,
     :func:`no_truth`: no score) into the run's own arrays, reduced to
     ``outputs.summary[b]`` when the run ends; the closed loop (45), (50), (1), (46), (51) with the drawn noise
@@ -116,119 +119,110 @@ def run_one(b, state, settings, inputs, block, truth, scoring, K_ref, outputs, t
     n = x0.shape[1]
     q = P.shape[1]
     l = n + q
-    E = noise[b]
-    K = state.K
-    x = np.empty((1, n))
-    for i in range(n):
-        x[0, i] = x0[b, i]
-    eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
-    ws = critic_workspace(state, settings, l, m)
-    score = truth.K_opt.shape[0] > 0  # what this call leaves out has zero steps (one compiled variant)
-    keep = trace.X.shape[0] > 0
-    reference = K_ref.shape[0] > 0
-    sws = score_workspace(n, q, m)
-    Ns = N if score else 0
-    e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(3 * Ns)
-    c = 0.0
-    Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
-    for k in range(N):
-        for i in range(m):
-            Ea[k, i] = E[k, i]
-    diverged = -1
-    for k in range(N):
-        bad = False
+    b0, b1 = runs
+    for b in range(b0, b1):
+        E = noise[b]
+        K = state.K
+        x = np.empty((1, n))
         for i in range(n):
-            if not (abs(x[0, i]) <= bound):
-                bad = True
-        if bad:
-            diverged = k
-            break
-        kk = np.int64(gain_row(state, b, k))
-        if score:
-            e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, kk, k, truth, sws)
-        scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
-        for i in range(m):
-            Ea[k, i] = scale * Ea[k, i]
-        impedance_force(x, P, k, K, kk, Ea, k, eta, f, 0)  # (45), (43), (50)
-        environment_step(x, f, Ae, Be, UP, k, eta_next, 0)  # (1), (46)
-        g = utility(eta, f, S, R, 0)  # (51)
-        c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
+            x[0, i] = x0[b, i]
+        eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
+        ws = critic_workspace(state, settings, l, m)
+        score = truth.K_opt.shape[0] > 0  # what this call leaves out has zero steps (one compiled variant)
+        keep = trace.X.shape[0] > 0
+        reference = K_ref.shape[0] > 0
+        sws = score_workspace(n, q, m)
+        Ns = N if score else 0
+        e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(3 * Ns)
+        c = 0.0
+        Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
+        for k in range(N):
+            for i in range(m):
+                Ea[k, i] = E[k, i]
+        diverged = -1
+        for k in range(N):
+            bad = False
+            for i in range(n):
+                if not (abs(x[0, i]) <= bound):
+                    bad = True
+            if bad:
+                diverged = k
+                break
+            kk = np.int64(gain_row(state, b, k))
+            if score:
+                e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, kk, k, truth, sws)
+            scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
+            for i in range(m):
+                Ea[k, i] = scale * Ea[k, i]
+            impedance_force(x, P, k, K, kk, Ea, k, eta, f, 0)  # (45), (43), (50)
+            environment_step(x, f, Ae, Be, UP, k, eta_next, 0)  # (1), (46)
+            g = utility(eta, f, S, R, 0)  # (51)
+            c += cost_one(x, 0, xd, k, f, 0, S1, R1)  # (44)
+            if keep:
+                for i in range(n):
+                    trace.X[k, b, i] = x[0, i]
+                for i in range(m):
+                    trace.F[k, b, i] = f[0, i]
+                    trace.E[k, b, i] = Ea[k, i]
+                    for j in range(l):
+                        trace.Ks[k, b, i, j] = K[kk, i, j]
+            for i in range(n):
+                x[0, i] = eta_next[0, i]
+            if not (np.isfinite(g) and finite(eta_next)):
+                diverged = k + 1
+                break
+            if valid[k]:
+                critic_step(b, 0, start + k, eta, f, g, eta_next, state, settings, ws)  # the method's own step
+        outputs.cost[b] = c
+        outputs.diverged[b] = diverged
         if keep:
             for i in range(n):
-                trace.X[k, b, i] = x[0, i]
-            for i in range(m):
-                trace.F[k, b, i] = f[0, i]
-                trace.E[k, b, i] = Ea[k, i]
-                for j in range(l):
-                    trace.Ks[k, b, i, j] = K[kk, i, j]
-        for i in range(n):
-            x[0, i] = eta_next[0, i]
-        if not (np.isfinite(g) and finite(eta_next)):
-            diverged = k + 1
-            break
-        if valid[k]:
-            critic_step(b, 0, start + k, eta, f, g, eta_next, state, settings, ws)  # the method's own step
-    outputs.cost[b] = c
-    outputs.diverged[b] = diverged
-    if keep:
-        for i in range(n):
-            trace.x_last[b, i] = x[0, i]
-    if reference:
-        xr = np.empty((1, n))
-        for i in range(n):
-            xr[0, i] = x0[b, i]
-        etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
-        cr = 0.0
-        for k in range(N):  # the reference under the same noise: (50), (1), (44)
-            impedance_force(xr, P, k, K_ref, k, Ea, k, etar, fr, 0)
-            environment_step(xr, fr, Ae, Be, UP, k, etar_next, 0)
-            cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
+                trace.x_last[b, i] = x[0, i]
+        if reference:
+            xr = np.empty((1, n))
             for i in range(n):
-                xr[0, i] = etar_next[0, i]
-        outputs.cost_ref[b] = cr
-    if score and diverged < 0:
-        summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
+                xr[0, i] = x0[b, i]
+            etar, fr, etar_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
+            cr = 0.0
+            for k in range(N):  # the reference under the same noise: (50), (1), (44)
+                impedance_force(xr, P, k, K_ref, k, Ea, k, etar, fr, 0)
+                environment_step(xr, fr, Ae, Be, UP, k, etar_next, 0)
+                cr += cost_one(xr, 0, xd, k, fr, 0, S1, R1)
+                for i in range(n):
+                    xr[0, i] = etar_next[0, i]
+            outputs.cost_ref[b] = cr
+        if score and diverged < 0:
+            summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
 
 
-@njit(**PARALLEL)
-def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs):
-    """:func:`run_one` for every run b of the block (``block.noise`` (B, N, m)), the runs split across
-    Numba's threads, in place on ``state`` and ``outputs``.
-
-    The parallel loop's body is that one call, and no named tuple is read inside it: Numba's parallel
-    lowering drops a write to an array reached through a named tuple's attribute inside a ``prange``
-    body (``st.x[b] = v``, written there or in a function inlined there, has no effect; numba issues
-    5872, 7135 and 10338, open in 0.68), whereas inside a called function the write stands. So the
-    ensemble runs exactly the compiled step the traced path runs, every branch of it.
-    """
+def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None):
+    """:func:`run_range` on every run b of the block (``block.noise`` (B, N, m)), in chunks of runs on
+    ``threads`` threads (default: Numba's setting, :func:`toolkit.engine.threads.threads_now`), in place
+    on ``state`` and ``outputs``: the compiled step the traced path runs, every branch of it, with no
+    trace. A method registered from outside the package runs in the uncached copy, on one thread."""
     B, m = block.noise.shape[0], block.noise.shape[2]
     n = inputs.x0.shape[1]
     l = n + inputs.P.shape[1]
-    none = TraceArrays(np.empty((0, 1, n)), np.empty((0, 1, m)), np.empty((0, 1, m, l)), np.empty((0, 1, m)),
-                       np.empty((0, n)))  # no_trace: the ensemble keeps no trace
-    for b in prange(B):
-        run_one(np.int64(b), state, settings, inputs, block, truth, scoring, K_ref, outputs, none)  # (prange's index is unsigned)
+    own = _own(state)
+    split(run_range if own else run_range_uncached, B,
+          (state, settings, inputs, block, truth, scoring, K_ref, outputs, no_trace(n, m, l)),
+          threads if own else 1)
 
 
-run_one_uncached = uncached_copy(run_one)
-run_block_uncached = uncached_copy(run_block, run_one=run_one_uncached)
-""":func:`run_block` for methods registered from outside the package: one thread, compiled once per
-process (about 30 s) and never cached, so that the package's cache index names no module another
-process may lack. (A method moved into the package runs in the cached, threaded driver.)"""
+run_range_uncached = uncached_copy(run_range)
+""":func:`run_range` for methods registered from outside the package: compiled once per process (about 30 s)
+and never cached, so that the package's cache index names no module another process may lack; run on one
+thread (a method from outside need not be safe to run on several). A method moved into the package runs in
+the cached one."""
 
 
 def _own(state) -> bool:
     return type(state).__module__.startswith("toolkit.")
 
 
-def driver_for(state):
-    """The driver that runs ``state``'s method: the cached one for the package's own methods."""
-    return run_block if _own(state) else run_block_uncached
-
-
 def run_for(state):
-    """:func:`run_one` for ``state``'s method: the cached one for the package's own methods."""
-    return run_one if _own(state) else run_one_uncached
+    """:func:`run_range` for ``state``'s method: the cached one for the package's own methods."""
+    return run_range if _own(state) else run_range_uncached
 
 
 def contiguous(a, dtype=None) -> np.ndarray:
@@ -243,7 +237,7 @@ def contiguous_fields(t):
 
 
 def no_truth(n: int, q: int, m: int) -> ScoreTruth:
-    """The ground truth of zero steps: :func:`run_one` scores nothing (the types of a real one, so the same
+    """The ground truth of zero steps: :func:`run_range` scores nothing (the types of a real one, so the same
     compiled variant runs)."""
     l = n + q
     return ScoreTruth(K_opt=np.zeros((0, m, l)), Ae=np.zeros((0, n, n)), Be=np.zeros((0, n, m)), U=np.zeros((q, q)),
@@ -258,12 +252,12 @@ def no_scoring() -> Scoring:
 
 
 def no_reference(m: int, l: int) -> np.ndarray:
-    """The reference gains of zero steps: :func:`run_one` runs no reference."""
+    """The reference gains of zero steps: :func:`run_range` runs no reference."""
     return np.zeros((0, m, l))
 
 
 def no_trace(n: int, m: int, l: int) -> TraceArrays:
-    """The trace of zero steps: :func:`run_one` keeps nothing (what :func:`run_block` passes)."""
+    """The trace of zero steps: :func:`run_range` keeps nothing (what :func:`run_block` passes)."""
     return TraceArrays(X=np.empty((0, 1, n)), F=np.empty((0, 1, m)), Ks=np.empty((0, 1, m, l)), E=np.empty((0, 1, m)),
                        x_last=np.empty((0, n)))
 
@@ -277,5 +271,5 @@ def new_outputs(B: int) -> Outputs:
 
 
 KERNEL_LOCK = threading.Lock()
-"""Numba's default threading layer (workqueue) must not run two parallel kernels at once: callers on
-several threads (a Dask worker's) take turns; each call uses all of Numba's threads anyway."""
+"""Callers on several threads (a Dask worker's) take turns at the ensemble: each call already uses all of
+the threads (:func:`run_block`), so two at once would only share the cores."""

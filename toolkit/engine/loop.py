@@ -2,7 +2,7 @@
 state (45) with the impedance law (50) and the exploration (43) (:func:`impedance_force`), the
 environment (1) and the reference (46) (:func:`environment_step`), the utility (51)
 (:func:`utility`) and the tracking cost (44) (:func:`cost_one`). The compiled loop of Algorithm 2
-(:func:`toolkit.engine.fused.run_one`) calls these; the loop around any plant
+(:func:`toolkit.engine.fused.run_range`) calls these; the loop around any plant
 (:func:`toolkit.engine.stepwise.run_plant`) sums the same equations in the same order.
 
 Row ``r`` of ``x``, ``eta``, ``f`` and ``eta_next`` is the run's; the scenario's arrays (``P``, ``UP``,

@@ -6,7 +6,7 @@ The loop around it (:func:`toolkit.engine.stepwise.run_plant`) is the same for e
 gain, the exploration factor, (50), the plant, (51), the method's step. Two plants exist:
 
 * :class:`IdealPlant`: the environment (1) itself, ``x(k+1) = Ae(k) x(k) + Be(k) f*(k)``; for a
-  compiled method the same loop runs compiled (:func:`toolkit.engine.fused.run_one`), and the two
+  compiled method the same loop runs compiled (:func:`toolkit.engine.fused.run_range`), and the two
   agree (tests/test_plant_loop.py);
 * the robot in the loop (:class:`toolkit.robot.loop.ArmPlant`): the admittance, the inner loop at
   1 kHz and the arm's dynamics; the learner sees the encoders' forward kinematics and the force sensor.

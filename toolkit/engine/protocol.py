@@ -22,13 +22,13 @@ A compiled method is a :class:`CriticKernel`:
   out as structure of arrays, which the ensemble then runs in :func:`toolkit.engine.soa.run_block_lanes`.
 
 :func:`register` records a kernel under its ``state`` class. The loop of Algorithm 2
-(:func:`toolkit.engine.fused.run_one`) and :func:`observe` call :func:`critic_step`,
+(:func:`toolkit.engine.fused.run_range`) and :func:`observe` call :func:`critic_step`,
 :func:`critic_workspace`, :func:`gain_row` and :func:`exploration_scale`, which Numba resolves at
 compile time from the type of ``state`` to the registered functions (``numba.extending.overload``),
 so they run any registered method without knowing it. :func:`observe` is the one per-step entry of
 every compiled method (a Python loop, such as the robot's, calls it once per step for the batch). Adding a method is one module that defines these and calls :func:`register`
 (one defined outside the package runs in an uncached copy of the driver:
-:func:`toolkit.engine.fused.driver_for`).
+:func:`toolkit.engine.fused.run_for`).
 """
 
 from __future__ import annotations

@@ -21,17 +21,18 @@ from __future__ import annotations
 from typing import Callable, NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numba.extending import overload
 
 from ..jit import interpreted
-from .config import INLINE, JIT, PARALLEL
+from .config import INLINE, JIT
 from .lanes import TILE
 from .protocol import _KERNELS, _registered
 from .score import StepScores, score_workspace, summarise_one
 from .score_lanes import score_lanes
+from .threads import split
 
-__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tile", "has_lanes"]
+__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes"]
 
 CHUNK = 64
 """Steps of a tile's noise moved into the lanes' layout at once."""
@@ -280,101 +281,103 @@ def load_noise(noise, b0, count, k0, E):
                 E[kc, i, t] = noise[b, k0 + kc, i]
 
 
-@njit(**JIT)
-def run_tile(tile, state, settings, inputs, block, truth, scoring, K_ref, outputs):
-    """All N steps of runs ``tile * TILE ..`` (at most TILE of them) of the block, in lanes: what
-    :func:`toolkit.engine.fused.run_one` does for each run, in the same order."""
+@njit(**JIT, nogil=True)
+def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outputs):
+    """All N steps of the runs of tiles ``j0 .. j1 - 1`` of the block (``tiles = (j0, j1)``; tile j holds runs
+    ``j * TILE ..``, at most TILE of them), tile after tile, in lanes: what
+    :func:`toolkit.engine.fused.run_range` does for each run, in the same order. Compiled without the GIL
+    (:func:`run_block_lanes` calls it from several threads)."""
     x0, P, UP, valid, Ae, Be, S, R, xd, S1, R1 = inputs
     noise, bound, start = block
     B, N, m = noise.shape[0], noise.shape[1], noise.shape[2]
     n = x0.shape[1]
     q = P.shape[1]
     l = n + q
-    b0 = tile * TILE
-    count = min(TILE, B - b0)
-    w = lanes_workspace(state, l, m)
-    lanes_load(state, b0, count, w)
-    lw = loop_lanes(n, q, m)
-    T = lw.x.shape[1]  # TILE, known at run time only: the loops over lanes vectorise
-    x, eta, f, eta_next, g, cost, xr, etar, fr, etar_next, cost_ref, alive, diverged, flag, tmp, E = lw
-    for t in range(TILE):
-        for i in range(n):
-            x[i, t] = x0[b0 + min(t, count - 1), i]
-            xr[i, t] = x[i, t]
-    score = truth.K_opt.shape[0] > 0  # what the call leaves out has zero steps (toolkit.engine.fused.no_truth)
-    reference = K_ref.shape[0] > 0
-    sws = score_workspace(n, q, m)
-    Kone = np.empty((1, m, l))
-    scores = np.empty((5, N if score else 0, TILE))
-    for k in range(N):
-        kc = k % CHUNK
-        if kc == 0:
-            load_noise(noise, b0, count, k, E)
-        for t in range(T):
-            flag[t] = 0
-        for i in range(n):
+    j0, j1 = tiles
+    for tile in range(j0, j1):
+        b0 = tile * TILE
+        count = min(TILE, B - b0)
+        w = lanes_workspace(state, l, m)
+        lanes_load(state, b0, count, w)
+        lw = loop_lanes(n, q, m)
+        T = lw.x.shape[1]  # TILE, known at run time only: the loops over lanes vectorise
+        x, eta, f, eta_next, g, cost, xr, etar, fr, etar_next, cost_ref, alive, diverged, flag, tmp, E = lw
+        for t in range(TILE):
+            for i in range(n):
+                x[i, t] = x0[b0 + min(t, count - 1), i]
+                xr[i, t] = x[i, t]
+        score = truth.K_opt.shape[0] > 0  # what the call leaves out has zero steps (toolkit.engine.fused.no_truth)
+        reference = K_ref.shape[0] > 0
+        sws = score_workspace(n, q, m)
+        Kone = np.empty((1, m, l))
+        scores = np.empty((5, N if score else 0, TILE))
+        for k in range(N):
+            kc = k % CHUNK
+            if kc == 0:
+                load_noise(noise, b0, count, k, E)
             for t in range(T):
-                flag[t] = flag[t] if abs(x[i, t]) <= bound else 1
-        for t in range(T):
-            stop = alive[t] != 0 and flag[t] != 0
-            diverged[t] = k if stop else diverged[t]
-            alive[t] = 0 if stop else alive[t]
-        for i in range(n):
-            for t in range(T):
-                x[i, t] = x[i, t] if alive[t] != 0 else 0.0  # a run that stopped computes on, unseen
-        if score:
-            score_lanes(w.K, k, truth, sws, Kone, scores, k)
-        command_lanes(x, P, k, w.K, E, kc, eta, f)  # (45), (43), (50)
-        environment_lanes(x, f, Ae, Be, UP, k, eta_next)  # (1), (46)
-        utility_lanes(eta, f, S, R, g)  # (51)
-        cost_lanes(x, xd, k, f, S1, R1, tmp)  # (44)
-        for t in range(T):
-            cost[t] = cost[t] + tmp[t] if alive[t] != 0 else cost[t]
-            flag[t] = 0 if np.isfinite(g[t]) else 1
-        for i in range(l):
-            for t in range(T):
-                flag[t] = flag[t] if np.isfinite(eta_next[i, t]) else 1
-        for i in range(n):
-            for t in range(T):
-                x[i, t] = eta_next[i, t]
-        for t in range(T):
-            stop = alive[t] != 0 and flag[t] != 0
-            diverged[t] = k + 1 if stop else diverged[t]
-            alive[t] = 0 if stop else alive[t]
-        if valid[k]:
-            lanes_step(state, start + k, eta, f, g, eta_next, alive, settings, w)  # the method's own step
-        if reference:  # the reference under the same noise: (50), (1), (44)
-            reference_command_lanes(xr, P, k, K_ref, E, kc, etar, fr)
-            environment_lanes(xr, fr, Ae, Be, UP, k, etar_next)
-            cost_lanes(xr, xd, k, fr, S1, R1, tmp)
-            for t in range(T):
-                cost_ref[t] += tmp[t]
+                flag[t] = 0
             for i in range(n):
                 for t in range(T):
-                    xr[i, t] = etar_next[i, t]
-    lanes_store(state, b0, count, w)
-    for t in range(count):
-        outputs.cost[b0 + t] = cost[t]
-        outputs.diverged[b0 + t] = diverged[t]
-        if reference:
-            outputs.cost_ref[b0 + t] = cost_ref[t]
-    if score:
-        e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
+                    flag[t] = flag[t] if abs(x[i, t]) <= bound else 1
+            for t in range(T):
+                stop = alive[t] != 0 and flag[t] != 0
+                diverged[t] = k if stop else diverged[t]
+                alive[t] = 0 if stop else alive[t]
+            for i in range(n):
+                for t in range(T):
+                    x[i, t] = x[i, t] if alive[t] != 0 else 0.0  # a run that stopped computes on, unseen
+            if score:
+                score_lanes(w.K, k, truth, sws, Kone, scores, k)
+            command_lanes(x, P, k, w.K, E, kc, eta, f)  # (45), (43), (50)
+            environment_lanes(x, f, Ae, Be, UP, k, eta_next)  # (1), (46)
+            utility_lanes(eta, f, S, R, g)  # (51)
+            cost_lanes(x, xd, k, f, S1, R1, tmp)  # (44)
+            for t in range(T):
+                cost[t] = cost[t] + tmp[t] if alive[t] != 0 else cost[t]
+                flag[t] = 0 if np.isfinite(g[t]) else 1
+            for i in range(l):
+                for t in range(T):
+                    flag[t] = flag[t] if np.isfinite(eta_next[i, t]) else 1
+            for i in range(n):
+                for t in range(T):
+                    x[i, t] = eta_next[i, t]
+            for t in range(T):
+                stop = alive[t] != 0 and flag[t] != 0
+                diverged[t] = k + 1 if stop else diverged[t]
+                alive[t] = 0 if stop else alive[t]
+            if valid[k]:
+                lanes_step(state, start + k, eta, f, g, eta_next, alive, settings, w)  # the method's own step
+            if reference:  # the reference under the same noise: (50), (1), (44)
+                reference_command_lanes(xr, P, k, K_ref, E, kc, etar, fr)
+                environment_lanes(xr, fr, Ae, Be, UP, k, etar_next)
+                cost_lanes(xr, xd, k, fr, S1, R1, tmp)
+                for t in range(T):
+                    cost_ref[t] += tmp[t]
+                for i in range(n):
+                    for t in range(T):
+                        xr[i, t] = etar_next[i, t]
+        lanes_store(state, b0, count, w)
         for t in range(count):
-            if diverged[t] < 0:
-                for k in range(N):
-                    e1s[k] = scores[0, k, t]
-                    e2s[k] = scores[1, k, t]
-                    subs[k] = scores[2, k, t]
-                    ezs[k] = scores[3, k, t]
-                    efs[k] = scores[4, k, t]
-                summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b0 + t)
+            outputs.cost[b0 + t] = cost[t]
+            outputs.diverged[b0 + t] = diverged[t]
+            if reference:
+                outputs.cost_ref[b0 + t] = cost_ref[t]
+        if score:
+            e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
+            for t in range(count):
+                if diverged[t] < 0:
+                    for k in range(N):
+                        e1s[k] = scores[0, k, t]
+                        e2s[k] = scores[1, k, t]
+                        subs[k] = scores[2, k, t]
+                        ezs[k] = scores[3, k, t]
+                        efs[k] = scores[4, k, t]
+                    summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b0 + t)
 
 
-@njit(**PARALLEL)
-def run_block_lanes(state, settings, inputs, block, truth, scoring, K_ref, outputs):
-    """:func:`run_tile` for every tile of the block, the tiles split across Numba's threads."""
+def run_block_lanes(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None):
+    """:func:`run_tiles` on every tile of the block, in chunks of tiles on ``threads`` threads (default:
+    Numba's setting, :func:`toolkit.engine.threads.threads_now`)."""
     B = block.noise.shape[0]
-    tiles = (B + TILE - 1) // TILE
-    for j in prange(tiles):
-        run_tile(np.int64(j), state, settings, inputs, block, truth, scoring, K_ref, outputs)
+    split(run_tiles, (B + TILE - 1) // TILE, (state, settings, inputs, block, truth, scoring, K_ref, outputs), threads)

@@ -2,7 +2,7 @@
 or the robot in the loop), the reference (46) and a method, for a batch of runs.
 
 A compiled method on the environment (1) runs the ensemble's compiled loop
-(:func:`toolkit.engine.fused.run_one`) with trace arrays; any other pair runs :func:`run_plant`, the same
+(:func:`toolkit.engine.fused.run_range`) with trace arrays; any other pair runs :func:`run_plant`, the same
 steps from Python around the plant's :meth:`~toolkit.engine.plant.Plant.step`, calling the method's one
 compiled step (:func:`toolkit.engine.protocol.observe`) where it has one."""
 
@@ -132,7 +132,7 @@ def run_plant(plant: Plant, method, S: np.ndarray, R: np.ndarray, ref: Reference
 
 def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, start, p, valid) -> Trace:
     """:func:`simulate` for a compiled method: the loop of the fused ensemble,
-    :func:`toolkit.engine.fused.run_one`, once per run, keeping the trace."""
+    :func:`toolkit.engine.fused.run_range`, once per run, keeping the trace."""
     N, B, m = noise.shape
     n, l = env.n, problem.l
     c = contiguous  # writable too: a read-only array (the environment's) would be another compiled variant
@@ -149,7 +149,7 @@ def _simulate_compiled(problem, env, ref, method, x0, noise, bound, progress, st
     q = p.shape[1]
     none, scoring, reference = no_truth(n, q, m), no_scoring(), no_reference(m, l)  # scored after, from the trace
     for b in range(B):
-        one(b, method.state, method.settings, inputs, block, none, scoring, reference, outputs, trace)
+        one((b, b + 1), method.state, method.settings, inputs, block, none, scoring, reference, outputs, trace)
         if progress is not None:
             progress.advance(N * (b + 1) // B - N * b // B)
     stopped = outputs.diverged

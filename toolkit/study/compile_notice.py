@@ -5,8 +5,8 @@ Numba compiles a driver the first time a process runs it for a method, unless it
 for a compile only (a load from the cache does not trigger it), and prints one line when an outermost compile
 has run for :data:`QUIET_S` seconds and one when it ends::
 
-    occ: compiling the drift driver engine.fused.run_one (once: Numba caches it for the next runs) ...
-    occ: compiled the drift driver engine.fused.run_one in 212.4 s
+    occ: compiling the drift driver engine.fused.run_range (once: Numba caches it for the next runs) ...
+    occ: compiled the drift driver engine.fused.run_range in 212.4 s
 
 ``occ compile`` compiles every method ahead, in parallel (:mod:`toolkit.study.precompile`).
 """

@@ -2,8 +2,9 @@
 
 Numba compiles a driver the first time it runs for a method and caches it next to the sources; a later
 process loads it from the cache in about a second. :func:`precompile` runs, for each method, the two
-calls that compile all it needs (the ensemble's :func:`toolkit.engine.fused.run_block` with its scoring
-and ``lqr`` reference, and the traced loop :func:`toolkit.engine.fused.run_one` with the reference's),
+calls that compile all it needs (the loop :func:`toolkit.engine.fused.run_range`, which the ensemble, with its
+scoring and ``lqr`` reference, and the traced path share; a method with lanes, its tile loop
+:func:`toolkit.engine.soa.run_tiles` too),
 on a short scenario, the methods split across ``workers`` processes (a compile is single-threaded, so
 two workers halve the wait on two cores). ``occ compile`` and ``occ reproduce`` call it.
 """
@@ -40,19 +41,17 @@ class Compiled:
     wall_s: float
 
 
-def warm_method(name: str, per_step: bool = True, per_run: bool = True) -> Compiled:
+def warm_method(name: str, per_step: bool = True) -> Compiled:
     """Compile (or load from the cache) the drivers ``name`` runs: the ensemble and the traced path on a
     :data:`WARM_STEPS`-step ``paper`` scenario and the episodic profile's re-triggered reference (one
-    compiled variant of the loop serves them all); with ``per_run``, for a method that has lanes, its
-    per-run ensemble too (the guard's fallback runs there); with ``per_step``, the per-step entry a Python
+    compiled variant of the loop serves them all, and a method with lanes runs its tile loop in the ensemble);
+    with ``per_step``, the per-step entry a Python
     loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
     start = time.perf_counter()
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
         run(sc, name, seeds=(0,), traces=False)
         run(sc, name, seeds=(0,), traces=True)
-    if per_run:
-        run(sc, name, seeds=(0,), traces=False, lanes=False)
     if per_step:
         method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
         l, m = sc.problem.l, sc.problem.m
@@ -65,7 +64,7 @@ def _warm(job: tuple) -> Compiled:
     return warm_method(*job)
 
 
-def precompile(methods=None, workers: int = 2, stream=None, per_step=None, per_run: bool = True) -> list[Compiled]:
+def precompile(methods=None, workers: int = 2, stream=None, per_step=None) -> list[Compiled]:
     """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
     once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
 
@@ -80,8 +79,6 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, per_r
     per_step : iterable of str, optional
         The methods whose per-step entry (the robot loop's) is compiled too (default: all of ``methods``;
         ``occ reproduce`` runs the arm with the recommended critic only).
-    per_run : bool, optional
-        Also a lanes method's per-run ensemble, which only the guard's fallback runs (True).
 
     Returns
     -------
@@ -101,7 +98,7 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, per_r
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
     stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
-    jobs = [(name, name in stepping, bool(per_run)) for name in names]
+    jobs = [(name, name in stepping) for name in names]
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream

@@ -332,7 +332,7 @@ def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple
     outputs = fused.new_outputs(B)
     truth, steps = scoring
     lanes = lanes and soa.has_lanes(runner.state, runner.settings)
-    driver = soa.run_block_lanes if lanes else fused.driver_for(runner.state)
+    driver = soa.run_block_lanes if lanes else fused.run_block
     n, m = inputs.x0.shape[1], noise.shape[2]
     q = inputs.P.shape[1]
     c = fused.contiguous_fields  # read-only arrays would be another compiled variant

@@ -1,0 +1,80 @@
+"""The ensemble's threads (toolkit.engine.threads.split): every run once, in chunks, on Python threads around
+the kernels compiled without the GIL; the numbers do not depend on how many threads there are."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from toolkit.engine import fused, soa
+from toolkit.engine.lanes import TILE
+from toolkit.engine.threads import CHUNKS_PER_THREAD, split
+
+
+@pytest.mark.parametrize("count", [0, 1, 2, 7, 100])
+@pytest.mark.parametrize("threads", [1, 2, 3, 8])
+def test_split_covers_every_index_once_in_chunks(count, threads):
+    seen, lock, callers = [], threading.Lock(), set()
+
+    def kernel(bounds, out):
+        i0, i1 = bounds
+        assert 0 <= i0 < i1 <= count
+        with lock:
+            out.append((i0, i1))
+            callers.add(threading.current_thread().name)
+
+    split(kernel, count, (seen,), threads)
+    covered = sorted(i for i0, i1 in seen for i in range(i0, i1))
+    assert covered == list(range(count))
+    used = max(1, min(threads, count))
+    if count:
+        assert len(seen) <= used * CHUNKS_PER_THREAD and len(callers) <= used
+    if used == 1:
+        assert len(seen) == (1 if count else 0) and callers <= {threading.current_thread().name}
+
+
+def test_split_raises_the_error_of_a_chunk_after_the_threads_stop():
+    running = []
+
+    def kernel(bounds):
+        running.append(bounds)
+        if bounds[0] == 0:
+            raise ValueError("chunk 0 failed")
+
+    with pytest.raises(ValueError, match="chunk 0 failed"):
+        split(kernel, 40, (), 4)
+    assert not [t for t in threading.enumerate() if t.name.startswith("occ-ensemble-")]
+
+
+def _ensemble(name, threads, B=3 * TILE + 5):  # four tiles: the lanes' driver splits them too
+    from toolkit.critics import registry
+    from toolkit.model.scenarios import build_scenario
+    from toolkit.study.run import engine_inputs
+    from toolkit.truth.ground_truth import cached_ground_truth
+
+    sc = build_scenario("paper", steps=120)
+    truth = cached_ground_truth(sc.problem)
+    inputs, (tr, scoring) = engine_inputs(sc, truth)
+    runner = registry.make(name, sc, truth, B, {})
+    noise = np.random.default_rng(3).normal(0.0, registry.spec(name).default_noise, (B, sc.steps, sc.problem.m))
+    c = fused.contiguous_fields
+    x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
+    outputs = fused.new_outputs(B)
+    lanes = soa.has_lanes(runner.state, runner.settings)
+    driver = soa.run_block_lanes if lanes else fused.run_block
+    driver(runner.state, runner.settings, c(inputs._replace(x0=x0)), fused.Block(fused.contiguous(noise), 1e100, 0),
+           c(tr), c(scoring), fused.contiguous(truth.K_opt), outputs, threads=threads)
+    return outputs, runner.state, lanes
+
+
+@pytest.mark.parametrize("name", ["drift", "lstdq"])
+def test_the_ensemble_gives_the_same_numbers_on_one_thread_and_on_three(name):
+    one, state1, lanes = _ensemble(name, 1)
+    three, state3, _ = _ensemble(name, 3)
+    assert lanes == (name == "lstdq")  # both drivers are checked: the per-run loop and the tiles
+    for a, b in zip(one, three):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(state1.K, state3.K)
+    assert np.all(one.diverged == -1) and np.all(np.isfinite(one.cost))
