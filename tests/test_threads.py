@@ -11,11 +11,13 @@ import pytest
 from toolkit.engine import fused, soa
 from toolkit.engine.lanes import TILE
 from toolkit.engine.threads import CHUNKS_PER_THREAD, split
+from toolkit.jit import interpreted
 
 
+@pytest.mark.parametrize("most", [None, 1, 3])
 @pytest.mark.parametrize("count", [0, 1, 2, 7, 100])
 @pytest.mark.parametrize("threads", [1, 2, 3, 8])
-def test_split_covers_every_index_once_in_chunks(count, threads):
+def test_split_covers_every_index_once_in_chunks(count, threads, most):
     seen, lock, callers = [], threading.Lock(), set()
 
     def kernel(bounds, out):
@@ -25,14 +27,17 @@ def test_split_covers_every_index_once_in_chunks(count, threads):
             out.append((i0, i1))
             callers.add(threading.current_thread().name)
 
-    split(kernel, count, (seen,), threads)
+    split(kernel, count, (seen,), threads, most=most)
     covered = sorted(i for i0, i1 in seen for i in range(i0, i1))
     assert covered == list(range(count))
+    assert all(i1 - i0 <= (most or count) for i0, i1 in seen)
     used = max(1, min(threads, count))
-    if count:
-        assert len(seen) <= used * CHUNKS_PER_THREAD and len(callers) <= used
+    assert len(callers) <= used
+    if most is None and count:
+        assert len(seen) <= used * CHUNKS_PER_THREAD
     if used == 1:
-        assert len(seen) == (1 if count else 0) and callers <= {threading.current_thread().name}
+        assert callers <= {threading.current_thread().name}
+        assert len(seen) == -(-count // (most or max(count, 1)))
 
 
 def test_split_raises_the_error_of_a_chunk_after_the_threads_stop():
@@ -73,8 +78,19 @@ def _ensemble(name, threads, B=3 * TILE + 5):  # four tiles: the lanes' driver s
 def test_the_ensemble_gives_the_same_numbers_on_one_thread_and_on_three(name):
     one, state1, lanes = _ensemble(name, 1)
     three, state3, _ = _ensemble(name, 3)
-    assert lanes == (name == "lstdq")  # both drivers are checked: the per-run loop and the tiles
+    assert lanes == (name == "lstdq" and not interpreted())  # compiled, both drivers: the per-run loop and the tiles
     for a, b in zip(one, three):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(state1.K, state3.K)
     assert np.all(one.diverged == -1) and np.all(np.isfinite(one.cost))
+
+
+def test_a_scored_block_in_chunks_of_one_run_gives_the_numbers_of_one_chunk(monkeypatch):
+    """The score's pass reads each chunk's gains (fused.GAINS_BYTES a chunk): chunks of one run give the
+    summaries of one chunk of all, bit for bit, and every run is scored."""
+    whole, _, _ = _ensemble("drift", 1)
+    monkeypatch.setattr(fused, "GAINS_BYTES", 1)
+    single, _, _ = _ensemble("drift", 2)
+    for name in whole.summary.dtype.names:
+        assert np.array_equal(whole.summary[name], single.summary[name], equal_nan=True), name
+    assert np.isfinite(whole.summary["K1_relerr_median"]).all()

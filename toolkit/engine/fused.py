@@ -29,10 +29,10 @@ from .config import JIT
 from .linalg import finite
 from .loop import cost_one, environment_step, impedance_force, utility
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
-from .score import SUMMARY, Scoring, ScoreTruth, StepScores, score_one_inline, score_workspace, summarise_one
+from .score import SUMMARY, Scoring, ScoreTruth, score_range
 from .threads import split
 
-__all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_range", "run_block", "run_for",
+__all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_range", "run_block", "run_for", "GAINS_BYTES",
            "new_outputs", "contiguous", "contiguous_fields", "no_truth", "no_scoring", "no_reference", "no_trace", "KERNEL_LOCK"]
 
 
@@ -67,12 +67,15 @@ class Block(NamedTuple):
 class Outputs(NamedTuple):
     """Per run b: ``summary[b]`` (a :data:`toolkit.engine.score.SUMMARY` record), ``cost[b]`` the sum
     (44), ``cost_ref[b]`` that of the reference (NaN without one), ``diverged[b]`` the step where the run
-    stopped (-1: it did not)."""
+    stopped (-1: it did not); and ``gains`` (R, N, m, l), the gain every step of a scored run applied, row
+    ``b - b0`` for the runs ``b0 ..`` of the call (the score's pass, :func:`toolkit.engine.score.score_range`,
+    reads them; zero rows when nothing is scored)."""
 
     summary: np.ndarray
     cost: np.ndarray
     cost_ref: np.ndarray
     diverged: np.ndarray
+    gains: np.ndarray
 
 
 class TraceArrays(NamedTuple):
@@ -95,10 +98,10 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
     it on chunks of its runs from several threads, :func:`run_block`; the traced path once per run with
     ``trace``). Compiled without the GIL, so that the threads run at once.
 
-    At each step k of run b: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), scored against
-    the ground truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`; one of zero steps,
-    :func:`no_truth`: no score) into the run's own arrays, reduced to
-    ``outputs.summary[b]`` when the run ends; the closed loop (45), (50), (1), (46), (51) with the drawn noise
+    At each step k of run b: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), kept in
+    ``outputs.gains[b - b0, k]`` when the call is scored (``truth`` a :class:`toolkit.engine.score.ScoreTruth`;
+    one of zero steps, :func:`no_truth`: no score), for the score's pass after the call
+    (:func:`toolkit.engine.score.score_range`: one compiled kernel for every method); the closed loop (45), (50), (1), (46), (51) with the drawn noise
     times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`, 1.0 for
     a method without a schedule); the summand of (44) into ``outputs.cost[b]``; at a valid transition
     the method's step (:func:`toolkit.engine.protocol.critic_step`). With ``K_ref`` (N, m, l) (the
@@ -120,6 +123,7 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
     q = P.shape[1]
     l = n + q
     b0, b1 = runs
+    gains = outputs.gains
     for b in range(b0, b1):
         E = noise[b]
         K = state.K
@@ -128,12 +132,10 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
             x[0, i] = x0[b, i]
         eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
         ws = critic_workspace(state, settings, l, m)
-        score = truth.K_opt.shape[0] > 0  # what this call leaves out has zero steps (one compiled variant)
+        # what this call leaves out has zero steps (one compiled variant); the gains only where they fit
+        score = truth.K_opt.shape[0] > 0 and gains.shape[0] >= b1 - b0 and gains.shape[1] == N
         keep = trace.X.shape[0] > 0
         reference = K_ref.shape[0] > 0
-        sws = score_workspace(n, q, m)
-        Ns = N if score else 0
-        e1s, e2s, subs, ezs, efs, scratch = np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(3 * Ns)
         c = 0.0
         Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
         for k in range(N):
@@ -150,7 +152,9 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
                 break
             kk = np.int64(gain_row(state, b, k))
             if score:
-                e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, kk, k, truth, sws)
+                for i in range(m):
+                    for j in range(l):
+                        gains[b - b0, k, i, j] = K[kk, i, j]  # scored after the call (score_range)
             scale = exploration_scale(state, b)  # the method decides its excitation (1.0: the run's sigma)
             for i in range(m):
                 Ea[k, i] = scale * Ea[k, i]
@@ -191,22 +195,37 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
                 for i in range(n):
                     xr[0, i] = etar_next[0, i]
             outputs.cost_ref[b] = cr
-        if score and diverged < 0:
-            summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
 
 
 def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None):
     """:func:`run_range` on every run b of the block (``block.noise`` (B, N, m)), in chunks of runs on
     ``threads`` threads (default: Numba's setting, :func:`toolkit.engine.threads.threads_now`), in place
     on ``state`` and ``outputs``: the compiled step the traced path runs, every branch of it, with no
-    trace. A method registered from outside the package runs in the uncached copy, on one thread."""
-    B, m = block.noise.shape[0], block.noise.shape[2]
+    trace. A scored block (``truth`` of N steps) keeps each chunk's gains (at most :data:`GAINS_BYTES` a
+    chunk) and scores them in the same thread right after (:func:`toolkit.engine.score.score_range`). A
+    method registered from outside the package runs in the uncached copy, on one thread."""
+    B, N, m = block.noise.shape
     n = inputs.x0.shape[1]
     l = n + inputs.P.shape[1]
     own = _own(state)
-    split(run_range if own else run_range_uncached, B,
-          (state, settings, inputs, block, truth, scoring, K_ref, outputs, no_trace(n, m, l)),
-          threads if own else 1)
+    loop = run_range if own else run_range_uncached
+    trace = no_trace(n, m, l)
+    threads = threads if own else 1
+    if truth.K_opt.shape[0] == 0:
+        split(loop, B, (state, settings, inputs, block, truth, scoring, K_ref, outputs, trace), threads)
+        return
+
+    def chunk(runs):
+        out = outputs._replace(gains=np.empty((runs[1] - runs[0], N, m, l)))
+        loop(runs, state, settings, inputs, block, truth, scoring, K_ref, out, trace)
+        score_range(runs, out, truth, scoring)
+
+    split(chunk, B, (), threads, most=max(1, GAINS_BYTES // max(1, 8 * N * m * l)))
+
+
+GAINS_BYTES = 32 * 2 ** 20
+"""The most memory one chunk of a scored block keeps its gains in (32 MiB: 80 runs of ``episodic``'s 26 000
+steps for n = 1; the chunks of two threads, 64 MiB)."""
 
 
 run_range_uncached = uncached_copy(run_range)
@@ -263,11 +282,13 @@ def no_trace(n: int, m: int, l: int) -> TraceArrays:
 
 
 def new_outputs(B: int) -> Outputs:
-    """:class:`Outputs` for B runs: the summaries NaN and -1, the costs 0 (the reference's NaN), no divergence."""
+    """:class:`Outputs` for B runs: the summaries NaN and -1, the costs 0 (the reference's NaN), no divergence,
+    no gains kept (:func:`run_block` gives each scored chunk its own)."""
     out = records(B, SUMMARY)
     for name in SUMMARY.names:
         out[name] = np.nan if SUMMARY[name].kind == "f" else -1
-    return Outputs(summary=out, cost=np.zeros(B), cost_ref=np.full(B, np.nan), diverged=np.full(B, -1, dtype=np.int64))
+    return Outputs(summary=out, cost=np.zeros(B), cost_ref=np.full(B, np.nan), diverged=np.full(B, -1, dtype=np.int64),
+                   gains=np.zeros((0, 0, 1, 1)))
 
 
 KERNEL_LOCK = threading.Lock()

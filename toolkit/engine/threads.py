@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import threading
 
-__all__ = ["CHUNKS_PER_THREAD", "split"]
+__all__ = ["CHUNKS_PER_THREAD", "split", "threads_now"]
 
 CHUNKS_PER_THREAD = 4
 """Chunks of the range per thread (a call costs tens of microseconds; four balance the runs' lengths)."""
@@ -31,17 +31,19 @@ def threads_now() -> int:
     return int(numba.get_num_threads())
 
 
-def split(kernel, count: int, args: tuple, threads: int | None = None) -> None:
+def split(kernel, count: int, args: tuple, threads: int | None = None, most: int | None = None) -> None:
     """``kernel((i0, i1), *args)`` on chunks ``i0 .. i1 - 1`` covering ``0 .. count - 1``, on ``threads``
-    threads (default :func:`threads_now`). One thread, or one chunk, runs in the calling thread. The first
+    threads (default :func:`threads_now`), each chunk at most ``most`` long (default: no limit; a caller
+    whose chunk needs memory per index sets it). One thread runs the chunks in the calling thread. The first
     exception a chunk raises is raised here once every thread has stopped."""
     threads = threads_now() if threads is None else threads
     threads = max(1, min(int(threads), int(count)))
+    most = max(1, int(count)) if most is None else max(1, int(most))
     if threads == 1:
-        if count > 0:
-            kernel((0, int(count)), *args)
+        for i0 in range(0, int(count), most):
+            kernel((i0, min(i0 + most, int(count))), *args)
         return
-    size = -(-int(count) // (threads * CHUNKS_PER_THREAD))
+    size = min(most, -(-int(count) // (threads * CHUNKS_PER_THREAD)))
     starts = iter(range(0, int(count), size))
     lock = threading.Lock()
     errors: list[BaseException] = []
