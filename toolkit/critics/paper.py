@@ -139,7 +139,10 @@ def exploration(state, b):
     return state.schedule[b].explore
 
 
-KERNEL = register(CriticKernel("paper", PaperState, PaperSettings, step, workspace, exploration=exploration))
+KERNEL = register(CriticKernel("paper", PaperState, PaperSettings, step, workspace, exploration=exploration,
+                               inline=False))  # called, as every other critic: inlined, its loop and per-step entry took
+# 78 + 37 s to compile, called 25 + 5 s (benchmarks/compile_cost.py); the step costs 1.36 against 0.91 µs per seed-step
+# (benchmarks/critic_step_cost.py paper). The paper's critic is a baseline: every new installation pays the compile.
 
 
 class PaperCritic(CompiledMethod):

@@ -98,7 +98,13 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None) -> li
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
     stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
-    jobs = [(name, name in stepping) for name in names]
+    from ..engine.protocol import _KERNELS  # the registered kernels (their methods are imported by now)
+
+    two_loops = {k.name for k in _KERNELS.values() if k.soa is not None}
+    # the methods with lanes first: they compile two loops (the tiles' and the traced one), the longest
+    # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
+    # of 230 s at 0726f09 with the paper critic called)
+    jobs = sorted(((name, name in stepping) for name in names), key=lambda job: job[0] not in two_loops)
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream
