@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import shutdown
 from ..critics import registry
+from ..engine.protocol import _KERNELS
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..truth.ground_truth import cached_ground_truth
@@ -98,8 +99,6 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None) -> li
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
     stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
-    from ..engine.protocol import _KERNELS  # the registered kernels (their methods are imported by now)
-
     two_loops = {k.name for k in _KERNELS.values() if k.soa is not None}
     # the methods with lanes first: they compile two loops (the tiles' and the traced one), the longest
     # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
