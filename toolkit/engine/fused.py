@@ -29,7 +29,8 @@ from .config import JIT
 from .linalg import finite
 from .loop import cost_one, environment_step, impedance_force, utility
 from .protocol import critic_step, critic_workspace, exploration_scale, gain_row, uncached_copy
-from .score import SUMMARY, Scoring, ScoreTruth, score_range
+from .score import SUMMARY, Scoring, ScoreTruth
+from .score_lanes import score_range
 from .threads import split
 
 __all__ = ["LoopInputs", "Scoring", "Block", "Outputs", "TraceArrays", "run_range", "run_block", "run_for", "GAINS_BYTES",
@@ -68,7 +69,7 @@ class Outputs(NamedTuple):
     """Per run b: ``summary[b]`` (a :data:`toolkit.engine.score.SUMMARY` record), ``cost[b]`` the sum
     (44), ``cost_ref[b]`` that of the reference (NaN without one), ``diverged[b]`` the step where the run
     stopped (-1: it did not); and ``gains`` (R, N, m, l), the gain every step of a scored run applied, row
-    ``b - b0`` for the runs ``b0 ..`` of the call (the score's pass, :func:`toolkit.engine.score.score_range`,
+    ``b - b0`` for the runs ``b0 ..`` of the call (the score's pass, :func:`toolkit.engine.score_lanes.score_range`,
     reads them; zero rows when nothing is scored)."""
 
     summary: np.ndarray
@@ -101,7 +102,7 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
     At each step k of run b: the gain (:func:`toolkit.engine.protocol.gain_row` of ``state.K``), kept in
     ``outputs.gains[b - b0, k]`` when the call is scored (``truth`` a :class:`toolkit.engine.score.ScoreTruth`;
     one of zero steps, :func:`no_truth`: no score), for the score's pass after the call
-    (:func:`toolkit.engine.score.score_range`: one compiled kernel for every method); the closed loop (45), (50), (1), (46), (51) with the drawn noise
+    (:func:`toolkit.engine.score_lanes.score_range`: one compiled kernel for every method); the closed loop (45), (50), (1), (46), (51) with the drawn noise
     times the method's exploration factor (:func:`toolkit.engine.protocol.exploration_scale`, 1.0 for
     a method without a schedule); the summand of (44) into ``outputs.cost[b]``; at a valid transition
     the method's step (:func:`toolkit.engine.protocol.critic_step`). With ``K_ref`` (N, m, l) (the
@@ -202,7 +203,7 @@ def run_block(state, settings, inputs, block, truth, scoring, K_ref, outputs, th
     ``threads`` threads (default: Numba's setting, :func:`toolkit.engine.threads.threads_now`), in place
     on ``state`` and ``outputs``: the compiled step the traced path runs, every branch of it, with no
     trace. A scored block (``truth`` of N steps) keeps each chunk's gains (at most :data:`GAINS_BYTES` a
-    chunk) and scores them in the same thread right after (:func:`toolkit.engine.score.score_range`). A
+    chunk) and scores them in the same thread right after (:func:`toolkit.engine.score_lanes.score_range`). A
     method registered from outside the package runs in the uncached copy, on one thread."""
     B, N, m = block.noise.shape
     n = inputs.x0.shape[1]

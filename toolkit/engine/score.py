@@ -19,7 +19,7 @@ from .order_statistics import two_ranks
 
 __all__ = ["ScoreTruth", "ScoreWorkspace", "StepScores", "Scoring", "SUMMARY", "RANK_MEDIAN", "RANK_P95",
            "RANK_MEDIAN_EXCITED", "RANK_P95_EXCITED", "score_workspace", "score_one", "score_one_inline", "score_gains",
-           "summarise_one", "summarise_rows", "score_range"]
+           "summarise_one", "summarise_rows"]
 
 
 class ScoreTruth(NamedTuple):
@@ -331,26 +331,3 @@ def summarise_rows(scores, scoring, out):
     scratch = np.empty(3 * N)
     for b in range(B):
         summarise_one(StepScores(E1[b], E2[b], SUB[b], EZ[b], EF[b]), scoring, scratch, out, b)
-
-
-@njit(**JIT, nogil=True)
-def score_range(runs, outputs, truth, scoring):
-    """The score of the runs ``b0 .. b1 - 1`` of a block (``runs = (b0, b1)``) from the gains they applied,
-    ``outputs.gains[b - b0]`` (N, m, l) (kept by :func:`toolkit.engine.fused.run_range`), against the ground
-    truth ``truth`` (a :class:`ScoreTruth`): :func:`score_one` at every step, reduced by :func:`summarise_one`
-    into ``outputs.summary[b]``; a run that diverged (``outputs.diverged[b] >= 0``) keeps its summary
-    undefined. One compiled kernel for every method (its arguments name no critic), called after each chunk
-    of a block: the score was inlined in every method's loop, and compiled again with each."""
-    b0, b1 = runs
-    G = outputs.gains
-    N, m, l = G.shape[1], G.shape[2], G.shape[3]
-    n = truth.Ae.shape[1]
-    ws = score_workspace(n, l - n, m)
-    e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
-    for b in range(b0, b1):
-        if outputs.diverged[b] >= 0:
-            continue
-        K = G[b - b0]
-        for k in range(N):
-            e1s[k], e2s[k], subs[k], ezs[k], efs[k] = score_one_inline(K, k, k, truth, ws)
-        summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)

@@ -1,13 +1,17 @@
 """The score of a tile's gains against the ground truth at one step (:func:`toolkit.engine.score.score_one`
-lane by lane), into that step's row of the tile's score arrays."""
+lane by lane), into that step's row of the tile's score arrays; and the score of a chunk of runs from the
+gains they applied (:func:`score_range`), the runs as the lanes."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from .config import INLINE
-from .score import score_one_inline
+from .config import INLINE, JIT
+from .lanes import TILE
+from .score import StepScores, score_one_inline, score_workspace, summarise_one
+
+__all__ = ["score_lanes", "score_range"]
 
 
 @njit(**INLINE)
@@ -76,3 +80,48 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
         P22 = sol3 / lhs3
         J += P22
         out[2, row, t] = J / cost - 1.0 if (ok and ok3) else np.inf
+
+
+@njit(**JIT, nogil=True)
+def score_range(runs, outputs, truth, scoring):
+    """The score of the runs ``b0 .. b1 - 1`` of a block (``runs = (b0, b1)``) from the gains they applied,
+    ``outputs.gains[b - b0]`` (N, m, l) (kept by :func:`toolkit.engine.fused.run_range`), against the ground
+    truth ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`), reduced by
+    :func:`toolkit.engine.score.summarise_one` into ``outputs.summary[b]``; a run that diverged
+    (``outputs.diverged[b] >= 0``) keeps its summary undefined.
+
+    The runs are the lanes of :func:`score_lanes` (at most :data:`toolkit.engine.lanes.TILE` at once): the
+    per-run score's arithmetic in its order, so the same numbers. One compiled kernel for every method (its
+    arguments name no critic), called after each chunk of a block: inlined in every method's loop, the score
+    was compiled again with each, and it unpacked its ground truth and workspace, two dozen arrays whose
+    reference counts it paid, at every step."""
+    b0, b1 = runs
+    G = outputs.gains
+    N, m, l = G.shape[1], G.shape[2], G.shape[3]
+    n = truth.Ae.shape[1]
+    sws = score_workspace(n, l - n, m)
+    Kone = np.empty((1, m, l))
+    T = min(TILE, b1 - b0)
+    Kl = np.empty((m, l, T))
+    scores = np.empty((5, N, T))
+    e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
+    for t0 in range(b0, b1, T):
+        count = min(T, b1 - t0)
+        for k in range(N):
+            for t in range(T):
+                r = t0 + min(t, count - 1) - b0  # the spare lanes repeat the last run (computed, never read)
+                for i in range(m):
+                    for j in range(l):
+                        Kl[i, j, t] = G[r, k, i, j]
+            score_lanes(Kl, k, truth, sws, Kone, scores, k)
+        for t in range(count):
+            b = t0 + t
+            if outputs.diverged[b] >= 0:
+                continue
+            for k in range(N):
+                e1s[k] = scores[0, k, t]
+                e2s[k] = scores[1, k, t]
+                subs[k] = scores[2, k, t]
+                ezs[k] = scores[3, k, t]
+                efs[k] = scores[4, k, t]
+            summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
