@@ -11,7 +11,7 @@ from .config import INLINE, JIT
 from .lanes import TILE
 from .score import StepScores, score_one_inline, score_workspace, summarise_one
 
-__all__ = ["score_lanes", "score_range"]
+__all__ = ["score_lanes", "score_range", "summarise_lane"]
 
 
 @njit(**INLINE)
@@ -82,6 +82,21 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
         out[2, row, t] = J / cost - 1.0 if (ok and ok3) else np.inf
 
 
+@njit(**INLINE)
+def summarise_lane(scores, t, steps, scratch, scoring, out, b):
+    """Lane t of a tile's scores ``scores`` (5, N, TILE) (:func:`score_lanes`' rows) copied into the buffers
+    ``steps`` (a :class:`toolkit.engine.score.StepScores` of (N,) arrays) and reduced by
+    :func:`toolkit.engine.score.summarise_one` into ``out[b]`` (``scratch`` (3N,) its buffer)."""
+    e1s, e2s, subs, ezs, efs = steps
+    for k in range(scores.shape[1]):
+        e1s[k] = scores[0, k, t]
+        e2s[k] = scores[1, k, t]
+        subs[k] = scores[2, k, t]
+        ezs[k] = scores[3, k, t]
+        efs[k] = scores[4, k, t]
+    summarise_one(steps, scoring, scratch, out, b)
+
+
 @njit(**JIT, nogil=True)
 def score_range(runs, outputs, truth, scoring):
     """The score of the runs ``b0 .. b1 - 1`` of a block (``runs = (b0, b1)``) from the gains they applied,
@@ -104,7 +119,8 @@ def score_range(runs, outputs, truth, scoring):
     T = min(TILE, b1 - b0)
     Kl = np.empty((m, l, T))
     scores = np.empty((5, N, T))
-    e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
+    steps = StepScores(np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N))
+    scratch = np.empty(3 * N)
     for t0 in range(b0, b1, T):
         count = min(T, b1 - t0)
         for k in range(N):
@@ -115,13 +131,5 @@ def score_range(runs, outputs, truth, scoring):
                         Kl[i, j, t] = G[r, k, i, j]
             score_lanes(Kl, k, truth, sws, Kone, scores, k)
         for t in range(count):
-            b = t0 + t
-            if outputs.diverged[b] >= 0:
-                continue
-            for k in range(N):
-                e1s[k] = scores[0, k, t]
-                e2s[k] = scores[1, k, t]
-                subs[k] = scores[2, k, t]
-                ezs[k] = scores[3, k, t]
-                efs[k] = scores[4, k, t]
-            summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b)
+            if outputs.diverged[t0 + t] < 0:
+                summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, t0 + t)

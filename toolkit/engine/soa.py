@@ -28,8 +28,8 @@ from ..jit import interpreted
 from .config import INLINE, JIT
 from .lanes import TILE
 from .protocol import _KERNELS, _registered
-from .score import StepScores, score_workspace, summarise_one
-from .score_lanes import score_lanes
+from .score import StepScores, score_workspace
+from .score_lanes import score_lanes, summarise_lane
 from .threads import split
 
 __all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes"]
@@ -364,16 +364,11 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             if reference:
                 outputs.cost_ref[b0 + t] = cost_ref[t]
         if score:
-            e1s, e2s, subs, ezs, efs, scratch = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(3 * N)
+            steps = StepScores(np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N))
+            scratch = np.empty(3 * N)
             for t in range(count):
                 if diverged[t] < 0:
-                    for k in range(N):
-                        e1s[k] = scores[0, k, t]
-                        e2s[k] = scores[1, k, t]
-                        subs[k] = scores[2, k, t]
-                        ezs[k] = scores[3, k, t]
-                        efs[k] = scores[4, k, t]
-                    summarise_one(StepScores(e1s, e2s, subs, ezs, efs), scoring, scratch, outputs.summary, b0 + t)
+                    summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, b0 + t)
 
 
 def run_block_lanes(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None):
