@@ -125,18 +125,18 @@ def run_range(runs, state, settings, inputs, block, truth, scoring, K_ref, outpu
     l = n + q
     b0, b1 = runs
     gains = outputs.gains
+    K = state.K
+    # what this call leaves out has zero steps (one compiled variant); the gains only where they fit
+    score = truth.K_opt.shape[0] > 0 and gains.shape[0] >= b1 - b0 and gains.shape[1] == N
+    keep = trace.X.shape[0] > 0
+    reference = K_ref.shape[0] > 0
     for b in range(b0, b1):
         E = noise[b]
-        K = state.K
         x = np.empty((1, n))
         for i in range(n):
             x[0, i] = x0[b, i]
         eta, f, eta_next = np.empty((1, l)), np.empty((1, m)), np.empty((1, l))
         ws = critic_workspace(state, settings, l, m)
-        # what this call leaves out has zero steps (one compiled variant); the gains only where they fit
-        score = truth.K_opt.shape[0] > 0 and gains.shape[0] >= b1 - b0 and gains.shape[1] == N
-        keep = trace.X.shape[0] > 0
-        reference = K_ref.shape[0] > 0
         c = 0.0
         Ea = np.empty((N, m))  # the noise this run applies: (43) times the method's exploration factor
         for k in range(N):

@@ -293,6 +293,14 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     n = x0.shape[1]
     q = P.shape[1]
     l = n + q
+    score = truth.K_opt.shape[0] > 0  # what the call leaves out has zero steps (toolkit.engine.fused.no_truth)
+    reference = K_ref.shape[0] > 0
+    sws = score_workspace(n, q, m)
+    Kone = np.empty((1, m, l))
+    Ns = N if score else 0
+    scores = np.empty((5, Ns, TILE))  # every row of every lane rewritten by each tile
+    steps = StepScores(np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns))
+    scratch = np.empty(3 * Ns)
     j0, j1 = tiles
     for tile in range(j0, j1):
         b0 = tile * TILE
@@ -306,11 +314,6 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             for i in range(n):
                 x[i, t] = x0[b0 + min(t, count - 1), i]
                 xr[i, t] = x[i, t]
-        score = truth.K_opt.shape[0] > 0  # what the call leaves out has zero steps (toolkit.engine.fused.no_truth)
-        reference = K_ref.shape[0] > 0
-        sws = score_workspace(n, q, m)
-        Kone = np.empty((1, m, l))
-        scores = np.empty((5, N if score else 0, TILE))
         for k in range(N):
             kc = k % CHUNK
             if kc == 0:
@@ -364,8 +367,6 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             if reference:
                 outputs.cost_ref[b0 + t] = cost_ref[t]
         if score:
-            steps = StepScores(np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N))
-            scratch = np.empty(3 * N)
             for t in range(count):
                 if diverged[t] < 0:
                     summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, b0 + t)
