@@ -123,7 +123,56 @@ def test_memory_is_in_units_of_the_regressor_size():
     memory of p samples."""
     for l, m, n, p in ((2, 1, 1, 6), (4, 2, 2, 21)):
         se = SelfTuningCritic(l, m, n).settings
-        assert se.forgetting == pytest.approx(1.0 - 1.0 / p) and se.fallback_hold == p and se.first_improve == 2 * p
+        assert se.forgetting == pytest.approx(1.0 - 1.0 / p) and se.fallback_hold == p
+        assert (se.first_improve, se.drift_from) == (p, 2 * p)  # the frozen model until 2p samples
+        assert SelfTuningCritic(l, m, n, frozen_start=False).settings.first_improve == 2 * p
+
+
+def _first_gain_step(critic, steps=40):
+    """The sample at which a scalar loop's critic first moves its gain off K0 (l = 2, n = 1, m = 1)."""
+    A = np.array([[0.95, 0.0], [0.0, 0.99]])
+    B = np.array([[-0.1], [0.0]])
+    S = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    R = np.array([[0.2]])
+    rng = np.random.default_rng(3)
+    eta = np.array([0.4, 0.4])
+    K0 = critic.gain(0)[0].copy()
+    for k in range(steps):
+        f = -critic.gain(k)[0] @ eta + 0.02 * rng.standard_normal(1)
+        nxt = A @ eta + B @ f
+        critic.observe(k, eta[None], f[None], np.array([eta @ S @ eta + f @ R @ f]), nxt[None], True)
+        if not np.array_equal(critic.gain(k + 1)[0], K0):
+            return k + 1
+        eta = nxt
+    return None
+
+
+def test_the_first_gain_comes_after_p_samples():
+    """p = 6 unknowns of the frozen Q-function: the first gain step after 6 samples (theta1 held at 0
+    until the drift model's 2p = 12 unknowns have samples), not after 12 as with ``frozen_start=False``.
+    A learner that starts from K0 pays every step it waits (docs/studies/self-tuning.md, section 11). Here
+    the estimate of exactly 6 samples fails Lemma 2 and is refused (at step 5, the sixth sample); the
+    seventh gives the first gain."""
+    frozen = SelfTuningCritic(2, 1, 1)
+    assert _first_gain_step(frozen) == 7 and frozen.diagnostics()[0]["first_rejection_step"] == 5
+    assert _first_gain_step(SelfTuningCritic(2, 1, 1, frozen_start=False)) == 12
+
+
+def test_discounted_evaluation_recovers_a_loop_no_known_gain_contracts():
+    """family12-task30 (tuning family): the damping falls to 0.30 of itself at step 3326 and the learnt
+    gain over-drives the new contact (a - b K1 = -2.1). Every gain known to contract was measured before
+    the change, so the fallback has none; the Q-function of the present gain does not exist (its loop
+    grows), the estimated H is indefinite and every gain step is refused. Without the discount the loop
+    grows until the watchdog applies K0 (53 unstable steps when written); evaluating the gain discounted
+    by the measured growth finds a gain that contracts again (33 when written), and no watchdog trips."""
+    task = draw_tasks(TaskFamily(), 12, 31)[30]
+    sc = task.scenario()
+    plain = run(sc, "self-tuning", seeds=[task.noise_seed], params={"discount": False}, traces=False)
+    assert plain.diagnostics[0]["watchdog_step"] is not None
+    annealed = run(sc, "self-tuning", seeds=[task.noise_seed], traces=False)
+    d = annealed.diagnostics[0]
+    assert d["watchdog_step"] is None and d["discounted_steps"] > 0
+    assert case_statistics(annealed)["K1_p95"] <= 0.05 < case_statistics(plain)["K1_p95"]
 
 
 def test_lemma2_where_h_is_determined_by_hand():

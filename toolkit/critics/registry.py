@@ -159,7 +159,7 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
                                                                  **params),
                _signature_defaults(SelfTuningCritic), 0.005, True, ("H0",),
                search={"memory": (0.5, 8.0, True), "accuracy": (1e-3, 3e-2, True), "noise": (0.001, 0.05, True)},
-               domains={**_DOMAINS, "memory": (0.0, 1e8), "accuracy": (0.0, math.inf), "explore_max": (1.0, 1e4),
+               domains={**_DOMAINS, "memory": (0.0, 1e8), "accuracy": (0.0, math.inf), "explore_max": (1.0, 1e4), "explore_min": (0.0, 1.0),
                         "false_alarm": (0.0, 0.5)}, label="settings from the problem"),
     MethodSpec("lstdq", "exponentially weighted LSTD-Q, policy iteration per step (frozen Q over its window)",
                _critic(LSTDQCritic), _signature_defaults(LSTDQCritic), 0.1, True, ("H0",),

@@ -33,6 +33,16 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   samples (longer after each failed retry) while the estimator keeps learning; the critic explores at
   its budget after every trip. The guard's watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good)
   stays as the last resort;
+* the first gain after p samples, not 2p: until the window holds the drift model's 2p unknowns, theta1 is
+  held at 0 (the frozen model's p unknowns; a Tikhonov weight :data:`FROZEN_WEIGHT`), so a learner that
+  starts from ``K0`` (or restarts after a change) waits as few steps as the frozen Q-function allows;
+* discount annealing (Perdomo et al., 2021) where no gain is known to contract: the Q-function of a gain
+  whose loop grows does not exist, its estimated H is indefinite and every gain step is refused. After a
+  fallback trip with no gain known to contract, (21) evaluates the gain discounted by
+  ``gamma = exp(-2 g)`` (``g`` the measured growth of ``log |eta|^2`` per step over ``grow_steps``: the
+  discounted loop contracts as fast as the loop grows), ``psi = gamma T(K) chi``; the improved gain is
+  optimal for the discounted problem, and ``gamma`` returns to 1 once the fallback certifies a gain that
+  contracts;
 * Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
   definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
   on the directions of z the window excites; the p rows, excited only while the decaying reference is,
@@ -66,19 +76,23 @@ from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, cusum_step, cusum_threshold, excited_basis,
                                  excited_definite, refuse_gain, regulator_definite, relative_gain_error)
 
-__all__ = ["TRACK", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
+__all__ = ["TRACK", "FROZEN_WEIGHT", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
 
 TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger", np.int64), ("changes", np.int64),
                   ("first_change", np.int64), ("last_change", np.int64), ("cd_n", np.int64),
                   ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
                   ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64),
-                  ("h_rejected", np.int64)],
+                  ("h_rejected", np.int64), ("lgrow", np.float64), ("gamma", np.float64),
+                  ("certified_seen", np.int64), ("discounted", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
 running mean and variance of the log residual; the residual variance ``s2``; the exploration factor
 of the next step, the gain's relative standard error; the window's excitation of p and of x (K2 is
-held while p is unexcited); the gain steps refused by ``h_test``. The fallback's record is the guard's."""
+held while p is unexcited); the gain steps refused by ``h_test``; the measured growth of ``log |eta|^2``
+per step (mean over ``grow_steps``), the discount of policy evaluation (1 but after a fallback trip with no
+gain known to contract), the guard's certifications seen, the steps evaluated with a discount. The
+fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
@@ -104,12 +118,14 @@ class SelfTuningSettings(NamedTuple):
     forgetting: float  # lambda = 1 - 1/memory of (39)
     accuracy: float  # target relative standard error of K1
     explore_max: float  # the exploration budget: the largest factor of the run's sigma
+    explore_min: float  # the smallest factor of the run's sigma
     cd_threshold: float  # CUSUM threshold h for the chosen false-alarm rate
     cd_reference: float  # CUSUM reference k (standard deviations)
     cd_forgetting: float  # forgetting of the log residual's running mean and variance
     cd_warm: int  # samples after the start / a change before the test may fire
     cd_skip: int  # samples after a re-trigger of (46) left out of the test
-    first_improve: int  # samples before the first improvement: the unknowns of (21), 2p
+    first_improve: int  # samples before the first improvement: p (the frozen model's unknowns) or 2p
+    drift_from: int  # samples before theta1 is estimated (2p, the drift model's unknowns); held at 0 before
     se_every: int  # samples between two estimates of the standard error
     w_eps: float
     reg: float
@@ -126,6 +142,7 @@ class SelfTuningSettings(NamedTuple):
     fallback_mean: float  # forgetting of the monitor's reference mean (five memories)
     h_test: int  # what (52) requires positive definite: an index of H_TESTS
     excited_tol: float  # the relative eigenvalue of zmom below which a direction of z is unexcited
+    discount: bool  # discount annealing after a fallback trip with no gain known to contract
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -148,6 +165,11 @@ class SelfTuningWorkspace(NamedTuple):
     Hs: np.ndarray  # (d, d): the block of H that h_test checks, its Cholesky factor, the excited directions
     Ls: np.ndarray
     U: np.ndarray
+
+
+FROZEN_WEIGHT = 1e8
+"""The Tikhonov weight of theta1 (relative to ``trace(M0)/p``) while the window holds fewer samples than the
+drift model's 2p unknowns: theta1 stays at 0 (its value from the start or the restart), the frozen model."""
 
 
 @njit(**JIT)
@@ -208,8 +230,22 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         age_window(st.theta, st.mom, st.cmom, st.gmom, b, lam, True)  # (39) and the drift model's anchor
         st.zmom[b] *= lam
     # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
-    if fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard) > 0:
+    tripped = fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard)
+    if tripped > 0:
         rec.explore = se.explore_max
+    if se.discount:  # discount annealing: a loop that grows with no gain known to contract
+        e0 = 1e-300
+        e1 = 1e-300
+        for i in range(l):
+            e0 += eta[r0, i] * eta[r0, i]
+            e1 += eta_next[r0, i] * eta_next[r0, i]
+        if gap == 1:
+            rec.lgrow += (math.log(e1 / e0) - rec.lgrow) / se.grow_steps  # log of the energy's growth per step
+        if tripped == 2 and rec.lgrow > 0.0:  # evaluate K discounted so that the measured loop contracts
+            rec.gamma = min(rec.gamma, math.exp(-2.0 * rec.lgrow))
+        if st.guard[b].certified > rec.certified_seen:  # a gain contracts again: undiscounted (21)
+            rec.certified_seen = st.guard[b].certified
+            rec.gamma = 1.0
     # --- the sample ----------------------------------------------------------------------------------
     z2 = 0.0
     for i in range(l):
@@ -272,12 +308,20 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         trace += mom[0, a, a]
     mu0 = se.reg * trace / p + 1e-300
     mu1 = se.reg_drift * trace / p + 1e-300
+    if rec.since < se.drift_from:  # too few samples for 2p unknowns: the frozen model, theta1 held at 0
+        mu1 = FROZEN_WEIGHT * trace / p + 1e-300
     held = holding(st.guard, b)
     can_improve = rec.since >= se.first_improve and not held
     excited = -1  # the excited directions of this step's window, once needed
+    if rec.gamma < 1.0:
+        rec.discounted += 1
     for sw in range(2):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
+        if rec.gamma < 1.0:  # the discounted Q-function of K: psi = gamma T(K) chi
+            for i in range(p):
+                for jj in range(r):
+                    T[i, jj] *= rec.gamma
         evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
         if not can_improve:
             break
@@ -301,7 +345,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         rec.se_rel = se_rel
         if not held:
             target = se.explore_max if not np.isfinite(se_rel) else rec.explore * se_rel / se.accuracy
-            rec.explore = min(se.explore_max, max(1.0, math.sqrt(rec.explore * min(target, se.explore_max))))
+            rec.explore = min(se.explore_max, max(se.explore_min, math.sqrt(rec.explore * min(target, se.explore_max))))
 
 
 @njit(**JIT)
@@ -318,8 +362,8 @@ class SelfTuningCritic(CompiledMethod):
     """Drift LSTD-Q (:class:`toolkit.critics.drift.DriftCritic`'s estimator) whose settings a user can reason
     about; the module docstring has the equations.
 
-    Derived, not set (``M = memory p`` the memory in samples): ``first_improve = 2p`` (the unknowns of
-    (21) with the drift model), the fallback's hold ``M``, the change test's running scale over ``5 M``
+    Derived, not set (``M = memory p`` the memory in samples): ``first_improve = p`` (the unknowns of the
+    frozen model of (21); theta1 is estimated from ``2p`` samples on), the fallback's hold ``M``, the change test's running scale over ``5 M``
     samples, its warm-up ``max(5 M, 4p)`` (the initial learning transient), the samples it leaves out
     after a re-trigger of (46) ``M`` (the window has to see the new reference first), the standard error
     re-estimated every ``p`` samples.
@@ -336,7 +380,10 @@ class SelfTuningCritic(CompiledMethod):
     accuracy : float, optional
         The relative standard error of K1 the exploration aims at (0.005: half the K1 median gate).
     explore_max : float, optional
-        The exploration budget: the largest factor of the run's noise sigma; the floor is 1 (5).
+        The exploration budget: the largest factor of the run's noise sigma (5).
+    explore_min : float, optional
+        The floor of that factor (1: the run's sigma; lower floors passed fewer tuning tasks,
+        docs/studies/self-tuning.md, section 11).
     false_alarm : float, optional
         The change test's false-alarm rate per sample; the CUSUM threshold follows (1e-6).
     growth, grow_steps : optional
@@ -356,6 +403,11 @@ class SelfTuningCritic(CompiledMethod):
     excited_tol : float, optional
         The eigenvalue of ``sum lambda^i w z z'``, relative to its largest, below which a direction of z
         counts as unexcited (1e-4).
+    frozen_start : bool, optional
+        The first gain after p samples with theta1 held at 0 until 2p (True); False waits for 2p samples
+        (the second and third versions of the study).
+    discount : bool, optional
+        Discount annealing after a fallback trip with no gain known to contract (True).
 
     Raises
     ------
@@ -381,6 +433,7 @@ class SelfTuningCritic(CompiledMethod):
                  memory: float = 1.0,  # in units of p: docs/studies/self-tuning.md, ablation on family seeds 0-99
                  accuracy: float = 0.005,  # half the K1 median gate: docs/studies/self-tuning.md
                  explore_max: float = 5.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 explore_min: float = 1.0,  # docs/studies/self-tuning.md, section 11
                  false_alarm: float = 1e-6,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
                  growth: float = 4.0,  # docs/studies/self-tuning.md: false trips against detection delay
                  grow_steps: int = 5,  # docs/studies/self-tuning.md
@@ -391,7 +444,9 @@ class SelfTuningCritic(CompiledMethod):
                  H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 1e4,
                  max_gain_step: float = 0.5,  # the guard as every critic's; the watchdog the last resort only
                  h_test: int = 4,  # regulator-excited: docs/studies/self-tuning.md, section 10 (two coupled axes)
-                 excited_tol: float = 1e-4):  # docs/studies/self-tuning.md, section 10: flat from 1e-6 to 1e-2
+                 excited_tol: float = 1e-4,  # docs/studies/self-tuning.md, section 10: flat from 1e-6 to 1e-2
+                 frozen_start: bool = True,  # docs/studies/self-tuning.md, section 11: the first gain after p samples
+                 discount: bool = True):  # docs/studies/self-tuning.md, section 11: discount annealing
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
@@ -404,21 +459,23 @@ class SelfTuningCritic(CompiledMethod):
         settings = SelfTuningSettings(
             n=n, forgetting=1.0 - 1.0 / memory, accuracy=check_positive("accuracy", accuracy),
             explore_max=check_range("explore_max", explore_max, 1.0, 1e4),
+            explore_min=check_range("explore_min", explore_min, 0.0, 1.0),
             cd_threshold=cusum_threshold(false_alarm, 1.0), cd_reference=1.0, cd_forgetting=1.0 - 1.0 / (5.0 * memory),
             cd_warm=int(max(5 * memory, 4 * p)), cd_skip=int(memory),
-            first_improve=2 * p, se_every=p, w_eps=check_range("w_eps", w_eps, 0.0, 1e3),
+            first_improve=p if frozen_start else 2 * p, drift_from=2 * p if frozen_start else 0, se_every=p, w_eps=check_range("w_eps", w_eps, 0.0, 1e3),
             reg=check_range("reg", reg, 0.0, 1.0), reg_drift=check_range("reg_drift", reg_drift, 0.0, 1e3),
             k2_hold=check_range("k2_hold", k2_hold, 0.0, 1.0), gain_limit=check_positive("gain_limit", gain_limit),
             max_gain_step=check_positive("max_gain_step", max_gain_step, allow_inf=True),
             require_h_pd=bool(require_h_pd) and h_test == H_FULL, watchdog=check_positive("watchdog", watchdog),
             **fallback_settings(True, growth, grow_steps, memory),
             h_test=int(check_range("h_test", h_test, 0, len(H_TESTS) - 1, True)) if require_h_pd else H_INPUTS,
-            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0))
+            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), discount=bool(discount))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = records(batch, TRACK)
         track["last_k"] = -1
         track["first_change"] = track["last_change"] = -1
+        track["gamma"] = 1.0
         track["explore"] = settings.explore_max  # nothing known yet: the budget
         state = SelfTuningState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
@@ -444,5 +501,6 @@ class SelfTuningCritic(CompiledMethod):
                             first_change_step=None if rec["first_change"] < 0 else int(rec["first_change"]),
                             gain_relative_se_last=float(rec["se_rel"]),
                             h_test=H_TESTS[self.settings.h_test], h_test_rejections=int(rec["h_rejected"]),
-                            exploration_factor_last=float(rec["explore"])))
+                            exploration_factor_last=float(rec["explore"]),
+                            discounted_steps=int(rec["discounted"])))
         return out
