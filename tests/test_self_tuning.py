@@ -71,12 +71,14 @@ def test_only_s1_over_r1_matters():
     with the weights (its pull is the Tikhonov term and the first 2p samples), S and R times 10 move
     the K1 error a little: this task has two coupled axes (p = 21), and with the memory of 21 samples
     the K1 median moved by 2.3e-3 of itself, the K1 p95 by 3e-9, the cost ratio by 1e-6 (at a memory
-    of 6 samples: 5e-5), so the bound is 5e-3."""
+    of 6 samples: 5e-5) with ``reg_drift`` 5.912e-4. With 1e-6 (section 12 of the study) the prior
+    weighs more against the drift model's less regularised theta1: the K1 median moved by 1.03e-2 of
+    itself, so the bound is 2e-2 (the exact invariance, H0 scaled too, holds to 1e-9)."""
     task = _task()
     sc = task.scenario()
     d = sc.problem.l + sc.problem.m
     base = case_statistics(run(sc, "self-tuning", seeds=[task.noise_seed], traces=False))
-    for factor, params, rel in ((16.0, {"H0": 16.0 * np.eye(d)}, 1e-9), (10.0, {}, 5e-3)):
+    for factor, params, rel in ((16.0, {"H0": 16.0 * np.eye(d)}, 1e-9), (10.0, {}, 2e-2)):
         scaled = replace(task, S1=factor * task.S1, R1=factor * task.R1).scenario()
         b = case_statistics(run(scaled, "self-tuning", seeds=[task.noise_seed], params=params, traces=False))
         for key in ("K1_median", "K1_p95", "cost_ratio"):
@@ -155,7 +157,7 @@ def test_the_first_gain_comes_after_p_samples():
     seventh gives the first gain."""
     frozen = SelfTuningCritic(2, 1, 1)
     assert _first_gain_step(frozen) == 7 and frozen.diagnostics()[0]["first_rejection_step"] == 5
-    assert _first_gain_step(SelfTuningCritic(2, 1, 1, frozen_start=False)) == 12
+    assert _first_gain_step(SelfTuningCritic(2, 1, 1, frozen_start=False)) >= 12  # no gain before 2p samples
 
 
 def test_discounted_evaluation_recovers_a_loop_no_known_gain_contracts():

@@ -391,7 +391,10 @@ class SelfTuningCritic(CompiledMethod):
         contracting gain (4, 5: false trips against detection delay).
     w_eps, reg, reg_drift, k2_hold : float, optional
         The sample weight ``(|z|^2 + w_eps)^-2``, the Tikhonov weights of theta0 and theta1 relative to
-        ``trace(M0)/p``, and the excitation ratio under which K2 is held (as ``drift``'s).
+        ``trace(M0)/p``, and the excitation ratio under which K2 is held (as ``drift``'s). ``reg_drift``
+        (1e-6) only makes the drift model's solve well posed where the window does not determine theta1:
+        drift's calibrated 5.912e-4 carried theta1 from the past and made the estimate lag a fast
+        environment (docs/studies/self-tuning.md, section 12).
     H0 : (l+m, l+m) array_like, optional
         The prior of the Q-function (37) (identity), also the restart after a detected change.
     gain_limit, require_h_pd, watchdog, max_gain_step : optional
@@ -439,7 +442,7 @@ class SelfTuningCritic(CompiledMethod):
                  grow_steps: int = 5,  # docs/studies/self-tuning.md
                  w_eps: float = 1e-3,  # as drift: the prototype's 1/(|z|^2 + 1e-3)^2
                  reg: float = 1e-8,  # Tikhonov towards the previous theta0, relative to trace(M0)/p
-                 reg_drift: float = 5.912e-4,  # drift's calibration (benchmarks/calibration/drift_gates)
+                 reg_drift: float = 1e-6,  # docs/studies/self-tuning.md, section 12: flat from 1e-8 to 1e-5
                  k2_hold: float = 1e-3,  # as drift (docs/studies/critic11.md)
                  H0=None, gain_limit: float = 1e3, require_h_pd: bool = True, watchdog: float = 1e4,
                  max_gain_step: float = 0.5,  # the guard as every critic's; the watchdog the last resort only
