@@ -165,8 +165,9 @@ def test_discounted_evaluation_recovers_a_loop_no_known_gain_contracts():
     gain over-drives the new contact (a - b K1 = -2.1). Every gain known to contract was measured before
     the change, so the fallback has none; the Q-function of the present gain does not exist (its loop
     grows), the estimated H is indefinite and every gain step is refused. Without the discount the loop
-    grows until the watchdog applies K0 (53 unstable steps when written); evaluating the gain discounted
-    by the measured growth finds a gain that contracts again (33 when written), and no watchdog trips."""
+    grows until the watchdog applies K0 (53 unstable steps at section 11 of the study, 17 at section 13);
+    evaluating the gain discounted by the measured growth finds a gain that contracts again (33 and 10
+    unstable steps), and no watchdog trips."""
     task = draw_tasks(TaskFamily(), 12, 31)[30]
     sc = task.scenario()
     plain = run(sc, "self-tuning", seeds=[task.noise_seed], params={"discount": False}, traces=False)

@@ -38,7 +38,8 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   starts from ``K0`` (or restarts after a change) waits as few steps as the frozen Q-function allows;
 * discount annealing (Perdomo et al., 2021) where no gain is known to contract: the Q-function of a gain
   whose loop grows does not exist, its estimated H is indefinite and every gain step is refused. After a
-  fallback trip with no gain known to contract, (21) evaluates the gain discounted by
+  fallback trip with no gain known to contract, or a gain step refused by ``h_test`` while the loop's
+  energy grows, (21) evaluates the gain discounted by
   ``gamma = exp(-2 g)`` (``g`` the measured growth of ``log |eta|^2`` per step over ``grow_steps``: the
   discounted loop contracts as fast as the loop grows), ``psi = gamma T(K) chi``; the improved gain is
   optimal for the discounted problem, and ``gamma`` returns to 1 once the fallback certifies a gain that
@@ -91,8 +92,8 @@ running mean and variance of the log residual; the residual variance ``s2``; the
 of the next step, the gain's relative standard error; the window's excitation of p and of x (K2 is
 held while p is unexcited); the gain steps refused by ``h_test``; the measured growth of ``log |eta|^2``
 per step (mean over ``grow_steps``), the discount of policy evaluation (1 but after a fallback trip with no
-gain known to contract), the guard's certifications seen, the steps evaluated with a discount. The
-fallback's record is the guard's."""
+gain known to contract or a refused gain step while the loop grows), the guard's certifications seen,
+the steps evaluated with a discount. The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
@@ -142,7 +143,7 @@ class SelfTuningSettings(NamedTuple):
     fallback_mean: float  # forgetting of the monitor's reference mean (five memories)
     h_test: int  # what (52) requires positive definite: an index of H_TESTS
     excited_tol: float  # the relative eigenvalue of zmom below which a direction of z is unexcited
-    discount: bool  # discount annealing after a fallback trip with no gain known to contract
+    discount: bool  # discount annealing: a trip with no gain known to contract, or a refusal while the loop grows
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -335,6 +336,8 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             if not definite:
                 refuse_gain(st.guard, b, k)
                 rec.h_rejected += 1
+                if se.discount and rec.lgrow > 0.0:  # refused while the loop grows: K's Q-function may not exist
+                    rec.gamma = min(rec.gamma, math.exp(-2.0 * rec.lgrow))
                 break
         if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
             break
@@ -410,7 +413,8 @@ class SelfTuningCritic(CompiledMethod):
         The first gain after p samples with theta1 held at 0 until 2p (True); False waits for 2p samples
         (the second and third versions of the study).
     discount : bool, optional
-        Discount annealing after a fallback trip with no gain known to contract (True).
+        Discount annealing after a fallback trip with no gain known to contract, or a gain step refused
+        by ``h_test`` while the measured loop grows (True).
 
     Raises
     ------
