@@ -388,7 +388,10 @@ class SelfTuningCritic(CompiledMethod):
         The floor of that factor (1: the run's sigma; lower floors passed fewer tuning tasks,
         docs/studies/self-tuning.md, section 11).
     false_alarm : float, optional
-        The change test's false-alarm rate per sample; the CUSUM threshold follows (1e-6).
+        The change test's nominal false-alarm rate per sample; the CUSUM threshold follows (1e-10). The
+        residual is not the Gaussian of Siegmund's approximation: at a nominal 1e-6 the change test fired
+        on (53), which has no abrupt change, about 30 times as often (docs/studies/self-tuning.md,
+        section 14).
     growth, grow_steps : optional
         A rise of ``|eta|`` by ``growth`` over ``grow_steps`` rising steps sends the loop back to its last
         contracting gain (4, 5: false trips against detection delay).
@@ -441,7 +444,7 @@ class SelfTuningCritic(CompiledMethod):
                  accuracy: float = 0.005,  # half the K1 median gate: docs/studies/self-tuning.md
                  explore_max: float = 5.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
                  explore_min: float = 1.0,  # docs/studies/self-tuning.md, section 11
-                 false_alarm: float = 1e-6,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
+                 false_alarm: float = 1e-10,  # docs/studies/self-tuning.md, section 14: the nominal rate, not the realised one
                  growth: float = 4.0,  # docs/studies/self-tuning.md: false trips against detection delay
                  grow_steps: int = 5,  # docs/studies/self-tuning.md
                  w_eps: float = 1e-3,  # as drift: the prototype's 1/(|z|^2 + 1e-3)^2
