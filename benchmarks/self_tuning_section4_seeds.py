@@ -17,8 +17,9 @@ from toolkit.study.checks import case_statistics, within_tolerance
 from toolkit.study.run import run
 from toolkit.study.verify import CASES
 
-SECTION_IV = ("paper_S1-1_R1-0.2", "paper_S1-1_R1-0.01", "paper_S1-0.5_R1-0.2", "episodic_S1-1_R1-0.2")
-JUDGING = set(range(20)) | set(range(300, 340))
+from self_tuning_section4 import SECTION_IV, SEED_SETS  # the judging script beside this one (benchmarks/)
+
+JUDGING = set().union(*SEED_SETS.values())
 
 
 def main(argv):
