@@ -17,13 +17,15 @@ from toolkit.engine.lanes import TILE, is_pd_lanes, solve_lanes
 from toolkit.engine.linalg import is_pd_shifted, solve_small
 from toolkit.engine.noise import exploration_noise
 from toolkit.model.scenarios import build_scenario
+from toolkit.model.tasks import TaskFamily, draw_tasks
 from toolkit.study.run import engine_inputs, run
 from toolkit.truth.ground_truth import cached_ground_truth
 
 
 def _both(scenario, steps, seeds, params=None, bound=1e100):
-    """The block run by both drivers from the same state: ``(state, outputs)`` of each."""
-    sc = build_scenario(scenario, steps=steps)
+    """The block run by both drivers from the same state: ``(state, outputs)`` of each (``scenario`` a name
+    or a built :class:`toolkit.model.scenarios.Scenario`)."""
+    sc = build_scenario(scenario, steps=steps) if isinstance(scenario, str) else scenario
     truth = cached_ground_truth(sc.problem)
     inputs, (tr, scoring) = engine_inputs(sc, truth)
     B = len(seeds)
@@ -64,6 +66,18 @@ def test_the_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds
     guard = both[1][0].guard
     assert (guard["rejected"] > 0).any() and (guard["clipped"] > 0).any() and (guard["h_not_pd_steps"] > 0).any()
     assert np.isfinite(both[1][1].summary["K1_relerr_median"]).all()
+
+
+@pytest.mark.slow
+def test_the_general_lanes_give_the_numbers_of_the_per_run_driver_on_two_coupled_axes():
+    """n = 2: the lanes' general path (every step a loop per equation), not the one unrolled for n = 1
+    (toolkit.engine.loop_lanes_n1, toolkit.critics.lstdq_lanes_l2m1); 17 seeds, a spare lane."""
+    task = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2)
+    sc = task.scenario()
+    both = _both(sc, sc.problem.steps, list(range(17)))
+    assert both[0][0].K.shape[2] == 4  # l = n + q = 4: the general path
+    _assert_bitwise(both)
+    assert (both[1][0].guard["rejected"] > 0).any()
 
 
 @pytest.mark.slow

@@ -11,11 +11,12 @@ from numba import njit
 from ..engine.config import INLINE
 from .guard import GAIN_NOT_FINITE, GAIN_TOO_LARGE, H_NOT_PD, HFF_NOT_PD
 from ..engine.lanes import TILE, is_pd_lanes, solve_lanes
+from ..engine.simd import sqrt
 
 
 GUARD_FIELDS = ("rejected", "clipped", "h_not_pd_steps", "first_step", "first_reason", "fell_back", "limit")
 """The fields of a :data:`toolkit.critics.guard.GUARD` record; a critic's lanes hold each as an array
-(TILE,) of the same name (int64, ``limit`` float64), beside the improvement's workspace: ``L`` (d, d,
+(TILE,) of the same name (float64: the counts are exact up to 2^53), beside the improvement's workspace: ``L`` (d, d,
 TILE), ``Hff`` (m, m, TILE), ``Ms`` (m, m + l, TILE) the solve's, ``Knew`` (m, l, TILE), int64 (TILE,)
 ``okH``, ``okF``, ``okS``, ``piv``, ``reason`` and float (TILE,) ``s``, ``best``, ``norm``, ``step``, ``old``.
 (Fields of the critic's one named tuple: the watchdog and the improvement take that tuple.)"""
@@ -39,12 +40,12 @@ def load_guard(guard, b0, count, w):
 def store_guard(guard, b0, count, w):
     for t in range(count):
         rec = guard[b0 + t]
-        rec.rejected = w.rejected[t]
-        rec.clipped = w.clipped[t]
-        rec.h_not_pd_steps = w.h_not_pd_steps[t]
-        rec.first_step = w.first_step[t]
-        rec.first_reason = w.first_reason[t]
-        rec.fell_back = w.fell_back[t]
+        rec.rejected = int(w.rejected[t])
+        rec.clipped = int(w.clipped[t])
+        rec.h_not_pd_steps = int(w.h_not_pd_steps[t])
+        rec.first_step = int(w.first_step[t])
+        rec.first_reason = int(w.first_reason[t])
+        rec.fell_back = int(w.fell_back[t])
         rec.limit = w.limit[t]
 
 
@@ -124,7 +125,7 @@ def improve_lanes(k, H, l, settings, w):
                 w.step[t] += dk * dk
                 w.old[t] += K[i, j, t] * K[i, j, t]
     for t in range(T):
-        norm = np.sqrt(w.norm[t])
+        norm = sqrt(w.norm[t])
         r = reason[t]
         if r == 0:
             r = GAIN_NOT_FINITE if not np.isfinite(norm) else (GAIN_TOO_LARGE if norm > gain_limit else 0)
@@ -135,8 +136,8 @@ def improve_lanes(k, H, l, settings, w):
         first = rejected and w.first_step[t] < 0
         w.first_step[t] = k if first else w.first_step[t]
         w.first_reason[t] = r if first else w.first_reason[t]
-        radius = max_gain_step * max(np.sqrt(w.old[t]), 1.0)  # the trust region
-        root = np.sqrt(w.step[t])
+        radius = max_gain_step * max(sqrt(w.old[t]), 1.0)  # the trust region
+        root = sqrt(w.step[t])
         clip = root > radius
         accept = on and r == 0
         w.clipped[t] += 1 if (accept and clip) else 0

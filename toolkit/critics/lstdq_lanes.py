@@ -27,12 +27,15 @@ from .basis import dimensions, indices
 from .guard_lanes import improve_lanes, load_guard, store_guard, watchdog_lanes
 from ..engine.lanes import TILE, solve_lanes
 from ..engine.soa import LaneKernel
+from .lstdq_lanes_l2m1 import load_transitions, step_l2m1
+from .lstdq_unroll import field_rows
 
 
 class LSTDQLanes(NamedTuple):
     """A tile's state: ``K``, ``K0`` (m, l, TILE), ``theta`` (p, TILE), ``mom`` (p, p, TILE), ``cmom``
     (p, r, TILE), ``gmom`` (p, TILE), the guard's record per lane (the arrays of
-    :data:`toolkit.critics.guard_lanes.GUARD_FIELDS`); and the step's workspace (``learn`` the lanes
+    :data:`toolkit.critics.guard_lanes.GUARD_FIELDS`), all views of the one buffer ``u``
+    (:data:`LANE_FIELDS`); and the step's workspace (``learn`` the lanes
     that learn this step, ``z``, ``phi``, ``chi``, ``Mp`` = ``[I; -K]``, ``Tm`` = ``T(K)``, the system
     ``A`` (p, p + 1, TILE), its solution ``X``, ``H``, ``mu``, and the improvement's)."""
 
@@ -75,26 +78,47 @@ class LSTDQLanes(NamedTuple):
     norm: np.ndarray
     step: np.ndarray
     old: np.ndarray
+    u: np.ndarray
 
 
 @njit(**JIT)
 def lanes_workspace(l, m):
-    """The lanes of a tile for ``eta`` of dimension l and ``f`` of m (:class:`LSTDQLanes`)."""
+    """The lanes of a tile for ``eta`` of dimension l and ``f`` of m (:class:`LSTDQLanes`): the state in one
+    buffer ``u``, every field a view of it (:data:`LANE_FIELDS`), so the unrolled step
+    (:mod:`toolkit.critics.lstdq_lanes_l2m1`) reads and writes one array."""
     d, p, r = dimensions(l, m)
     rows, cols = indices(d)
-    z = np.zeros
+    sizes = field_rows(l, m)
+    total = 0
+    for c in sizes:
+        total += c
+    u = np.zeros(total * TILE)
+    o = 0
+    K = u[o * TILE:(o + m * l) * TILE].reshape((m, l, TILE))
+    o += m * l
+    K0 = u[o * TILE:(o + m * l) * TILE].reshape((m, l, TILE))
+    o += m * l
+    theta = u[o * TILE:(o + p) * TILE].reshape((p, TILE))
+    o += p
+    mom = u[o * TILE:(o + p * p) * TILE].reshape((p, p, TILE))
+    o += p * p
+    cmom = u[o * TILE:(o + p * r) * TILE].reshape((p, r, TILE))
+    o += p * r
+    gmom = u[o * TILE:(o + p) * TILE].reshape((p, TILE))
+    o += p
+    g7 = u[o * TILE:(o + 7) * TILE].reshape((7, TILE))  # limit and the guard's counts, one row each
     Mp = np.zeros((d, l, TILE))
     for i in range(l):
         for t in range(TILE):
             Mp[i, i, t] = 1.0  # [I; -K]: the identity block
     i64 = np.int64
-    return LSTDQLanes(z((m, l, TILE)), z((m, l, TILE)), z((p, TILE)), z((p, p, TILE)), z((p, r, TILE)), z((p, TILE)),
-                      z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE),
+    z = np.zeros
+    return LSTDQLanes(K, K0, theta, mom, cmom, gmom, g7[1], g7[2], g7[3], g7[4], g7[5], g7[6], g7[0],
                       rows, cols, z(TILE, i64), z((d, TILE)), z((p, TILE)), z((r, TILE)), Mp, z((p, r, TILE)),
                       z((p, p + 1, TILE)), z((p, 1, TILE)), z((d, d, TILE)), z(TILE),
                       z((d, d, TILE)), z((m, m, TILE)), z((m, m + l, TILE)), z((m, l, TILE)),
                       z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64),
-                      z(TILE), z(TILE), z(TILE), z(TILE), z(TILE))
+                      z(TILE), z(TILE), z(TILE), z(TILE), z(TILE), u)
 
 
 @njit(**JIT)
@@ -151,16 +175,21 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
     the Tikhonov weight ``reg trace / p``; policy evaluation (21) ``(M0 - C0 T' + mu I) theta = g0 + mu
     theta`` by the pivoted solve (a lane whose solve is singular keeps its theta, as the per-run step
     does); ``H`` (37) of theta; the guarded improvement (22)/(52) (:func:`improve_lanes`: its rejections,
-    the gain-step limit)."""
+    the gain-step limit). For l = 2, m = 1 the same operations run unrolled
+    (:func:`toolkit.critics.lstdq_lanes_l2m1.step_l2m1`)."""
+    l = eta.shape[0]
+    m = f.shape[0]
+    T = eta.shape[1]  # the lanes: a length known at run time, so the loops over lanes vectorise
+    if l == 2 and m == 1:  # Section IV's sizes: the step unrolled into one vectorised loop
+        load_transitions(eta, f, g, eta_next, go, w.u, T)
+        step_l2m1(k, w.u, T, se.forgetting, se.reg, se.watchdog, se.gain_limit, se.max_gain_step, se.require_h_pd)
+        return
     K, mom, cmom, gmom, theta = w.K, w.mom, w.cmom, w.gmom, w.theta
     learn, phi, chi, Mp, Tm, A, X, H, mu = w.learn, w.phi, w.chi, w.Mp, w.Tm, w.A, w.X, w.H, w.mu
     rows, cols = w.rows, w.cols
     lam, reg = se.forgetting, se.reg
-    l = eta.shape[0]
-    m = f.shape[0]
     p = rows.shape[0]
     r = chi.shape[0]
-    T = eta.shape[1]  # the lanes: a length known at run time, so the loops over lanes vectorise
     watchdog_lanes(k, eta, eta_next, se.watchdog, go, w)
     z = w.z
     for i in range(l):

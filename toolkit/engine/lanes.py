@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit
 
 from .config import INLINE
+from .simd import sqrt
 
 TILE = 16
 """Lanes per tile: runs stepped together (16 doubles: four AVX2 vectors)."""
@@ -86,7 +87,7 @@ def is_pd_lanes(M, p, L, ok, s):
                 s[t] -= L[j, c, t] * L[j, c, t]
         for t in range(T):
             ok[t] = ok[t] if s[t] > 0.0 else 0
-            L[j, j, t] = np.sqrt(s[t])
+            L[j, j, t] = sqrt(s[t])
         for i in range(j + 1, p):
             for t in range(T):
                 s[t] = M[i, j, t]

@@ -9,6 +9,7 @@ from numba import njit
 
 from .config import INLINE, JIT
 from .lanes import TILE
+from .simd import sqrt
 from .score import StepScores, score_one_inline, score_workspace, summarise_one
 
 __all__ = ["score_lanes", "score_range", "summarise_lane"]
@@ -16,7 +17,7 @@ __all__ = ["score_lanes", "score_range", "summarise_lane"]
 
 @njit(**INLINE)
 def _pivot_ok(a):
-    return abs(a) > 0.0 and np.isfinite(abs(a))
+    return (abs(a) > 0.0) & np.isfinite(abs(a))  # & and |, not and/or: a branch keeps the loop over lanes scalar
 
 
 @njit(**INLINE)
@@ -55,10 +56,10 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
     for t in range(T):
         K1, K2 = K[0, 0, t], K[0, 1, t]
         d1, d2, dz, df = K1 - K1o, K2 - K2o, K1 - K1z, K1 - K1f
-        out[0, row, t] = np.sqrt(0.0 + d1 * d1) / s1  # |K1 - K1*| / |K1*|
-        out[1, row, t] = np.sqrt(0.0 + d2 * d2) / s2
-        out[3, row, t] = np.sqrt(0.0 + dz * dz) / sz
-        out[4, row, t] = np.sqrt(0.0 + df * df) / sf
+        out[0, row, t] = sqrt(0.0 + d1 * d1) / s1  # |K1 - K1*| / |K1*|
+        out[1, row, t] = sqrt(0.0 + d2 * d2) / s2
+        out[3, row, t] = sqrt(0.0 + dz * dz) / sz
+        out[4, row, t] = sqrt(0.0 + df * df) / sf
         F = Ae - Be * K1  # (47) Acl = [[F, C], [0, U]], F = Ae - Be K1
         C = 0.0 - Be * K2  # C = -Be K2
         Q00 = S00 + K1 * R * K1  # Q = S + K' R K
@@ -69,17 +70,18 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
         P11 = Q00 / lhs1
         PI = 1.0 / lhs1
         PI = 0.5 * (PI + PI)
-        ok = ok and PI - 0.0 > 0.0  # Lyapunov: F is Schur stable
+        ok = ok & (PI - 0.0 > 0.0)  # Lyapunov: F is Schur stable
         J = 0.0 + P11
         sol2 = Q01 + (0.0 + F * P11 * C)  # P12 - F' P12 U = Q12 + F' P11 C
         lhs2 = 1.0 - F * U
-        ok = ok and _pivot_ok(lhs2)
+        ok = ok & _pivot_ok(lhs2)
         P12 = sol2 / lhs2
         T22 = Q11 + C * (0.0 + P11 * C)  # P22 - U' P22 U = Q22 + C' P11 C + U' P21 C + C' P12 U
         sol3 = T22 + (0.0 + (U * P12 * C + C * P12 * U))
         P22 = sol3 / lhs3
         J += P22
-        out[2, row, t] = J / cost - 1.0 if (ok and ok3) else np.inf
+        v = J / cost - 1.0
+        out[2, row, t] = v if (ok & ok3) else np.inf
 
 
 @njit(**INLINE)

@@ -27,6 +27,7 @@ from numba.extending import overload
 from ..jit import interpreted
 from .config import INLINE, JIT
 from .lanes import TILE
+from .loop_lanes_n1 import closed_loop_n1, reference_n1
 from .protocol import _KERNELS, _registered
 from .score import StepScores, score_workspace
 from .score_lanes import score_lanes, summarise_lane
@@ -295,6 +296,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     l = n + q
     score = truth.K_opt.shape[0] > 0  # what the call leaves out has zero steps (toolkit.engine.fused.no_truth)
     reference = K_ref.shape[0] > 0
+    scalar = n == 1 and q == 1 and m == 1
     sws = score_workspace(n, q, m)
     Kone = np.empty((1, m, l))
     Ns = N if score else 0
@@ -318,6 +320,15 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             kc = k % CHUNK
             if kc == 0:
                 load_noise(noise, b0, count, k, E)
+            if scalar:  # n = q = m = 1: the loop below fused into one pass over the lanes, the same numbers
+                if score:
+                    score_lanes(w.K, k, truth, sws, Kone, scores, k)
+                closed_loop_n1(k, kc, lw, w.K, inputs, bound)
+                if valid[k]:
+                    lanes_step(state, start + k, eta, f, g, eta_next, alive, settings, w)
+                if reference:
+                    reference_n1(k, kc, lw, K_ref, inputs)
+                continue
             for t in range(T):
                 flag[t] = 0
             for i in range(n):
