@@ -4,8 +4,8 @@ do not edit; :mod:`toolkit.critics.lstdq_unroll` says why and how)."""
 import numpy as np
 from numba import njit
 
-from ..engine.config import INLINE
-from ..engine.simd import sqrt
+from ..engine.config import INLINE, JIT
+from ..engine.simd import sqrt, where
 
 
 @njit(**INLINE)
@@ -21,7 +21,7 @@ def load_transitions(eta, f, g, eta_next, go, u, T):
         u[1328 + t] = float(go[t])
 
 
-@njit(**INLINE)
+@njit(**JIT)  # called, not inlined: inside the lanes' driver its 1 100 lines doubled Numba's compile
 def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
     """:func:`toolkit.critics.lstdq_lanes.step_lanes` for l = 2, m = 1 in lanes 0 .. T - 1 of the buffer
     ``u`` (:func:`toolkit.critics.lstdq_lanes.lanes_workspace`): ``lam`` the forgetting factor of (39),
@@ -45,22 +45,22 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         scale = max(scale, abs(eta0))  # |eta(0)|, max norm
         v = abs(en0)
         mb = max(big, v)
-        big = np.inf if ((not np.isfinite(v)) | (big == np.inf)) else mb
+        big = where((not np.isfinite(v)) | (big == np.inf), np.inf, mb)
         scale = max(scale, abs(eta1))  # |eta(0)|, max norm
         v = abs(en1)
         mb = max(big, v)
-        big = np.inf if ((not np.isfinite(v)) | (big == np.inf)) else mb
+        big = where((not np.isfinite(v)) | (big == np.inf), np.inf, mb)
         live = (go != 0.0) & (fell_back < 0.0)
         v = factor * max(scale, 1e-12)
-        limit = v if wlimit <= 0.0 else wlimit
-        u[1120 + t] = limit if live else wlimit
+        limit = where(wlimit <= 0.0, v, wlimit)
+        u[1120 + t] = where(live, limit, wlimit)
         trip = live & (big > limit)  # |eta(k+1)| beyond factor |eta(0)|: learning stops, K0 applies
-        u[1216 + t] = kf if trip else fell_back
+        u[1216 + t] = where(trip, kf, fell_back)
         learn = live & (not trip)
         v = u[32 + t]
-        K0 = v if trip else K0
+        K0 = where(trip, v, K0)
         v = u[48 + t]
-        K1 = v if trip else K1
+        K1 = where(trip, v, K1)
         phi0 = eta0 * eta0  # (38)
         phi1 = eta0 * eta1  # (38)
         phi2 = eta0 * f0  # (38)
@@ -72,243 +72,243 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         chi2 = en1 * en1
         m0_0 = u[160 + t]
         v = m0_0 * lam + phi0 * phi0  # (39)
-        m0_0 = v if learn else m0_0
+        m0_0 = where(learn, v, m0_0)
         u[160 + t] = m0_0
         m0_1 = u[176 + t]
         v = m0_1 * lam + phi0 * phi1  # (39)
-        m0_1 = v if learn else m0_1
+        m0_1 = where(learn, v, m0_1)
         u[176 + t] = m0_1
         m0_2 = u[192 + t]
         v = m0_2 * lam + phi0 * phi2  # (39)
-        m0_2 = v if learn else m0_2
+        m0_2 = where(learn, v, m0_2)
         u[192 + t] = m0_2
         m0_3 = u[208 + t]
         v = m0_3 * lam + phi0 * phi3  # (39)
-        m0_3 = v if learn else m0_3
+        m0_3 = where(learn, v, m0_3)
         u[208 + t] = m0_3
         m0_4 = u[224 + t]
         v = m0_4 * lam + phi0 * phi4  # (39)
-        m0_4 = v if learn else m0_4
+        m0_4 = where(learn, v, m0_4)
         u[224 + t] = m0_4
         m0_5 = u[240 + t]
         v = m0_5 * lam + phi0 * phi5  # (39)
-        m0_5 = v if learn else m0_5
+        m0_5 = where(learn, v, m0_5)
         u[240 + t] = m0_5
         c0_0 = u[736 + t]
         v = c0_0 * lam + phi0 * chi0
-        c0_0 = v if learn else c0_0
+        c0_0 = where(learn, v, c0_0)
         u[736 + t] = c0_0
         c0_1 = u[752 + t]
         v = c0_1 * lam + phi0 * chi1
-        c0_1 = v if learn else c0_1
+        c0_1 = where(learn, v, c0_1)
         u[752 + t] = c0_1
         c0_2 = u[768 + t]
         v = c0_2 * lam + phi0 * chi2
-        c0_2 = v if learn else c0_2
+        c0_2 = where(learn, v, c0_2)
         u[768 + t] = c0_2
         gm0 = u[1024 + t]
         v = gm0 * lam + phi0 * g
-        gm0 = v if learn else gm0
+        gm0 = where(learn, v, gm0)
         u[1024 + t] = gm0
         m1_0 = u[256 + t]
         v = m1_0 * lam + phi1 * phi0  # (39)
-        m1_0 = v if learn else m1_0
+        m1_0 = where(learn, v, m1_0)
         u[256 + t] = m1_0
         m1_1 = u[272 + t]
         v = m1_1 * lam + phi1 * phi1  # (39)
-        m1_1 = v if learn else m1_1
+        m1_1 = where(learn, v, m1_1)
         u[272 + t] = m1_1
         m1_2 = u[288 + t]
         v = m1_2 * lam + phi1 * phi2  # (39)
-        m1_2 = v if learn else m1_2
+        m1_2 = where(learn, v, m1_2)
         u[288 + t] = m1_2
         m1_3 = u[304 + t]
         v = m1_3 * lam + phi1 * phi3  # (39)
-        m1_3 = v if learn else m1_3
+        m1_3 = where(learn, v, m1_3)
         u[304 + t] = m1_3
         m1_4 = u[320 + t]
         v = m1_4 * lam + phi1 * phi4  # (39)
-        m1_4 = v if learn else m1_4
+        m1_4 = where(learn, v, m1_4)
         u[320 + t] = m1_4
         m1_5 = u[336 + t]
         v = m1_5 * lam + phi1 * phi5  # (39)
-        m1_5 = v if learn else m1_5
+        m1_5 = where(learn, v, m1_5)
         u[336 + t] = m1_5
         c1_0 = u[784 + t]
         v = c1_0 * lam + phi1 * chi0
-        c1_0 = v if learn else c1_0
+        c1_0 = where(learn, v, c1_0)
         u[784 + t] = c1_0
         c1_1 = u[800 + t]
         v = c1_1 * lam + phi1 * chi1
-        c1_1 = v if learn else c1_1
+        c1_1 = where(learn, v, c1_1)
         u[800 + t] = c1_1
         c1_2 = u[816 + t]
         v = c1_2 * lam + phi1 * chi2
-        c1_2 = v if learn else c1_2
+        c1_2 = where(learn, v, c1_2)
         u[816 + t] = c1_2
         gm1 = u[1040 + t]
         v = gm1 * lam + phi1 * g
-        gm1 = v if learn else gm1
+        gm1 = where(learn, v, gm1)
         u[1040 + t] = gm1
         m2_0 = u[352 + t]
         v = m2_0 * lam + phi2 * phi0  # (39)
-        m2_0 = v if learn else m2_0
+        m2_0 = where(learn, v, m2_0)
         u[352 + t] = m2_0
         m2_1 = u[368 + t]
         v = m2_1 * lam + phi2 * phi1  # (39)
-        m2_1 = v if learn else m2_1
+        m2_1 = where(learn, v, m2_1)
         u[368 + t] = m2_1
         m2_2 = u[384 + t]
         v = m2_2 * lam + phi2 * phi2  # (39)
-        m2_2 = v if learn else m2_2
+        m2_2 = where(learn, v, m2_2)
         u[384 + t] = m2_2
         m2_3 = u[400 + t]
         v = m2_3 * lam + phi2 * phi3  # (39)
-        m2_3 = v if learn else m2_3
+        m2_3 = where(learn, v, m2_3)
         u[400 + t] = m2_3
         m2_4 = u[416 + t]
         v = m2_4 * lam + phi2 * phi4  # (39)
-        m2_4 = v if learn else m2_4
+        m2_4 = where(learn, v, m2_4)
         u[416 + t] = m2_4
         m2_5 = u[432 + t]
         v = m2_5 * lam + phi2 * phi5  # (39)
-        m2_5 = v if learn else m2_5
+        m2_5 = where(learn, v, m2_5)
         u[432 + t] = m2_5
         c2_0 = u[832 + t]
         v = c2_0 * lam + phi2 * chi0
-        c2_0 = v if learn else c2_0
+        c2_0 = where(learn, v, c2_0)
         u[832 + t] = c2_0
         c2_1 = u[848 + t]
         v = c2_1 * lam + phi2 * chi1
-        c2_1 = v if learn else c2_1
+        c2_1 = where(learn, v, c2_1)
         u[848 + t] = c2_1
         c2_2 = u[864 + t]
         v = c2_2 * lam + phi2 * chi2
-        c2_2 = v if learn else c2_2
+        c2_2 = where(learn, v, c2_2)
         u[864 + t] = c2_2
         gm2 = u[1056 + t]
         v = gm2 * lam + phi2 * g
-        gm2 = v if learn else gm2
+        gm2 = where(learn, v, gm2)
         u[1056 + t] = gm2
         m3_0 = u[448 + t]
         v = m3_0 * lam + phi3 * phi0  # (39)
-        m3_0 = v if learn else m3_0
+        m3_0 = where(learn, v, m3_0)
         u[448 + t] = m3_0
         m3_1 = u[464 + t]
         v = m3_1 * lam + phi3 * phi1  # (39)
-        m3_1 = v if learn else m3_1
+        m3_1 = where(learn, v, m3_1)
         u[464 + t] = m3_1
         m3_2 = u[480 + t]
         v = m3_2 * lam + phi3 * phi2  # (39)
-        m3_2 = v if learn else m3_2
+        m3_2 = where(learn, v, m3_2)
         u[480 + t] = m3_2
         m3_3 = u[496 + t]
         v = m3_3 * lam + phi3 * phi3  # (39)
-        m3_3 = v if learn else m3_3
+        m3_3 = where(learn, v, m3_3)
         u[496 + t] = m3_3
         m3_4 = u[512 + t]
         v = m3_4 * lam + phi3 * phi4  # (39)
-        m3_4 = v if learn else m3_4
+        m3_4 = where(learn, v, m3_4)
         u[512 + t] = m3_4
         m3_5 = u[528 + t]
         v = m3_5 * lam + phi3 * phi5  # (39)
-        m3_5 = v if learn else m3_5
+        m3_5 = where(learn, v, m3_5)
         u[528 + t] = m3_5
         c3_0 = u[880 + t]
         v = c3_0 * lam + phi3 * chi0
-        c3_0 = v if learn else c3_0
+        c3_0 = where(learn, v, c3_0)
         u[880 + t] = c3_0
         c3_1 = u[896 + t]
         v = c3_1 * lam + phi3 * chi1
-        c3_1 = v if learn else c3_1
+        c3_1 = where(learn, v, c3_1)
         u[896 + t] = c3_1
         c3_2 = u[912 + t]
         v = c3_2 * lam + phi3 * chi2
-        c3_2 = v if learn else c3_2
+        c3_2 = where(learn, v, c3_2)
         u[912 + t] = c3_2
         gm3 = u[1072 + t]
         v = gm3 * lam + phi3 * g
-        gm3 = v if learn else gm3
+        gm3 = where(learn, v, gm3)
         u[1072 + t] = gm3
         m4_0 = u[544 + t]
         v = m4_0 * lam + phi4 * phi0  # (39)
-        m4_0 = v if learn else m4_0
+        m4_0 = where(learn, v, m4_0)
         u[544 + t] = m4_0
         m4_1 = u[560 + t]
         v = m4_1 * lam + phi4 * phi1  # (39)
-        m4_1 = v if learn else m4_1
+        m4_1 = where(learn, v, m4_1)
         u[560 + t] = m4_1
         m4_2 = u[576 + t]
         v = m4_2 * lam + phi4 * phi2  # (39)
-        m4_2 = v if learn else m4_2
+        m4_2 = where(learn, v, m4_2)
         u[576 + t] = m4_2
         m4_3 = u[592 + t]
         v = m4_3 * lam + phi4 * phi3  # (39)
-        m4_3 = v if learn else m4_3
+        m4_3 = where(learn, v, m4_3)
         u[592 + t] = m4_3
         m4_4 = u[608 + t]
         v = m4_4 * lam + phi4 * phi4  # (39)
-        m4_4 = v if learn else m4_4
+        m4_4 = where(learn, v, m4_4)
         u[608 + t] = m4_4
         m4_5 = u[624 + t]
         v = m4_5 * lam + phi4 * phi5  # (39)
-        m4_5 = v if learn else m4_5
+        m4_5 = where(learn, v, m4_5)
         u[624 + t] = m4_5
         c4_0 = u[928 + t]
         v = c4_0 * lam + phi4 * chi0
-        c4_0 = v if learn else c4_0
+        c4_0 = where(learn, v, c4_0)
         u[928 + t] = c4_0
         c4_1 = u[944 + t]
         v = c4_1 * lam + phi4 * chi1
-        c4_1 = v if learn else c4_1
+        c4_1 = where(learn, v, c4_1)
         u[944 + t] = c4_1
         c4_2 = u[960 + t]
         v = c4_2 * lam + phi4 * chi2
-        c4_2 = v if learn else c4_2
+        c4_2 = where(learn, v, c4_2)
         u[960 + t] = c4_2
         gm4 = u[1088 + t]
         v = gm4 * lam + phi4 * g
-        gm4 = v if learn else gm4
+        gm4 = where(learn, v, gm4)
         u[1088 + t] = gm4
         m5_0 = u[640 + t]
         v = m5_0 * lam + phi5 * phi0  # (39)
-        m5_0 = v if learn else m5_0
+        m5_0 = where(learn, v, m5_0)
         u[640 + t] = m5_0
         m5_1 = u[656 + t]
         v = m5_1 * lam + phi5 * phi1  # (39)
-        m5_1 = v if learn else m5_1
+        m5_1 = where(learn, v, m5_1)
         u[656 + t] = m5_1
         m5_2 = u[672 + t]
         v = m5_2 * lam + phi5 * phi2  # (39)
-        m5_2 = v if learn else m5_2
+        m5_2 = where(learn, v, m5_2)
         u[672 + t] = m5_2
         m5_3 = u[688 + t]
         v = m5_3 * lam + phi5 * phi3  # (39)
-        m5_3 = v if learn else m5_3
+        m5_3 = where(learn, v, m5_3)
         u[688 + t] = m5_3
         m5_4 = u[704 + t]
         v = m5_4 * lam + phi5 * phi4  # (39)
-        m5_4 = v if learn else m5_4
+        m5_4 = where(learn, v, m5_4)
         u[704 + t] = m5_4
         m5_5 = u[720 + t]
         v = m5_5 * lam + phi5 * phi5  # (39)
-        m5_5 = v if learn else m5_5
+        m5_5 = where(learn, v, m5_5)
         u[720 + t] = m5_5
         c5_0 = u[976 + t]
         v = c5_0 * lam + phi5 * chi0
-        c5_0 = v if learn else c5_0
+        c5_0 = where(learn, v, c5_0)
         u[976 + t] = c5_0
         c5_1 = u[992 + t]
         v = c5_1 * lam + phi5 * chi1
-        c5_1 = v if learn else c5_1
+        c5_1 = where(learn, v, c5_1)
         u[992 + t] = c5_1
         c5_2 = u[1008 + t]
         v = c5_2 * lam + phi5 * chi2
-        c5_2 = v if learn else c5_2
+        c5_2 = where(learn, v, c5_2)
         u[1008 + t] = c5_2
         gm5 = u[1104 + t]
         v = gm5 * lam + phi5 * g
-        gm5 = v if learn else gm5
+        gm5 = where(learn, v, gm5)
         u[1104 + t] = gm5
         mk0_0 = -K0
         mk0_1 = -K1
@@ -397,595 +397,595 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         best = abs(A0_0)
         v = abs(A1_0)
         better = v > best
-        best = v if better else best
-        piv = 1 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 1, piv)
         v = abs(A2_0)
         better = v > best
-        best = v if better else best
-        piv = 2 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 2, piv)
         v = abs(A3_0)
         better = v > best
-        best = v if better else best
-        piv = 3 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 3, piv)
         v = abs(A4_0)
         better = v > best
-        best = v if better else best
-        piv = 4 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 4, piv)
         v = abs(A5_0)
         better = v > best
-        best = v if better else best
-        piv = 5 if better else piv
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        best = where(better, v, best)
+        piv = where(better, 5, piv)
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         s = piv == 1
         va = A0_0
         vb = A1_0
-        A0_0 = vb if s else va
-        A1_0 = va if s else vb
+        A0_0 = where(s, vb, va)
+        A1_0 = where(s, va, vb)
         va = A0_1
         vb = A1_1
-        A0_1 = vb if s else va
-        A1_1 = va if s else vb
+        A0_1 = where(s, vb, va)
+        A1_1 = where(s, va, vb)
         va = A0_2
         vb = A1_2
-        A0_2 = vb if s else va
-        A1_2 = va if s else vb
+        A0_2 = where(s, vb, va)
+        A1_2 = where(s, va, vb)
         va = A0_3
         vb = A1_3
-        A0_3 = vb if s else va
-        A1_3 = va if s else vb
+        A0_3 = where(s, vb, va)
+        A1_3 = where(s, va, vb)
         va = A0_4
         vb = A1_4
-        A0_4 = vb if s else va
-        A1_4 = va if s else vb
+        A0_4 = where(s, vb, va)
+        A1_4 = where(s, va, vb)
         va = A0_5
         vb = A1_5
-        A0_5 = vb if s else va
-        A1_5 = va if s else vb
+        A0_5 = where(s, vb, va)
+        A1_5 = where(s, va, vb)
         va = A0_6
         vb = A1_6
-        A0_6 = vb if s else va
-        A1_6 = va if s else vb
+        A0_6 = where(s, vb, va)
+        A1_6 = where(s, va, vb)
         s = piv == 2
         va = A0_0
         vb = A2_0
-        A0_0 = vb if s else va
-        A2_0 = va if s else vb
+        A0_0 = where(s, vb, va)
+        A2_0 = where(s, va, vb)
         va = A0_1
         vb = A2_1
-        A0_1 = vb if s else va
-        A2_1 = va if s else vb
+        A0_1 = where(s, vb, va)
+        A2_1 = where(s, va, vb)
         va = A0_2
         vb = A2_2
-        A0_2 = vb if s else va
-        A2_2 = va if s else vb
+        A0_2 = where(s, vb, va)
+        A2_2 = where(s, va, vb)
         va = A0_3
         vb = A2_3
-        A0_3 = vb if s else va
-        A2_3 = va if s else vb
+        A0_3 = where(s, vb, va)
+        A2_3 = where(s, va, vb)
         va = A0_4
         vb = A2_4
-        A0_4 = vb if s else va
-        A2_4 = va if s else vb
+        A0_4 = where(s, vb, va)
+        A2_4 = where(s, va, vb)
         va = A0_5
         vb = A2_5
-        A0_5 = vb if s else va
-        A2_5 = va if s else vb
+        A0_5 = where(s, vb, va)
+        A2_5 = where(s, va, vb)
         va = A0_6
         vb = A2_6
-        A0_6 = vb if s else va
-        A2_6 = va if s else vb
+        A0_6 = where(s, vb, va)
+        A2_6 = where(s, va, vb)
         s = piv == 3
         va = A0_0
         vb = A3_0
-        A0_0 = vb if s else va
-        A3_0 = va if s else vb
+        A0_0 = where(s, vb, va)
+        A3_0 = where(s, va, vb)
         va = A0_1
         vb = A3_1
-        A0_1 = vb if s else va
-        A3_1 = va if s else vb
+        A0_1 = where(s, vb, va)
+        A3_1 = where(s, va, vb)
         va = A0_2
         vb = A3_2
-        A0_2 = vb if s else va
-        A3_2 = va if s else vb
+        A0_2 = where(s, vb, va)
+        A3_2 = where(s, va, vb)
         va = A0_3
         vb = A3_3
-        A0_3 = vb if s else va
-        A3_3 = va if s else vb
+        A0_3 = where(s, vb, va)
+        A3_3 = where(s, va, vb)
         va = A0_4
         vb = A3_4
-        A0_4 = vb if s else va
-        A3_4 = va if s else vb
+        A0_4 = where(s, vb, va)
+        A3_4 = where(s, va, vb)
         va = A0_5
         vb = A3_5
-        A0_5 = vb if s else va
-        A3_5 = va if s else vb
+        A0_5 = where(s, vb, va)
+        A3_5 = where(s, va, vb)
         va = A0_6
         vb = A3_6
-        A0_6 = vb if s else va
-        A3_6 = va if s else vb
+        A0_6 = where(s, vb, va)
+        A3_6 = where(s, va, vb)
         s = piv == 4
         va = A0_0
         vb = A4_0
-        A0_0 = vb if s else va
-        A4_0 = va if s else vb
+        A0_0 = where(s, vb, va)
+        A4_0 = where(s, va, vb)
         va = A0_1
         vb = A4_1
-        A0_1 = vb if s else va
-        A4_1 = va if s else vb
+        A0_1 = where(s, vb, va)
+        A4_1 = where(s, va, vb)
         va = A0_2
         vb = A4_2
-        A0_2 = vb if s else va
-        A4_2 = va if s else vb
+        A0_2 = where(s, vb, va)
+        A4_2 = where(s, va, vb)
         va = A0_3
         vb = A4_3
-        A0_3 = vb if s else va
-        A4_3 = va if s else vb
+        A0_3 = where(s, vb, va)
+        A4_3 = where(s, va, vb)
         va = A0_4
         vb = A4_4
-        A0_4 = vb if s else va
-        A4_4 = va if s else vb
+        A0_4 = where(s, vb, va)
+        A4_4 = where(s, va, vb)
         va = A0_5
         vb = A4_5
-        A0_5 = vb if s else va
-        A4_5 = va if s else vb
+        A0_5 = where(s, vb, va)
+        A4_5 = where(s, va, vb)
         va = A0_6
         vb = A4_6
-        A0_6 = vb if s else va
-        A4_6 = va if s else vb
+        A0_6 = where(s, vb, va)
+        A4_6 = where(s, va, vb)
         s = piv == 5
         va = A0_0
         vb = A5_0
-        A0_0 = vb if s else va
-        A5_0 = va if s else vb
+        A0_0 = where(s, vb, va)
+        A5_0 = where(s, va, vb)
         va = A0_1
         vb = A5_1
-        A0_1 = vb if s else va
-        A5_1 = va if s else vb
+        A0_1 = where(s, vb, va)
+        A5_1 = where(s, va, vb)
         va = A0_2
         vb = A5_2
-        A0_2 = vb if s else va
-        A5_2 = va if s else vb
+        A0_2 = where(s, vb, va)
+        A5_2 = where(s, va, vb)
         va = A0_3
         vb = A5_3
-        A0_3 = vb if s else va
-        A5_3 = va if s else vb
+        A0_3 = where(s, vb, va)
+        A5_3 = where(s, va, vb)
         va = A0_4
         vb = A5_4
-        A0_4 = vb if s else va
-        A5_4 = va if s else vb
+        A0_4 = where(s, vb, va)
+        A5_4 = where(s, va, vb)
         va = A0_5
         vb = A5_5
-        A0_5 = vb if s else va
-        A5_5 = va if s else vb
+        A0_5 = where(s, vb, va)
+        A5_5 = where(s, va, vb)
         va = A0_6
         vb = A5_6
-        A0_6 = vb if s else va
-        A5_6 = va if s else vb
+        A0_6 = where(s, vb, va)
+        A5_6 = where(s, va, vb)
         best = 1.0 / A0_0  # the pivot's inverse
         fct = A1_0 * best
         v = A1_1 - fct * A0_1
-        A1_1 = v if fct != 0.0 else A1_1
+        A1_1 = where(fct != 0.0, v, A1_1)
         v = A1_2 - fct * A0_2
-        A1_2 = v if fct != 0.0 else A1_2
+        A1_2 = where(fct != 0.0, v, A1_2)
         v = A1_3 - fct * A0_3
-        A1_3 = v if fct != 0.0 else A1_3
+        A1_3 = where(fct != 0.0, v, A1_3)
         v = A1_4 - fct * A0_4
-        A1_4 = v if fct != 0.0 else A1_4
+        A1_4 = where(fct != 0.0, v, A1_4)
         v = A1_5 - fct * A0_5
-        A1_5 = v if fct != 0.0 else A1_5
+        A1_5 = where(fct != 0.0, v, A1_5)
         v = A1_6 - fct * A0_6
-        A1_6 = v if fct != 0.0 else A1_6
+        A1_6 = where(fct != 0.0, v, A1_6)
         fct = A2_0 * best
         v = A2_1 - fct * A0_1
-        A2_1 = v if fct != 0.0 else A2_1
+        A2_1 = where(fct != 0.0, v, A2_1)
         v = A2_2 - fct * A0_2
-        A2_2 = v if fct != 0.0 else A2_2
+        A2_2 = where(fct != 0.0, v, A2_2)
         v = A2_3 - fct * A0_3
-        A2_3 = v if fct != 0.0 else A2_3
+        A2_3 = where(fct != 0.0, v, A2_3)
         v = A2_4 - fct * A0_4
-        A2_4 = v if fct != 0.0 else A2_4
+        A2_4 = where(fct != 0.0, v, A2_4)
         v = A2_5 - fct * A0_5
-        A2_5 = v if fct != 0.0 else A2_5
+        A2_5 = where(fct != 0.0, v, A2_5)
         v = A2_6 - fct * A0_6
-        A2_6 = v if fct != 0.0 else A2_6
+        A2_6 = where(fct != 0.0, v, A2_6)
         fct = A3_0 * best
         v = A3_1 - fct * A0_1
-        A3_1 = v if fct != 0.0 else A3_1
+        A3_1 = where(fct != 0.0, v, A3_1)
         v = A3_2 - fct * A0_2
-        A3_2 = v if fct != 0.0 else A3_2
+        A3_2 = where(fct != 0.0, v, A3_2)
         v = A3_3 - fct * A0_3
-        A3_3 = v if fct != 0.0 else A3_3
+        A3_3 = where(fct != 0.0, v, A3_3)
         v = A3_4 - fct * A0_4
-        A3_4 = v if fct != 0.0 else A3_4
+        A3_4 = where(fct != 0.0, v, A3_4)
         v = A3_5 - fct * A0_5
-        A3_5 = v if fct != 0.0 else A3_5
+        A3_5 = where(fct != 0.0, v, A3_5)
         v = A3_6 - fct * A0_6
-        A3_6 = v if fct != 0.0 else A3_6
+        A3_6 = where(fct != 0.0, v, A3_6)
         fct = A4_0 * best
         v = A4_1 - fct * A0_1
-        A4_1 = v if fct != 0.0 else A4_1
+        A4_1 = where(fct != 0.0, v, A4_1)
         v = A4_2 - fct * A0_2
-        A4_2 = v if fct != 0.0 else A4_2
+        A4_2 = where(fct != 0.0, v, A4_2)
         v = A4_3 - fct * A0_3
-        A4_3 = v if fct != 0.0 else A4_3
+        A4_3 = where(fct != 0.0, v, A4_3)
         v = A4_4 - fct * A0_4
-        A4_4 = v if fct != 0.0 else A4_4
+        A4_4 = where(fct != 0.0, v, A4_4)
         v = A4_5 - fct * A0_5
-        A4_5 = v if fct != 0.0 else A4_5
+        A4_5 = where(fct != 0.0, v, A4_5)
         v = A4_6 - fct * A0_6
-        A4_6 = v if fct != 0.0 else A4_6
+        A4_6 = where(fct != 0.0, v, A4_6)
         fct = A5_0 * best
         v = A5_1 - fct * A0_1
-        A5_1 = v if fct != 0.0 else A5_1
+        A5_1 = where(fct != 0.0, v, A5_1)
         v = A5_2 - fct * A0_2
-        A5_2 = v if fct != 0.0 else A5_2
+        A5_2 = where(fct != 0.0, v, A5_2)
         v = A5_3 - fct * A0_3
-        A5_3 = v if fct != 0.0 else A5_3
+        A5_3 = where(fct != 0.0, v, A5_3)
         v = A5_4 - fct * A0_4
-        A5_4 = v if fct != 0.0 else A5_4
+        A5_4 = where(fct != 0.0, v, A5_4)
         v = A5_5 - fct * A0_5
-        A5_5 = v if fct != 0.0 else A5_5
+        A5_5 = where(fct != 0.0, v, A5_5)
         v = A5_6 - fct * A0_6
-        A5_6 = v if fct != 0.0 else A5_6
+        A5_6 = where(fct != 0.0, v, A5_6)
         piv = 1
         best = abs(A1_1)
         v = abs(A2_1)
         better = v > best
-        best = v if better else best
-        piv = 2 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 2, piv)
         v = abs(A3_1)
         better = v > best
-        best = v if better else best
-        piv = 3 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 3, piv)
         v = abs(A4_1)
         better = v > best
-        best = v if better else best
-        piv = 4 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 4, piv)
         v = abs(A5_1)
         better = v > best
-        best = v if better else best
-        piv = 5 if better else piv
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        best = where(better, v, best)
+        piv = where(better, 5, piv)
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         s = piv == 2
         va = A1_1
         vb = A2_1
-        A1_1 = vb if s else va
-        A2_1 = va if s else vb
+        A1_1 = where(s, vb, va)
+        A2_1 = where(s, va, vb)
         va = A1_2
         vb = A2_2
-        A1_2 = vb if s else va
-        A2_2 = va if s else vb
+        A1_2 = where(s, vb, va)
+        A2_2 = where(s, va, vb)
         va = A1_3
         vb = A2_3
-        A1_3 = vb if s else va
-        A2_3 = va if s else vb
+        A1_3 = where(s, vb, va)
+        A2_3 = where(s, va, vb)
         va = A1_4
         vb = A2_4
-        A1_4 = vb if s else va
-        A2_4 = va if s else vb
+        A1_4 = where(s, vb, va)
+        A2_4 = where(s, va, vb)
         va = A1_5
         vb = A2_5
-        A1_5 = vb if s else va
-        A2_5 = va if s else vb
+        A1_5 = where(s, vb, va)
+        A2_5 = where(s, va, vb)
         va = A1_6
         vb = A2_6
-        A1_6 = vb if s else va
-        A2_6 = va if s else vb
+        A1_6 = where(s, vb, va)
+        A2_6 = where(s, va, vb)
         s = piv == 3
         va = A1_1
         vb = A3_1
-        A1_1 = vb if s else va
-        A3_1 = va if s else vb
+        A1_1 = where(s, vb, va)
+        A3_1 = where(s, va, vb)
         va = A1_2
         vb = A3_2
-        A1_2 = vb if s else va
-        A3_2 = va if s else vb
+        A1_2 = where(s, vb, va)
+        A3_2 = where(s, va, vb)
         va = A1_3
         vb = A3_3
-        A1_3 = vb if s else va
-        A3_3 = va if s else vb
+        A1_3 = where(s, vb, va)
+        A3_3 = where(s, va, vb)
         va = A1_4
         vb = A3_4
-        A1_4 = vb if s else va
-        A3_4 = va if s else vb
+        A1_4 = where(s, vb, va)
+        A3_4 = where(s, va, vb)
         va = A1_5
         vb = A3_5
-        A1_5 = vb if s else va
-        A3_5 = va if s else vb
+        A1_5 = where(s, vb, va)
+        A3_5 = where(s, va, vb)
         va = A1_6
         vb = A3_6
-        A1_6 = vb if s else va
-        A3_6 = va if s else vb
+        A1_6 = where(s, vb, va)
+        A3_6 = where(s, va, vb)
         s = piv == 4
         va = A1_1
         vb = A4_1
-        A1_1 = vb if s else va
-        A4_1 = va if s else vb
+        A1_1 = where(s, vb, va)
+        A4_1 = where(s, va, vb)
         va = A1_2
         vb = A4_2
-        A1_2 = vb if s else va
-        A4_2 = va if s else vb
+        A1_2 = where(s, vb, va)
+        A4_2 = where(s, va, vb)
         va = A1_3
         vb = A4_3
-        A1_3 = vb if s else va
-        A4_3 = va if s else vb
+        A1_3 = where(s, vb, va)
+        A4_3 = where(s, va, vb)
         va = A1_4
         vb = A4_4
-        A1_4 = vb if s else va
-        A4_4 = va if s else vb
+        A1_4 = where(s, vb, va)
+        A4_4 = where(s, va, vb)
         va = A1_5
         vb = A4_5
-        A1_5 = vb if s else va
-        A4_5 = va if s else vb
+        A1_5 = where(s, vb, va)
+        A4_5 = where(s, va, vb)
         va = A1_6
         vb = A4_6
-        A1_6 = vb if s else va
-        A4_6 = va if s else vb
+        A1_6 = where(s, vb, va)
+        A4_6 = where(s, va, vb)
         s = piv == 5
         va = A1_1
         vb = A5_1
-        A1_1 = vb if s else va
-        A5_1 = va if s else vb
+        A1_1 = where(s, vb, va)
+        A5_1 = where(s, va, vb)
         va = A1_2
         vb = A5_2
-        A1_2 = vb if s else va
-        A5_2 = va if s else vb
+        A1_2 = where(s, vb, va)
+        A5_2 = where(s, va, vb)
         va = A1_3
         vb = A5_3
-        A1_3 = vb if s else va
-        A5_3 = va if s else vb
+        A1_3 = where(s, vb, va)
+        A5_3 = where(s, va, vb)
         va = A1_4
         vb = A5_4
-        A1_4 = vb if s else va
-        A5_4 = va if s else vb
+        A1_4 = where(s, vb, va)
+        A5_4 = where(s, va, vb)
         va = A1_5
         vb = A5_5
-        A1_5 = vb if s else va
-        A5_5 = va if s else vb
+        A1_5 = where(s, vb, va)
+        A5_5 = where(s, va, vb)
         va = A1_6
         vb = A5_6
-        A1_6 = vb if s else va
-        A5_6 = va if s else vb
+        A1_6 = where(s, vb, va)
+        A5_6 = where(s, va, vb)
         best = 1.0 / A1_1  # the pivot's inverse
         fct = A2_1 * best
         v = A2_2 - fct * A1_2
-        A2_2 = v if fct != 0.0 else A2_2
+        A2_2 = where(fct != 0.0, v, A2_2)
         v = A2_3 - fct * A1_3
-        A2_3 = v if fct != 0.0 else A2_3
+        A2_3 = where(fct != 0.0, v, A2_3)
         v = A2_4 - fct * A1_4
-        A2_4 = v if fct != 0.0 else A2_4
+        A2_4 = where(fct != 0.0, v, A2_4)
         v = A2_5 - fct * A1_5
-        A2_5 = v if fct != 0.0 else A2_5
+        A2_5 = where(fct != 0.0, v, A2_5)
         v = A2_6 - fct * A1_6
-        A2_6 = v if fct != 0.0 else A2_6
+        A2_6 = where(fct != 0.0, v, A2_6)
         fct = A3_1 * best
         v = A3_2 - fct * A1_2
-        A3_2 = v if fct != 0.0 else A3_2
+        A3_2 = where(fct != 0.0, v, A3_2)
         v = A3_3 - fct * A1_3
-        A3_3 = v if fct != 0.0 else A3_3
+        A3_3 = where(fct != 0.0, v, A3_3)
         v = A3_4 - fct * A1_4
-        A3_4 = v if fct != 0.0 else A3_4
+        A3_4 = where(fct != 0.0, v, A3_4)
         v = A3_5 - fct * A1_5
-        A3_5 = v if fct != 0.0 else A3_5
+        A3_5 = where(fct != 0.0, v, A3_5)
         v = A3_6 - fct * A1_6
-        A3_6 = v if fct != 0.0 else A3_6
+        A3_6 = where(fct != 0.0, v, A3_6)
         fct = A4_1 * best
         v = A4_2 - fct * A1_2
-        A4_2 = v if fct != 0.0 else A4_2
+        A4_2 = where(fct != 0.0, v, A4_2)
         v = A4_3 - fct * A1_3
-        A4_3 = v if fct != 0.0 else A4_3
+        A4_3 = where(fct != 0.0, v, A4_3)
         v = A4_4 - fct * A1_4
-        A4_4 = v if fct != 0.0 else A4_4
+        A4_4 = where(fct != 0.0, v, A4_4)
         v = A4_5 - fct * A1_5
-        A4_5 = v if fct != 0.0 else A4_5
+        A4_5 = where(fct != 0.0, v, A4_5)
         v = A4_6 - fct * A1_6
-        A4_6 = v if fct != 0.0 else A4_6
+        A4_6 = where(fct != 0.0, v, A4_6)
         fct = A5_1 * best
         v = A5_2 - fct * A1_2
-        A5_2 = v if fct != 0.0 else A5_2
+        A5_2 = where(fct != 0.0, v, A5_2)
         v = A5_3 - fct * A1_3
-        A5_3 = v if fct != 0.0 else A5_3
+        A5_3 = where(fct != 0.0, v, A5_3)
         v = A5_4 - fct * A1_4
-        A5_4 = v if fct != 0.0 else A5_4
+        A5_4 = where(fct != 0.0, v, A5_4)
         v = A5_5 - fct * A1_5
-        A5_5 = v if fct != 0.0 else A5_5
+        A5_5 = where(fct != 0.0, v, A5_5)
         v = A5_6 - fct * A1_6
-        A5_6 = v if fct != 0.0 else A5_6
+        A5_6 = where(fct != 0.0, v, A5_6)
         piv = 2
         best = abs(A2_2)
         v = abs(A3_2)
         better = v > best
-        best = v if better else best
-        piv = 3 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 3, piv)
         v = abs(A4_2)
         better = v > best
-        best = v if better else best
-        piv = 4 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 4, piv)
         v = abs(A5_2)
         better = v > best
-        best = v if better else best
-        piv = 5 if better else piv
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        best = where(better, v, best)
+        piv = where(better, 5, piv)
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         s = piv == 3
         va = A2_2
         vb = A3_2
-        A2_2 = vb if s else va
-        A3_2 = va if s else vb
+        A2_2 = where(s, vb, va)
+        A3_2 = where(s, va, vb)
         va = A2_3
         vb = A3_3
-        A2_3 = vb if s else va
-        A3_3 = va if s else vb
+        A2_3 = where(s, vb, va)
+        A3_3 = where(s, va, vb)
         va = A2_4
         vb = A3_4
-        A2_4 = vb if s else va
-        A3_4 = va if s else vb
+        A2_4 = where(s, vb, va)
+        A3_4 = where(s, va, vb)
         va = A2_5
         vb = A3_5
-        A2_5 = vb if s else va
-        A3_5 = va if s else vb
+        A2_5 = where(s, vb, va)
+        A3_5 = where(s, va, vb)
         va = A2_6
         vb = A3_6
-        A2_6 = vb if s else va
-        A3_6 = va if s else vb
+        A2_6 = where(s, vb, va)
+        A3_6 = where(s, va, vb)
         s = piv == 4
         va = A2_2
         vb = A4_2
-        A2_2 = vb if s else va
-        A4_2 = va if s else vb
+        A2_2 = where(s, vb, va)
+        A4_2 = where(s, va, vb)
         va = A2_3
         vb = A4_3
-        A2_3 = vb if s else va
-        A4_3 = va if s else vb
+        A2_3 = where(s, vb, va)
+        A4_3 = where(s, va, vb)
         va = A2_4
         vb = A4_4
-        A2_4 = vb if s else va
-        A4_4 = va if s else vb
+        A2_4 = where(s, vb, va)
+        A4_4 = where(s, va, vb)
         va = A2_5
         vb = A4_5
-        A2_5 = vb if s else va
-        A4_5 = va if s else vb
+        A2_5 = where(s, vb, va)
+        A4_5 = where(s, va, vb)
         va = A2_6
         vb = A4_6
-        A2_6 = vb if s else va
-        A4_6 = va if s else vb
+        A2_6 = where(s, vb, va)
+        A4_6 = where(s, va, vb)
         s = piv == 5
         va = A2_2
         vb = A5_2
-        A2_2 = vb if s else va
-        A5_2 = va if s else vb
+        A2_2 = where(s, vb, va)
+        A5_2 = where(s, va, vb)
         va = A2_3
         vb = A5_3
-        A2_3 = vb if s else va
-        A5_3 = va if s else vb
+        A2_3 = where(s, vb, va)
+        A5_3 = where(s, va, vb)
         va = A2_4
         vb = A5_4
-        A2_4 = vb if s else va
-        A5_4 = va if s else vb
+        A2_4 = where(s, vb, va)
+        A5_4 = where(s, va, vb)
         va = A2_5
         vb = A5_5
-        A2_5 = vb if s else va
-        A5_5 = va if s else vb
+        A2_5 = where(s, vb, va)
+        A5_5 = where(s, va, vb)
         va = A2_6
         vb = A5_6
-        A2_6 = vb if s else va
-        A5_6 = va if s else vb
+        A2_6 = where(s, vb, va)
+        A5_6 = where(s, va, vb)
         best = 1.0 / A2_2  # the pivot's inverse
         fct = A3_2 * best
         v = A3_3 - fct * A2_3
-        A3_3 = v if fct != 0.0 else A3_3
+        A3_3 = where(fct != 0.0, v, A3_3)
         v = A3_4 - fct * A2_4
-        A3_4 = v if fct != 0.0 else A3_4
+        A3_4 = where(fct != 0.0, v, A3_4)
         v = A3_5 - fct * A2_5
-        A3_5 = v if fct != 0.0 else A3_5
+        A3_5 = where(fct != 0.0, v, A3_5)
         v = A3_6 - fct * A2_6
-        A3_6 = v if fct != 0.0 else A3_6
+        A3_6 = where(fct != 0.0, v, A3_6)
         fct = A4_2 * best
         v = A4_3 - fct * A2_3
-        A4_3 = v if fct != 0.0 else A4_3
+        A4_3 = where(fct != 0.0, v, A4_3)
         v = A4_4 - fct * A2_4
-        A4_4 = v if fct != 0.0 else A4_4
+        A4_4 = where(fct != 0.0, v, A4_4)
         v = A4_5 - fct * A2_5
-        A4_5 = v if fct != 0.0 else A4_5
+        A4_5 = where(fct != 0.0, v, A4_5)
         v = A4_6 - fct * A2_6
-        A4_6 = v if fct != 0.0 else A4_6
+        A4_6 = where(fct != 0.0, v, A4_6)
         fct = A5_2 * best
         v = A5_3 - fct * A2_3
-        A5_3 = v if fct != 0.0 else A5_3
+        A5_3 = where(fct != 0.0, v, A5_3)
         v = A5_4 - fct * A2_4
-        A5_4 = v if fct != 0.0 else A5_4
+        A5_4 = where(fct != 0.0, v, A5_4)
         v = A5_5 - fct * A2_5
-        A5_5 = v if fct != 0.0 else A5_5
+        A5_5 = where(fct != 0.0, v, A5_5)
         v = A5_6 - fct * A2_6
-        A5_6 = v if fct != 0.0 else A5_6
+        A5_6 = where(fct != 0.0, v, A5_6)
         piv = 3
         best = abs(A3_3)
         v = abs(A4_3)
         better = v > best
-        best = v if better else best
-        piv = 4 if better else piv
+        best = where(better, v, best)
+        piv = where(better, 4, piv)
         v = abs(A5_3)
         better = v > best
-        best = v if better else best
-        piv = 5 if better else piv
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        best = where(better, v, best)
+        piv = where(better, 5, piv)
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         s = piv == 4
         va = A3_3
         vb = A4_3
-        A3_3 = vb if s else va
-        A4_3 = va if s else vb
+        A3_3 = where(s, vb, va)
+        A4_3 = where(s, va, vb)
         va = A3_4
         vb = A4_4
-        A3_4 = vb if s else va
-        A4_4 = va if s else vb
+        A3_4 = where(s, vb, va)
+        A4_4 = where(s, va, vb)
         va = A3_5
         vb = A4_5
-        A3_5 = vb if s else va
-        A4_5 = va if s else vb
+        A3_5 = where(s, vb, va)
+        A4_5 = where(s, va, vb)
         va = A3_6
         vb = A4_6
-        A3_6 = vb if s else va
-        A4_6 = va if s else vb
+        A3_6 = where(s, vb, va)
+        A4_6 = where(s, va, vb)
         s = piv == 5
         va = A3_3
         vb = A5_3
-        A3_3 = vb if s else va
-        A5_3 = va if s else vb
+        A3_3 = where(s, vb, va)
+        A5_3 = where(s, va, vb)
         va = A3_4
         vb = A5_4
-        A3_4 = vb if s else va
-        A5_4 = va if s else vb
+        A3_4 = where(s, vb, va)
+        A5_4 = where(s, va, vb)
         va = A3_5
         vb = A5_5
-        A3_5 = vb if s else va
-        A5_5 = va if s else vb
+        A3_5 = where(s, vb, va)
+        A5_5 = where(s, va, vb)
         va = A3_6
         vb = A5_6
-        A3_6 = vb if s else va
-        A5_6 = va if s else vb
+        A3_6 = where(s, vb, va)
+        A5_6 = where(s, va, vb)
         best = 1.0 / A3_3  # the pivot's inverse
         fct = A4_3 * best
         v = A4_4 - fct * A3_4
-        A4_4 = v if fct != 0.0 else A4_4
+        A4_4 = where(fct != 0.0, v, A4_4)
         v = A4_5 - fct * A3_5
-        A4_5 = v if fct != 0.0 else A4_5
+        A4_5 = where(fct != 0.0, v, A4_5)
         v = A4_6 - fct * A3_6
-        A4_6 = v if fct != 0.0 else A4_6
+        A4_6 = where(fct != 0.0, v, A4_6)
         fct = A5_3 * best
         v = A5_4 - fct * A3_4
-        A5_4 = v if fct != 0.0 else A5_4
+        A5_4 = where(fct != 0.0, v, A5_4)
         v = A5_5 - fct * A3_5
-        A5_5 = v if fct != 0.0 else A5_5
+        A5_5 = where(fct != 0.0, v, A5_5)
         v = A5_6 - fct * A3_6
-        A5_6 = v if fct != 0.0 else A5_6
+        A5_6 = where(fct != 0.0, v, A5_6)
         piv = 4
         best = abs(A4_4)
         v = abs(A5_4)
         better = v > best
-        best = v if better else best
-        piv = 5 if better else piv
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        best = where(better, v, best)
+        piv = where(better, 5, piv)
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         s = piv == 5
         va = A4_4
         vb = A5_4
-        A4_4 = vb if s else va
-        A5_4 = va if s else vb
+        A4_4 = where(s, vb, va)
+        A5_4 = where(s, va, vb)
         va = A4_5
         vb = A5_5
-        A4_5 = vb if s else va
-        A5_5 = va if s else vb
+        A4_5 = where(s, vb, va)
+        A5_5 = where(s, va, vb)
         va = A4_6
         vb = A5_6
-        A4_6 = vb if s else va
-        A5_6 = va if s else vb
+        A4_6 = where(s, vb, va)
+        A5_6 = where(s, va, vb)
         best = 1.0 / A4_4  # the pivot's inverse
         fct = A5_4 * best
         v = A5_5 - fct * A4_5
-        A5_5 = v if fct != 0.0 else A5_5
+        A5_5 = where(fct != 0.0, v, A5_5)
         v = A5_6 - fct * A4_6
-        A5_6 = v if fct != 0.0 else A5_6
+        A5_6 = where(fct != 0.0, v, A5_6)
         piv = 5
         best = abs(A5_5)
-        ok = ok if ((best > 0.0) & np.isfinite(best)) else 0
+        ok = where((best > 0.0) & np.isfinite(best), ok, 0)
         best = 1.0 / A5_5  # the pivot's inverse
         best = A5_6
         X5_0 = best / A5_5
@@ -1014,17 +1014,17 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         best -= A0_4 * X4_0
         best -= A0_5 * X5_0
         X0_0 = best / A0_0
-        th0 = th0 if ((not learn) | (ok == 0)) else X0_0  # a singular system keeps theta
+        th0 = where((not learn) | (ok == 0), th0, X0_0)  # a singular system keeps theta
         u[64 + t] = th0
-        th1 = th1 if ((not learn) | (ok == 0)) else X1_0  # a singular system keeps theta
+        th1 = where((not learn) | (ok == 0), th1, X1_0)  # a singular system keeps theta
         u[80 + t] = th1
-        th2 = th2 if ((not learn) | (ok == 0)) else X2_0  # a singular system keeps theta
+        th2 = where((not learn) | (ok == 0), th2, X2_0)  # a singular system keeps theta
         u[96 + t] = th2
-        th3 = th3 if ((not learn) | (ok == 0)) else X3_0  # a singular system keeps theta
+        th3 = where((not learn) | (ok == 0), th3, X3_0)  # a singular system keeps theta
         u[112 + t] = th3
-        th4 = th4 if ((not learn) | (ok == 0)) else X4_0  # a singular system keeps theta
+        th4 = where((not learn) | (ok == 0), th4, X4_0)  # a singular system keeps theta
         u[128 + t] = th4
-        th5 = th5 if ((not learn) | (ok == 0)) else X5_0  # a singular system keeps theta
+        th5 = where((not learn) | (ok == 0), th5, X5_0)  # a singular system keeps theta
         u[144 + t] = th5
         H0_0 = th0
         H0_1 = 0.5 * th1
@@ -1037,7 +1037,7 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         H2_2 = th5
         okH = 1
         s = H0_0 - 0.0
-        okH = okH if s > 0.0 else 0
+        okH = where(s > 0.0, okH, 0)
         Lh0_0 = sqrt(s)
         s = H1_0
         Lh1_0 = s / Lh0_0
@@ -1045,7 +1045,7 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         Lh2_0 = s / Lh0_0
         s = H1_1 - 0.0
         s -= Lh1_0 * Lh1_0
-        okH = okH if s > 0.0 else 0
+        okH = where(s > 0.0, okH, 0)
         Lh1_1 = sqrt(s)
         s = H2_1
         s -= Lh2_0 * Lh1_0
@@ -1053,30 +1053,30 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         s = H2_2 - 0.0
         s -= Lh2_0 * Lh2_0
         s -= Lh2_1 * Lh2_1
-        okH = okH if s > 0.0 else 0
+        okH = where(s > 0.0, okH, 0)
         Lh2_2 = sqrt(s)
         bad = okH == 0
-        u[1168 + t] += 1.0 if (bad & learn) else 0.0
-        reason = 1 if (bad & require) else 0
+        u[1168 + t] += where(bad & learn, 1.0, 0.0)
+        reason = where(bad & require, 1, 0)
         F0_0 = H2_2  # (14) the f-f block
         S0_0 = H2_2
         S0_1 = H2_0  # (14) the f-eta block
         S0_2 = H2_1  # (14) the f-eta block
         okF = 1
         s = F0_0 - 0.0
-        okF = okF if s > 0.0 else 0
+        okF = where(s > 0.0, okF, 0)
         Lf0_0 = sqrt(s)
         okS = 1
         piv = 0
         best = abs(S0_0)
-        okS = okS if ((best > 0.0) & np.isfinite(best)) else 0
+        okS = where((best > 0.0) & np.isfinite(best), okS, 0)
         best = 1.0 / S0_0  # the pivot's inverse
         best = S0_1
         Kn0_0 = best / S0_0
         best = S0_2
         Kn0_1 = best / S0_0
-        reason = 2 if ((reason == 0) & (okF == 0)) else reason
-        reason = 2 if ((reason == 0) & (okS == 0)) else reason
+        reason = where((reason == 0) & (okF == 0), 2, reason)
+        reason = where((reason == 0) & (okS == 0), 2, reason)
         norm = 0.0
         stp = 0.0
         old = 0.0
@@ -1091,24 +1091,24 @@ def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):
         stp += dk * dk
         old += K1 * K1
         norm = sqrt(norm)
-        r2 = 3 if not np.isfinite(norm) else (4 if norm > gain_limit else 0)
-        reason = r2 if reason == 0 else reason
+        r2 = where(not np.isfinite(norm), 3, where(norm > gain_limit, 4, 0))
+        reason = where(reason == 0, r2, reason)
         rejected = learn & (reason != 0)
-        u[1136 + t] += 1.0 if rejected else 0.0
+        u[1136 + t] += where(rejected, 1.0, 0.0)
         fs = u[1184 + t]
         first = rejected & (fs < 0.0)
-        u[1184 + t] = kf if first else fs
+        u[1184 + t] = where(first, kf, fs)
         fr = u[1200 + t]
-        u[1200 + t] = float(reason) if first else fr
+        u[1200 + t] = where(first, float(reason), fr)
         radius = max_gain_step * max(sqrt(old), 1.0)  # the trust region
         root = sqrt(stp)
         clip = root > radius
         accept = learn & (reason == 0)
-        u[1152 + t] += 1.0 if (accept & clip) else 0.0
+        u[1152 + t] += where(accept & clip, 1.0, 0.0)
         q = radius / root
-        a1 = q if clip else 1.0
-        alpha = a1 if accept else 0.0  # 0: the gain stays
+        a1 = where(clip, q, 1.0)
+        alpha = where(accept, a1, 0.0)  # 0: the gain stays
         v = K0 + alpha * (Kn0_0 - K0)
-        u[0 + t] = v if alpha != 0.0 else K0
+        u[0 + t] = where(alpha != 0.0, v, K0)
         v = K1 + alpha * (Kn0_1 - K1)
-        u[16 + t] = v if alpha != 0.0 else K1
+        u[16 + t] = where(alpha != 0.0, v, K1)

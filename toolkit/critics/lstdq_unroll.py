@@ -10,8 +10,10 @@ loads and its stores. Three rules make that loop vectorise, and the generator ke
 * every array it touches is one buffer (:func:`toolkit.critics.lstdq_lanes.lanes_workspace`'s ``u``, each field
   at a constant offset), so the vectoriser needs no runtime alias check (with several arrays it gave up:
   "cannot identify array bounds");
-* every branch is a select with empty arms (the value computed first, then ``v if c else old``), and the
-  logical operators are ``&`` and ``|``: a computation inside an arm made the cost model refuse;
+* every branch is a select of values already computed (the value first, then ``where(c, v, old)``,
+  :func:`toolkit.engine.simd.where`, one LLVM ``select``), and the logical operators are ``&`` and ``|``: a
+  computation inside an arm made the cost model refuse, and as conditional expressions the 370 selects were
+  as many branches of Numba's IR, which took six minutes to compile inside the lanes' driver;
 * the square root is :func:`toolkit.engine.simd.sqrt` (a call of the C library's ``sqrt`` keeps a loop scalar).
 
 It does, lane by lane, the operations of :func:`toolkit.critics.lstdq_lanes.step_lanes` (the watchdog, (38),
@@ -107,17 +109,17 @@ def _watchdog(w):
         w(f"scale = max(scale, abs(eta{i}))  # |eta(0)|, max norm")
         w(f"v = abs(en{i})")
         w("mb = max(big, v)")
-        w("big = np.inf if ((not np.isfinite(v)) | (big == np.inf)) else mb")
+        w("big = where((not np.isfinite(v)) | (big == np.inf), np.inf, mb)")
     w("live = (go != 0.0) & (fell_back < 0.0)")
     w("v = factor * max(scale, 1e-12)")
-    w("limit = v if wlimit <= 0.0 else wlimit")
-    w(f"{w.at('limit')} = limit if live else wlimit")
+    w("limit = where(wlimit <= 0.0, v, wlimit)")
+    w(f"{w.at('limit')} = where(live, limit, wlimit)")
     w("trip = live & (big > limit)  # |eta(k+1)| beyond factor |eta(0)|: learning stops, K0 applies")
-    w(f"{w.at('fell_back')} = kf if trip else fell_back")
+    w(f"{w.at('fell_back')} = where(trip, kf, fell_back)")
     w("learn = live & (not trip)")
     for j in range(L):
         w(f"v = {w.at('K0', j)}")
-        w(f"K{j} = v if trip else K{j}")
+        w(f"K{j} = where(trip, v, K{j})")
 
 
 def _sums(w):
@@ -135,16 +137,16 @@ def _sums(w):
         for j in range(p):
             w(f"m{a}_{j} = {w.at('mom', a * p + j)}")
             w(f"v = m{a}_{j} * lam + phi{a} * phi{j}  # (39)")
-            w(f"m{a}_{j} = v if learn else m{a}_{j}")
+            w(f"m{a}_{j} = where(learn, v, m{a}_{j})")
             w(f"{w.at('mom', a * p + j)} = m{a}_{j}")
         for j in range(r):
             w(f"c{a}_{j} = {w.at('cmom', a * r + j)}")
             w(f"v = c{a}_{j} * lam + phi{a} * chi{j}")
-            w(f"c{a}_{j} = v if learn else c{a}_{j}")
+            w(f"c{a}_{j} = where(learn, v, c{a}_{j})")
             w(f"{w.at('cmom', a * r + j)} = c{a}_{j}")
         w(f"gm{a} = {w.at('gmom', a)}")
         w(f"v = gm{a} * lam + phi{a} * g")
-        w(f"gm{a} = v if learn else gm{a}")
+        w(f"gm{a} = where(learn, v, gm{a})")
         w(f"{w.at('gmom', a)} = gm{a}")
 
 
@@ -176,7 +178,7 @@ def _evaluate(w):
         w(f"A{a}_{p} = gm{a} + mu * th{a}")
     _solve(w, "A", p, 1, "X", "ok")  # (21) policy evaluation in closed form
     for a in range(p):
-        w(f"th{a} = th{a} if ((not learn) | (ok == 0)) else X{a}_0  # a singular system keeps theta")
+        w(f"th{a} = where((not learn) | (ok == 0), th{a}, X{a}_0)  # a singular system keeps theta")
         w(f"{w.at('theta', a)} = th{a}")
     for i in range(p):  # (37) H from theta
         ri, ci = rows[i], cols[i]
@@ -192,8 +194,8 @@ def _improve(w):
     d = L + M
     _is_pd(w, "H", d, "Lh", "okH")  # Lemma 2: H > 0
     w("bad = okH == 0")
-    w(f"{w.at('h_not_pd_steps')} += 1.0 if (bad & learn) else 0.0")
-    w(f"reason = {H_NOT_PD} if (bad & require) else 0")
+    w(f"{w.at('h_not_pd_steps')} += where(bad & learn, 1.0, 0.0)")
+    w(f"reason = where(bad & require, {H_NOT_PD}, 0)")
     for i in range(M):
         for j in range(M):
             w(f"F{i}_{j} = H{L + i}_{L + j}  # (14) the f-f block")
@@ -202,8 +204,8 @@ def _improve(w):
             w(f"S{i}_{M + j} = H{L + i}_{j}  # (14) the f-eta block")
     _is_pd(w, "F", M, "Lf", "okF")
     _solve(w, "S", M, L, "Kn", "okS")  # (52) K_new = H_ff^-1 H_f_eta
-    w(f"reason = {HFF_NOT_PD} if ((reason == 0) & (okF == 0)) else reason")
-    w(f"reason = {HFF_NOT_PD} if ((reason == 0) & (okS == 0)) else reason")
+    w(f"reason = where((reason == 0) & (okF == 0), {HFF_NOT_PD}, reason)")
+    w(f"reason = where((reason == 0) & (okS == 0), {HFF_NOT_PD}, reason)")
     w("norm = 0.0")
     w("stp = 0.0")
     w("old = 0.0")
@@ -215,28 +217,28 @@ def _improve(w):
             w("stp += dk * dk")
             w(f"old += K{i * L + j} * K{i * L + j}")
     w("norm = sqrt(norm)")
-    w(f"r2 = {GAIN_NOT_FINITE} if not np.isfinite(norm) else ({GAIN_TOO_LARGE} if norm > gain_limit else 0)")
-    w("reason = r2 if reason == 0 else reason")
+    w(f"r2 = where(not np.isfinite(norm), {GAIN_NOT_FINITE}, where(norm > gain_limit, {GAIN_TOO_LARGE}, 0))")
+    w("reason = where(reason == 0, r2, reason)")
     w("rejected = learn & (reason != 0)")
-    w(f"{w.at('rejected')} += 1.0 if rejected else 0.0")
+    w(f"{w.at('rejected')} += where(rejected, 1.0, 0.0)")
     w(f"fs = {w.at('first_step')}")
     w("first = rejected & (fs < 0.0)")
-    w(f"{w.at('first_step')} = kf if first else fs")
+    w(f"{w.at('first_step')} = where(first, kf, fs)")
     w(f"fr = {w.at('first_reason')}")
-    w(f"{w.at('first_reason')} = float(reason) if first else fr")
+    w(f"{w.at('first_reason')} = where(first, float(reason), fr)")
     w("radius = max_gain_step * max(sqrt(old), 1.0)  # the trust region")
     w("root = sqrt(stp)")
     w("clip = root > radius")
     w("accept = learn & (reason == 0)")
-    w(f"{w.at('clipped')} += 1.0 if (accept & clip) else 0.0")
+    w(f"{w.at('clipped')} += where(accept & clip, 1.0, 0.0)")
     w("q = radius / root")
-    w("a1 = q if clip else 1.0")
-    w("alpha = a1 if accept else 0.0  # 0: the gain stays")
+    w("a1 = where(clip, q, 1.0)")
+    w("alpha = where(accept, a1, 0.0)  # 0: the gain stays")
     for i in range(M):
         for j in range(L):
             kj = f"K{i * L + j}"
             w(f"v = {kj} + alpha * (Kn{i}_{j} - {kj})")
-            w(f"{w.at('K', i * L + j)} = v if alpha != 0.0 else {kj}")
+            w(f"{w.at('K', i * L + j)} = where(alpha != 0.0, v, {kj})")
 
 
 def _solve(w, a, p, r, x, ok):
@@ -249,22 +251,22 @@ def _solve(w, a, p, r, x, ok):
         for i in range(c + 1, p):
             w(f"v = abs({a}{i}_{c})")
             w("better = v > best")
-            w("best = v if better else best")
-            w(f"piv = {i} if better else piv")
-        w(f"{ok} = {ok} if ((best > 0.0) & np.isfinite(best)) else 0")
+            w("best = where(better, v, best)")
+            w(f"piv = where(better, {i}, piv)")
+        w(f"{ok} = where((best > 0.0) & np.isfinite(best), {ok}, 0)")
         for i in range(c + 1, p):  # swap rows c and piv where piv == i
             w(f"s = piv == {i}")
             for j in range(c, p + r):
                 w(f"va = {a}{c}_{j}")
                 w(f"vb = {a}{i}_{j}")
-                w(f"{a}{c}_{j} = vb if s else va")
-                w(f"{a}{i}_{j} = va if s else vb")
+                w(f"{a}{c}_{j} = where(s, vb, va)")
+                w(f"{a}{i}_{j} = where(s, va, vb)")
         w(f"best = 1.0 / {a}{c}_{c}  # the pivot's inverse")
         for i in range(c + 1, p):
             w(f"fct = {a}{i}_{c} * best")
             for j in range(c + 1, p + r):  # column c below the pivot is never read again
                 w(f"v = {a}{i}_{j} - fct * {a}{c}_{j}")
-                w(f"{a}{i}_{j} = v if fct != 0.0 else {a}{i}_{j}")
+                w(f"{a}{i}_{j} = where(fct != 0.0, v, {a}{i}_{j})")
     for j in range(r):
         for i in range(p - 1, -1, -1):
             w(f"best = {a}{i}_{p + j}")
@@ -280,7 +282,7 @@ def _is_pd(w, a, p, lo, ok):
         w(f"s = {a}{j}_{j} - 0.0")
         for c in range(j):
             w(f"s -= {lo}{j}_{c} * {lo}{j}_{c}")
-        w(f"{ok} = {ok} if s > 0.0 else 0")
+        w(f"{ok} = where(s > 0.0, {ok}, 0)")
         w(f"{lo}{j}_{j} = sqrt(s)")
         for i in range(j + 1, p):
             w(f"s = {a}{i}_{j}")
@@ -304,8 +306,8 @@ def source() -> str:
         "import numpy as np",
         "from numba import njit",
         "",
-        "from ..engine.config import INLINE",
-        "from ..engine.simd import sqrt",
+        "from ..engine.config import INLINE, JIT",
+        "from ..engine.simd import sqrt, where",
         "",
         "",
         "@njit(**INLINE)",
@@ -316,7 +318,7 @@ def source() -> str:
     for name, rows in (("eta", L), ("f", M), ("eta_next", L)):
         head += [f"        {w.at(name, i)} = {name}[{i}, t]" for i in range(rows)]
     head += [f"        {w.at('g')} = g[t]", f"        {w.at('go')} = float(go[t])", "", "",
-             "@njit(**INLINE)",
+             "@njit(**JIT)  # called, not inlined: inside the lanes' driver its 1 100 lines doubled Numba's compile",
              "def step_l2m1(k, u, T, lam, reg, factor, gain_limit, max_gain_step, require):",
              '    """:func:`toolkit.critics.lstdq_lanes.step_lanes` for l = 2, m = 1 in lanes 0 .. T - 1 of the buffer',
              "    ``u`` (:func:`toolkit.critics.lstdq_lanes.lanes_workspace`): ``lam`` the forgetting factor of (39),",

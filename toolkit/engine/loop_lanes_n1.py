@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit
 
 from .config import INLINE
+from .simd import where
 
 __all__ = ["closed_loop_n1", "reference_n1"]
 
@@ -32,12 +33,12 @@ def closed_loop_n1(k, kc, lw, K, inputs, bound):
     k1 = k + 1
     for t in range(x.shape[1]):
         xt = x[0, t]
-        fl = 0 if abs(xt) <= bound else 1
+        fl = where(abs(xt) <= bound, 0, 1)
         on = alive[t]
         stop = (on != 0) & (fl != 0)
-        diverged[t] = k if stop else diverged[t]
-        on = 0 if stop else on
-        xt = xt if on != 0 else 0.0  # a run that stopped computes on, unseen
+        diverged[t] = where(stop, k, diverged[t])
+        on = where(stop, 0, on)
+        xt = where(on != 0, xt, 0.0)  # a run that stopped computes on, unseen
         eta[0, t] = xt  # (45) eta = [x; p]
         eta[1, t] = p0
         ft = E[kc, 0, t]  # (43) e(k)
@@ -59,14 +60,14 @@ def closed_loop_n1(k, kc, lw, K, inputs, bound):
         c = 0.0
         c += (xt - d0) * q00 * (xt - d0)  # (44)
         c += ft * w00 * ft
-        cost[t] = cost[t] + c if on != 0 else cost[t]
-        fl = 0 if np.isfinite(gt) else 1
-        fl = fl if np.isfinite(en) else 1
-        fl = fl if np.isfinite(u0) else 1
+        cost[t] = where(on != 0, cost[t] + c, cost[t])
+        fl = where(np.isfinite(gt), 0, 1)
+        fl = where(np.isfinite(en), fl, 1)
+        fl = where(np.isfinite(u0), fl, 1)
         x[0, t] = en
         stop = (on != 0) & (fl != 0)
-        diverged[t] = k1 if stop else diverged[t]
-        alive[t] = 0 if stop else on
+        diverged[t] = where(stop, k1, diverged[t])
+        alive[t] = where(stop, 0, on)
 
 
 @njit(**INLINE)

@@ -8,15 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from .threads import split
+
 __all__ = ["exploration_noise", "NoiseStream"]
 
 
-def exploration_noise(seeds, steps: int, m: int, sigma: float) -> np.ndarray:
+def exploration_noise(seeds, steps: int, m: int, sigma: float, threads: int | None = None) -> np.ndarray:
     """(43) for every seed: shape (B, steps, m), seed-major (the fused ensemble's layout; the per-step
-    path takes its transpose)."""
+    path takes its transpose). The seeds are drawn on ``threads`` threads (default: the ensemble's,
+    :func:`toolkit.engine.threads.threads_now`; NumPy's generators release the GIL), each seed's numbers
+    by its own generator, so the result does not depend on the threads."""
+    seeds = list(seeds)
     out = np.empty((len(seeds), steps, m))
-    for b, seed in enumerate(seeds):
-        out[b] = sigma * np.random.default_rng(seed).standard_normal((steps, m))  # (43)
+
+    def draw(rows):
+        for b in range(*rows):
+            np.random.default_rng(seeds[b]).standard_normal(out=out[b])  # (43), in place: no temporary
+            out[b] *= sigma
+
+    split(draw, len(seeds), (), threads)
     return out
 
 

@@ -9,10 +9,10 @@ from numba import njit
 
 from .config import INLINE, JIT
 from .lanes import TILE
-from .simd import sqrt
+from .simd import sqrt, where
 from .score import StepScores, score_one_inline, score_workspace, summarise_one
 
-__all__ = ["score_lanes", "score_range", "summarise_lane"]
+__all__ = ["score_lanes", "score_range", "summarise_lane", "N1_CONSTS"]
 
 
 @njit(**INLINE)
@@ -21,7 +21,7 @@ def _pivot_ok(a):
 
 
 @njit(**INLINE)
-def score_lanes(K, k, truth, sws, Kone, out, row):
+def score_lanes(K, k, truth, sws, Kone, consts, out, row):
     """:func:`toolkit.engine.score.score_one` of every lane's gain ``K`` (m, l, TILE) at step k against
     ``truth`` (a :class:`toolkit.engine.score.ScoreTruth`) into ``out[:, row, :]`` (``out`` (5, rows,
     TILE): the K1 and K2 errors, the frozen-time suboptimality, the K1 errors against the frozen DARE
@@ -29,7 +29,8 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
 
     For ``n = q = 1`` (the scalar environment and reference) the lanes run the per-run function's
     arithmetic in its order, its three 1 x 1 Stein equations and its early returns as selects; any
-    other size calls the per-run function lane by lane (``sws`` its workspace, ``Kone`` (1, m, l))."""
+    other size calls the per-run function lane by lane (``sws`` its workspace, ``Kone`` (1, m, l)). ``consts``
+    (:data:`N1_CONSTS`,) holds the step's scalars of the truth for the scalar case."""
     n = truth.Ae.shape[1]
     m, l, T = K.shape[0], K.shape[1], K.shape[2]
     if n != 1 or l != 2 or m != 1 or not truth.u_stable:
@@ -44,15 +45,30 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
             out[3, row, t] = ez
             out[4, row, t] = ef
         return
-    Ae, Be, S, R, U = truth.Ae[k, 0, 0], truth.Be[k, 0, 0], truth.S, truth.R[0, 0], truth.U[0, 0]
-    K1o, K2o = truth.K_opt[k, 0, 0], truth.K_opt[k, 0, 1]
-    K1z, K1f = truth.K_frozen[k, 0, 0], truth.K_forward[k, 0, 0]
+    S = truth.S
+    consts[0], consts[1], consts[2], consts[3] = truth.Ae[k, 0, 0], truth.Be[k, 0, 0], S[0, 0], S[0, 1]
+    consts[4], consts[5], consts[6], consts[7] = S[1, 1], truth.R[0, 0], truth.U[0, 0], truth.K_opt[k, 0, 0]
+    consts[8], consts[9], consts[10] = truth.K_opt[k, 0, 1], truth.K_frozen[k, 0, 0], truth.K_forward[k, 0, 0]
+    consts[11] = truth.frozen_cost[k]
+    _score_n1(K, out, row, consts)
+
+
+N1_CONSTS = 12
+"""The truth's scalars :func:`score_lanes` hands the scalar case at a step."""
+
+
+@njit(**JIT)  # called, not inlined: compiled on its own, its loop over the lanes vectorises whatever the caller
+def _score_n1(K, out, row, consts):
+    """The lanes of :func:`score_lanes` for n = q = m = 1: the gains ``K`` (1, 2, TILE) against the truth's
+    scalars at the step ``consts`` (``Ae, Be, S00, S01, S11, R, U, K1*, K2*``, the frozen DARE's and the
+    forward recursion's K1, the frozen-time optimal cost), the scores into ``out[:, row, :]``."""
+    Ae, Be, S00, S01, S11, R, U = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6]
+    K1o, K2o, K1z, K1f, cost = consts[7], consts[8], consts[9], consts[10], consts[11]
+    T = K.shape[2]
     s1, s2 = np.sqrt(0.0 + K1o * K1o), np.sqrt(0.0 + K2o * K2o)  # the optimum's norms, the same in every lane
     sz, sf = np.sqrt(0.0 + K1z * K1z), np.sqrt(0.0 + K1f * K1f)
-    S00, S01, S11 = S[0, 0], S[0, 1], S[1, 1]
     lhs3 = 1.0 - U * U  # the Stein equation of P22: (1 - U U) P22 = ...
     ok3 = _pivot_ok(lhs3)
-    cost = truth.frozen_cost[k]
     for t in range(T):
         K1, K2 = K[0, 0, t], K[0, 1, t]
         d1, d2, dz, df = K1 - K1o, K2 - K2o, K1 - K1z, K1 - K1f
@@ -81,7 +97,7 @@ def score_lanes(K, k, truth, sws, Kone, out, row):
         P22 = sol3 / lhs3
         J += P22
         v = J / cost - 1.0
-        out[2, row, t] = v if (ok & ok3) else np.inf
+        out[2, row, t] = where(ok & ok3, v, np.inf)
 
 
 @njit(**INLINE)
@@ -118,6 +134,7 @@ def score_range(runs, outputs, truth, scoring):
     n = truth.Ae.shape[1]
     sws = score_workspace(n, l - n, m)
     Kone = np.empty((1, m, l))
+    consts = np.empty(N1_CONSTS)
     T = min(TILE, b1 - b0)
     Kl = np.empty((m, l, T))
     scores = np.empty((5, N, T))
@@ -131,7 +148,7 @@ def score_range(runs, outputs, truth, scoring):
                 for i in range(m):
                     for j in range(l):
                         Kl[i, j, t] = G[r, k, i, j]
-            score_lanes(Kl, k, truth, sws, Kone, scores, k)
+            score_lanes(Kl, k, truth, sws, Kone, consts, scores, k)
         for t in range(count):
             if outputs.diverged[t0 + t] < 0:
                 summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, t0 + t)

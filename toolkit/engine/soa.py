@@ -30,7 +30,7 @@ from .lanes import TILE
 from .loop_lanes_n1 import closed_loop_n1, reference_n1
 from .protocol import _KERNELS, _registered
 from .score import StepScores, score_workspace
-from .score_lanes import score_lanes, summarise_lane
+from .score_lanes import N1_CONSTS, score_lanes, summarise_lane
 from .threads import split
 
 __all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes"]
@@ -299,6 +299,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     scalar = n == 1 and q == 1 and m == 1
     sws = score_workspace(n, q, m)
     Kone = np.empty((1, m, l))
+    consts = np.empty(N1_CONSTS)
     Ns = N if score else 0
     scores = np.empty((5, Ns, TILE))  # every row of every lane rewritten by each tile
     steps = StepScores(np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns))
@@ -322,7 +323,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
                 load_noise(noise, b0, count, k, E)
             if scalar:  # n = q = m = 1: the loop below fused into one pass over the lanes, the same numbers
                 if score:
-                    score_lanes(w.K, k, truth, sws, Kone, scores, k)
+                    score_lanes(w.K, k, truth, sws, Kone, consts, scores, k)
                 closed_loop_n1(k, kc, lw, w.K, inputs, bound)
                 if valid[k]:
                     lanes_step(state, start + k, eta, f, g, eta_next, alive, settings, w)
@@ -342,7 +343,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
                 for t in range(T):
                     x[i, t] = x[i, t] if alive[t] != 0 else 0.0  # a run that stopped computes on, unseen
             if score:
-                score_lanes(w.K, k, truth, sws, Kone, scores, k)
+                score_lanes(w.K, k, truth, sws, Kone, consts, scores, k)
             command_lanes(x, P, k, w.K, E, kc, eta, f)  # (45), (43), (50)
             environment_lanes(x, f, Ae, Be, UP, k, eta_next)  # (1), (46)
             utility_lanes(eta, f, S, R, g)  # (51)

@@ -27,7 +27,7 @@ from numba import njit
 
 from ..jit import JIT
 from .products import product_into
-from .transition import check_schedule, log_norm2, spectral_radii, sym_eig_extremes
+from .transition import check_schedule, norm2_squared, spectral_radii, sym_eig_extremes
 
 __all__ = ["SlowVariation", "slow_variation", "frozen_lyapunov"]
 
@@ -77,11 +77,11 @@ def _deltas(A, P, delta, variation, p_min, p_max):
             for j in range(n):
                 D[i, j] = P[k + 1, i, j] - P[k, i, j]
         lo, hi = sym_eig_extremes(D, work)
-        delta[k] = np.exp(2.0 * log_norm2(A[k], gram, work)) * max(abs(lo), abs(hi))
+        delta[k] = norm2_squared(A[k], gram, work) * max(abs(lo), abs(hi))
         for i in range(n):
             for j in range(n):
                 D[i, j] = A[k + 1, i, j] - A[k, i, j]
-        variation[k] = np.exp(log_norm2(D, gram, work))
+        variation[k] = np.sqrt(norm2_squared(D, gram, work))
 
 
 @dataclass(frozen=True)

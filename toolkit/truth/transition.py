@@ -31,7 +31,7 @@ from ..validation import _real_array, check_finite, check_nonnegative_int
 from .products import product_into
 
 __all__ = ["closed_loop_schedule", "check_schedule", "TransitionGrowth", "transition_growth", "Monodromy",
-           "monodromy", "sym_eig_extremes", "log_norm2", "spectral_radii"]
+           "monodromy", "sym_eig_extremes", "log_norm2", "norm2_squared", "spectral_radii"]
 
 
 def closed_loop_schedule(Ae, Be, K1) -> np.ndarray:
@@ -116,6 +116,14 @@ def sym_eig_extremes(S, work):
         lo = min(lo, work[i, i])
         hi = max(hi, work[i, i])
     return lo, hi
+
+
+@njit(**JIT)
+def norm2_squared(M, gram, work):
+    """``|M|_2^2`` (the spectral norm squared): the largest eigenvalue of ``M'M``, 0 for M = 0. No ``exp`` or
+    ``log`` on the way: those of NumPy (its SIMD loops, run when the kernels are interpreted) and of the C
+    library (compiled) may differ in the last bit, and the interpreted run gives the compiled one's numbers."""
+    return max(_gram_max(M, gram, work), 0.0)
 
 
 @njit(**JIT)
