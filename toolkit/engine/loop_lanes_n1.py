@@ -1,5 +1,5 @@
 """A tile's closed loop for the scalar environment and reference (n = q = m = 1, Section IV's sizes): the
-driver's per-step functions (:func:`toolkit.engine.soa.command_lanes`, ``environment_lanes``,
+driver's per-step functions (``toolkit.engine.soa.command_lanes``, ``environment_lanes``,
 ``utility_lanes``, ``cost_lanes`` and the divergence test of :func:`toolkit.engine.soa.run_tiles`) fused into
 one loop over the lanes, each lane's operations in their order, so the numbers are bitwise theirs
 (tests/test_soa.py). In the general driver each of those is a loop of its own, with its alias checks and
@@ -19,11 +19,11 @@ __all__ = ["closed_loop_n1", "reference_n1"]
 
 @njit(**INLINE)
 def closed_loop_n1(k, kc, lw, K, inputs, bound):
-    """Step k of every lane of the tile's loop ``lw`` (a :class:`toolkit.engine.soa.LoopLanes`) under the gains
+    """Step k of every lane of the tile's loop ``lw`` (a ``toolkit.engine.soa.LoopLanes``) under the gains
     ``K`` (1, 2, TILE): the divergence test on ``|x(k)|``, (45) ``eta = [x; p(k)]``, (43)/(50)
     ``f = -K eta + e``, (1)/(46) ``eta(k+1)``, (51) ``g``, the summand of (44) into the cost where the run
     is alive, the test of finiteness and the new ``x``. ``inputs`` the driver's
-    :class:`toolkit.engine.fused.EngineInputs`, noise row ``kc`` of ``lw.E``."""
+    ``toolkit.engine.fused.EngineInputs``, noise row ``kc`` of ``lw.E``."""
     x0_, P, UP, valid, Ae, Be, S, R, xd, S1, R1 = inputs
     x, eta, f, eta_next, g, cost, alive, diverged, E = lw.x, lw.eta, lw.f, lw.eta_next, lw.g, lw.cost, lw.alive, \
         lw.diverged, lw.E
