@@ -390,7 +390,7 @@ class SelfTuningCritic(CompiledMethod):
     false_alarm : float, optional
         The change test's nominal false-alarm rate per sample; the CUSUM threshold follows (1e-10). The
         residual is not the Gaussian of Siegmund's approximation: at a nominal 1e-6 the change test fired
-        on (53), which has no abrupt change, about 30 times as often (docs/studies/self-tuning.md,
+        on (53), which has no abrupt change, about 27 times as often (docs/studies/self-tuning.md,
         section 14).
     growth, grow_steps : optional
         A rise of ``|eta|`` by ``growth`` over ``grow_steps`` rising steps sends the loop back to its last

@@ -12,7 +12,7 @@ from .lanes import TILE
 from .simd import sqrt, where
 from .score import StepScores, score_one_inline, score_workspace, summarise_one
 
-__all__ = ["score_lanes", "score_range", "summarise_lane", "N1_CONSTS"]
+__all__ = ["score_lanes", "score_range", "summarise_tile", "N1_CONSTS", "TRANSPOSE_STEPS"]
 
 
 @njit(**INLINE)
@@ -100,19 +100,28 @@ def _score_n1(K, out, row, consts):
         out[2, row, t] = where(ok & ok3, v, np.inf)
 
 
+TRANSPOSE_STEPS = 64
+"""Steps of a tile's scores moved into each lane's row at a time by :func:`summarise_tile`."""
+
+
 @njit(**INLINE)
-def summarise_lane(scores, t, steps, scratch, scoring, out, b):
-    """Lane t of a tile's scores ``scores`` (5, N, TILE) (:func:`score_lanes`' rows) copied into the buffers
-    ``steps`` (a :class:`toolkit.engine.score.StepScores` of (N,) arrays) and reduced by
-    :func:`toolkit.engine.score.summarise_one` into ``out[b]`` (``scratch`` (3N,) its buffer)."""
-    e1s, e2s, subs, ezs, efs = steps
-    for k in range(scores.shape[1]):
-        e1s[k] = scores[0, k, t]
-        e2s[k] = scores[1, k, t]
-        subs[k] = scores[2, k, t]
-        ezs[k] = scores[3, k, t]
-        efs[k] = scores[4, k, t]
-    summarise_one(steps, scoring, scratch, out, b)
+def summarise_tile(scores, lane_scores, count, diverged, scratch, scoring, out, b0):
+    """Lanes ``0 .. count - 1`` of a tile's scores ``scores`` (5, N, TILE) (:func:`score_lanes`' rows) reduced
+    by :func:`toolkit.engine.score.summarise_one` into ``out[b0 + t]``, where the lane's run did not diverge
+    (``diverged[t] < 0``). The scores are first moved into ``lane_scores`` (5, TILE, N), a lane's steps in
+    a row, :data:`TRANSPOSE_STEPS` steps at a time: each lane read alone out of the tile's array would read
+    every cache line of it once per lane (``scratch`` (3N,) the selection's buffer)."""
+    J, N = scores.shape[0], scores.shape[1]
+    for k0 in range(0, N, TRANSPOSE_STEPS):
+        k1 = min(N, k0 + TRANSPOSE_STEPS)
+        for j in range(J):
+            for t in range(count):
+                for k in range(k0, k1):
+                    lane_scores[j, t, k] = scores[j, k, t]
+    for t in range(count):
+        if diverged[t] < 0:
+            summarise_one(StepScores(lane_scores[0, t], lane_scores[1, t], lane_scores[2, t], lane_scores[3, t],
+                                     lane_scores[4, t]), scoring, scratch, out, b0 + t)
 
 
 @njit(**JIT, nogil=True)
@@ -138,7 +147,7 @@ def score_range(runs, outputs, truth, scoring):
     T = min(TILE, b1 - b0)
     Kl = np.empty((m, l, T))
     scores = np.empty((5, N, T))
-    steps = StepScores(np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N))
+    lane_scores = np.empty((5, T, N))
     scratch = np.empty(3 * N)
     for t0 in range(b0, b1, T):
         count = min(T, b1 - t0)
@@ -149,6 +158,5 @@ def score_range(runs, outputs, truth, scoring):
                     for j in range(l):
                         Kl[i, j, t] = G[r, k, i, j]
             score_lanes(Kl, k, truth, sws, Kone, consts, scores, k)
-        for t in range(count):
-            if outputs.diverged[t0 + t] < 0:
-                summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, t0 + t)
+        summarise_tile(scores, lane_scores, count, outputs.diverged[t0:t0 + count], scratch, scoring, outputs.summary,
+                       t0)

@@ -29,8 +29,8 @@ from .config import INLINE, JIT
 from .lanes import TILE
 from .loop_lanes_n1 import closed_loop_n1, reference_n1
 from .protocol import _KERNELS, _registered
-from .score import StepScores, score_workspace
-from .score_lanes import N1_CONSTS, score_lanes, summarise_lane
+from .score import score_workspace
+from .score_lanes import N1_CONSTS, score_lanes, summarise_tile
 from .threads import split
 
 __all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes"]
@@ -302,7 +302,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     consts = np.empty(N1_CONSTS)
     Ns = N if score else 0
     scores = np.empty((5, Ns, TILE))  # every row of every lane rewritten by each tile
-    steps = StepScores(np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns), np.empty(Ns))
+    lane_scores = np.empty((5, TILE, Ns))
     scratch = np.empty(3 * Ns)
     j0, j1 = tiles
     for tile in range(j0, j1):
@@ -379,9 +379,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             if reference:
                 outputs.cost_ref[b0 + t] = cost_ref[t]
         if score:
-            for t in range(count):
-                if diverged[t] < 0:
-                    summarise_lane(scores, t, steps, scratch, scoring, outputs.summary, b0 + t)
+            summarise_tile(scores, lane_scores, count, diverged, scratch, scoring, outputs.summary, b0)
 
 
 def run_block_lanes(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None):
