@@ -33,7 +33,7 @@ def test_the_traced_run_the_scored_ensemble_and_the_bare_one_share_one_compiled_
     fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)  # bench's bare ensemble
     state_cls = type(runner.state)
     assert len(_variants(fused.run_range, 1, state_cls)) == 1, fused.run_range.signatures
-    if soa.has_lanes(runner.state, runner.settings):
+    if soa.has_lanes(runner.state, runner.settings, 2):
         assert len(_variants(soa.run_tiles, 1, state_cls)) == 1, soa.run_tiles.signatures
 
 
@@ -73,4 +73,4 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
     stepped, loop, tiles = out.split("|")
     assert "LSTDQState" not in stepped and "DriftState" in stepped, out
     assert {"DriftState", "LSTDQState"} <= set(loop.split()) <= {"DriftState", "LSTDQState", "ScheduleState"}, out
-    assert tiles.split() == ["LSTDQState"], out
+    assert tiles.split() == ["DriftState", "LSTDQState"], out  # both have a tile step

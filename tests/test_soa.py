@@ -22,18 +22,18 @@ from toolkit.study.run import engine_inputs, run
 from toolkit.truth.ground_truth import cached_ground_truth
 
 
-def _both(scenario, steps, seeds, params=None, bound=1e100):
+def _both(scenario, steps, seeds, params=None, bound=1e100, method="lstdq"):
     """The block run by both drivers from the same state: ``(state, outputs)`` of each (``scenario`` a name
     or a built :class:`toolkit.model.scenarios.Scenario`)."""
     sc = build_scenario(scenario, steps=steps) if isinstance(scenario, str) else scenario
     truth = cached_ground_truth(sc.problem)
     inputs, (tr, scoring) = engine_inputs(sc, truth)
     B = len(seeds)
-    noise = exploration_noise(seeds, steps, sc.problem.m, registry.spec("lstdq").default_noise)
+    noise = exploration_noise(seeds, steps, sc.problem.m, registry.spec(method).default_noise)
     inputs = inputs._replace(x0=np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1]))))
     out = []
     for driver in (fused.run_block, soa.run_block_lanes):
-        runner = registry.make("lstdq", sc, truth, B, params or {})
+        runner = registry.make(method, sc, truth, B, params or {})
         outputs = fused.new_outputs(B)
         driver(runner.state, runner.settings, inputs, fused.Block(noise, float(bound), 0), tr, scoring, tr.K_opt, outputs)
         out.append((runner.state, outputs))
@@ -58,9 +58,9 @@ def _assert_bitwise(both):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario, steps, seeds", [("paper", 500, range(21)), ("episodic", 600, range(40, 59))])
+@pytest.mark.parametrize("scenario, steps, seeds", [("paper", 500, range(70)), ("episodic", 600, range(40, 59))])
 def test_the_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds):
-    """21 and 19 seeds: a batch that is not a multiple of the tile (16), so the last tile has spare lanes."""
+    """70 and 19 seeds: batches that are not a multiple of the tile (64), so the last tile has spare lanes."""
     both = _both(scenario, steps, list(seeds))
     _assert_bitwise(both)
     guard = both[1][0].guard
@@ -106,10 +106,39 @@ def test_run_takes_the_lanes_and_can_be_told_not_to():
     assert fast.metrics == per_run.metrics and fast.diagnostics == per_run.diagnostics
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, steps, seeds, params", [("paper", 500, range(70), {}),
+                                                           ("episodic", 3000, range(20), {"cd_ratio": 12.0})])
+def test_the_drift_critics_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds, params):
+    """The default critic: its exploration schedule (the lanes' noise scaled by each lane's factor), its fast
+    estimator, its sweeps that stop lane by lane, K2 held; on ``episodic`` the re-triggers of (46) (steps not
+    learned from, the window aged over them) and, with the detector's ratio lowered from 133 to 12 (by
+    default it signals no change on these 3 000 steps), changes at steps that differ from lane to lane
+    (2 to 5 of them per lane)."""
+    both = _both(scenario, steps, list(seeds), params, method="drift")
+    _assert_bitwise(both)
+    track = both[1][0].track
+    assert (track["explore"] != 1.0).any()
+    if scenario == "episodic":
+        assert (track["changes"] > 0).all() and np.unique(track["changes"]).size > 1, track["changes"]
+
+
+@pytest.mark.slow
+def test_the_drift_critics_lanes_keep_its_guard_and_watchdog():
+    """The watchdog at 1.0 trips in one lane of the tile (at step 0) and in no other; the gain limit 3
+    rejects updates in the others."""
+    both = _both("paper", 500, list(range(20)), {"watchdog": 1.0, "gain_limit": 3.0}, method="drift")
+    _assert_bitwise(both)
+    guard = both[1][0].guard
+    assert (guard["fell_back"] >= 0).sum() == 1 and (guard["rejected"] > 0).sum() == 19
+
+
 def test_only_methods_with_a_tile_step_take_the_lanes():
     sc = build_scenario("paper", steps=10)
     assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state)
-    assert not soa.has_lanes(registry.make("drift", sc, None, 1, {}).state)  # an exploration schedule, no tile step
+    assert soa.has_lanes(registry.make("drift", sc, None, 1, {}).state, batch=TILE // 2)
+    assert not soa.has_lanes(registry.make("drift", sc, None, 1, {}).state, batch=TILE // 2 - 1)  # a small block
+    assert not soa.has_lanes(registry.make("paper", sc, None, 1, {}).state)  # no tile step
 
 
 def _lanes(mats):

@@ -74,11 +74,11 @@ def _ensemble(name, threads, B=3 * TILE + 5):  # four tiles: the lanes' driver s
     return outputs, runner.state, lanes
 
 
-@pytest.mark.parametrize("name", ["drift", "lstdq"])
+@pytest.mark.parametrize("name", ["paper", "drift", "lstdq"])
 def test_the_ensemble_gives_the_same_numbers_on_one_thread_and_on_three(name):
     one, state1, lanes = _ensemble(name, 1)
     three, state3, _ = _ensemble(name, 3)
-    assert lanes == (name == "lstdq" and not interpreted())  # compiled, both drivers: the per-run loop and the tiles
+    assert lanes == (name != "paper" and not interpreted())  # compiled, both drivers: the per-run loop and the tiles
     for a, b in zip(one, three):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(state1.K, state3.K)
@@ -88,9 +88,9 @@ def test_the_ensemble_gives_the_same_numbers_on_one_thread_and_on_three(name):
 def test_a_scored_block_in_chunks_of_one_run_gives_the_numbers_of_one_chunk(monkeypatch):
     """The score's pass reads each chunk's gains (fused.GAINS_BYTES a chunk): chunks of one run give the
     summaries of one chunk of all, bit for bit, and every run is scored."""
-    whole, _, _ = _ensemble("drift", 1)
+    whole, _, _ = _ensemble("paper", 1)  # a method without a tile step: the per-run driver
     monkeypatch.setattr(fused, "GAINS_BYTES", 1)
-    single, _, _ = _ensemble("drift", 2)
+    single, _, _ = _ensemble("paper", 2)
     for name in whole.summary.dtype.names:
         assert np.array_equal(whole.summary[name], single.summary[name], equal_nan=True), name
     assert np.isfinite(whole.summary["K1_relerr_median"]).all()

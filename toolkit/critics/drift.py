@@ -50,6 +50,7 @@ from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
 from .drift_detector import detect_change
 from .drift_estimator import age_moments, improve_at
+from .drift_lanes import LANES
 from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 
@@ -293,7 +294,7 @@ def exploration(state, b):
 
 
 KERNEL = register(CriticKernel("drift", DriftState, DriftSettings, step, workspace, exploration=exploration,
-                               inline=False))  # called, not inlined: inlined, the fused driver took 8-13 min to compile
+                               inline=False, soa=LANES))  # called, not inlined: inlined, the fused driver took 8-13 min to compile
 
 
 class DriftCritic(CompiledMethod):

@@ -11,7 +11,7 @@ from numba import njit
 from ..engine.config import INLINE
 from .guard import GAIN_NOT_FINITE, GAIN_TOO_LARGE, H_NOT_PD, HFF_NOT_PD
 from ..engine.lanes import TILE, is_pd_lanes, solve_lanes
-from ..engine.simd import sqrt
+from ..engine.simd import sqrt, where
 
 
 GUARD_FIELDS = ("rejected", "clipped", "h_not_pd_steps", "first_step", "first_reason", "fell_back", "limit")
@@ -57,6 +57,7 @@ def watchdog_lanes(k, eta, eta_next, factor, go, w):
     K, K0, learn, scale, big = w.K, w.K0, w.learn, w.norm, w.step  # norm, step: free until improve_lanes
     l, T = eta.shape[0], eta.shape[1]
     m = K.shape[0]
+    fell_back, limits = w.fell_back, w.limit  # out of the tuple once (each access is a reference count)
     for t in range(T):
         scale[t] = 0.0
         big[t] = 0.0
@@ -66,11 +67,11 @@ def watchdog_lanes(k, eta, eta_next, factor, go, w):
             v = abs(eta_next[i, t])
             big[t] = np.inf if (not np.isfinite(v) or big[t] == np.inf) else max(big[t], v)
     for t in range(T):
-        live = go[t] != 0 and w.fell_back[t] < 0
-        limit = factor * max(scale[t], 1e-12) if w.limit[t] <= 0.0 else w.limit[t]
-        w.limit[t] = limit if live else w.limit[t]
+        live = go[t] != 0 and fell_back[t] < 0
+        limit = factor * max(scale[t], 1e-12) if limits[t] <= 0.0 else limits[t]
+        limits[t] = limit if live else limits[t]
         trip = live and big[t] > limit  # |eta(k+1)| beyond factor |eta(0)|: learning stops, K0 applies
-        w.fell_back[t] = k if trip else w.fell_back[t]
+        fell_back[t] = k if trip else fell_back[t]
         learn[t] = 1 if (live and not trip) else 0
         big[t] = 1.0 if trip else 0.0
     for i in range(m):
@@ -82,21 +83,35 @@ def watchdog_lanes(k, eta, eta_next, factor, go, w):
 @njit(**INLINE)
 def improve_lanes(k, H, l, settings, w):
     """:func:`toolkit.critics.guard.improve` (22)/(52) ``K = H_ff^-1 H_f_eta`` in every lane where
-    ``w.learn`` is 1, kept only where it is safe; ``H`` (d, d, TILE), ``w`` the critic's lanes (its
-    gains ``K`` (m, l, TILE), the guard's fields and the workspace of :data:`GUARD_FIELDS`). Each branch of the per-run function is a select here: H not positive definite
-    (counted; a rejection when ``require_h_pd``), H_ff not positive definite or its solve singular,
-    the gain not finite, its norm over ``gain_limit`` (rejections: the gain stays, the first recorded),
-    and the trust region (a step longer than ``max_gain_step * max(|K|, 1)`` is clipped, counted)."""
+    ``w.learn`` is 1, kept only where it is safe: :func:`improve_held_lanes` with no column held
+    (``w.hold`` is l in every lane)."""
+    improve_held_lanes(k, H, l, w.hold, w.learn, settings, w)
+
+
+@njit(**INLINE)
+def improve_held_lanes(k, H, l, hold, on, settings, w):
+    """:func:`toolkit.critics.guard.improve_held` (22)/(52) ``K = H_ff^-1 H_f_eta`` in every lane where
+    ``on`` (TILE,) is 1, kept only where it is safe, the columns ``hold[t] .. l - 1`` of lane t held;
+    ``H`` (d, d, TILE), ``w`` the critic's lanes (its gains ``K`` (m, l, TILE), the guard's fields and the
+    workspace of :data:`GUARD_FIELDS`, ``Kold`` (m, l, TILE), ``rel`` (TILE,)). Each branch of the per-run
+    function is a select here: H not positive definite (counted; a rejection when ``require_h_pd``), H_ff
+    not positive definite or its solve singular, the gain not finite, its norm over ``gain_limit``
+    (rejections: the gain stays, the first recorded), and the trust region (a step longer than
+    ``max_gain_step * max(|K|, 1)`` is clipped, counted). ``w.rel`` receives each lane's relative step
+    ``|K_new - K| / |K|`` of the gain applied (0 where it stays), as the per-run function returns it."""
     gain_limit, max_gain_step, require = settings.gain_limit, settings.max_gain_step, settings.require_h_pd
     d = H.shape[0]
     m = d - l
     T = H.shape[2]
-    L, Hff, Ms, Knew, K, learn = w.L, w.Hff, w.Ms, w.Knew, w.K, w.learn
-    reason = w.reason
-    is_pd_lanes(H, d, L, w.okH, w.s)  # Lemma 2: H > 0
+    # out of the tuple once: inside a loop, each access of a tuple's array costs a reference count
+    L, Hff, Ms, Knew, K, Kold, rel, reason = w.L, w.Hff, w.Ms, w.Knew, w.K, w.Kold, w.rel, w.reason
+    norms, steps, olds, alpha, okH, okF, okS = w.norm, w.step, w.old, w.s, w.okH, w.okF, w.okS
+    h_not_pd, rejections, first_step, first_reason, clipped = w.h_not_pd_steps, w.rejected, w.first_step, \
+        w.first_reason, w.clipped
+    is_pd_lanes(H, d, L, okH, alpha)  # Lemma 2: H > 0
     for t in range(T):
-        bad = w.okH[t] == 0
-        w.h_not_pd_steps[t] += 1 if (bad and learn[t] != 0) else 0
+        bad = okH[t] == 0
+        h_not_pd[t] += 1 if (bad and on[t] != 0) else 0
         reason[t] = H_NOT_PD if (bad and require) else 0
     for i in range(m):
         for j in range(m):
@@ -106,44 +121,51 @@ def improve_lanes(k, H, l, settings, w):
         for j in range(l):
             for t in range(T):
                 Ms[i, m + j, t] = H[l + i, j, t]  # (14) the f-eta block
-    is_pd_lanes(Hff, m, L, w.okF, w.s)
-    solve_lanes(Ms, m, l, Knew, w.okS, w.piv, w.best)  # (52) K_new = H_ff^-1 H_f_eta
+    is_pd_lanes(Hff, m, L, okF, alpha)
+    solve_lanes(Ms, m, l, Knew, okS, w.piv, w.best)  # (52) K_new = H_ff^-1 H_f_eta
     for t in range(T):
         r = reason[t]
-        r = HFF_NOT_PD if (r == 0 and w.okF[t] == 0) else r
-        r = HFF_NOT_PD if (r == 0 and w.okS[t] == 0) else r
+        r = HFF_NOT_PD if (r == 0 and okF[t] == 0) else r
+        r = HFF_NOT_PD if (r == 0 and okS[t] == 0) else r
         reason[t] = r
-        w.norm[t] = 0.0
-        w.step[t] = 0.0
-        w.old[t] = 0.0
+        norms[t] = 0.0
+        steps[t] = 0.0
+        olds[t] = 0.0
     for i in range(m):
         for j in range(l):
             for t in range(T):
                 kn = Knew[i, j, t]
-                w.norm[t] += kn * kn
-                dk = kn - K[i, j, t]
-                w.step[t] += dk * dk
-                w.old[t] += K[i, j, t] * K[i, j, t]
+                norms[t] += kn * kn  # the checks see the whole candidate
+                Knew[i, j, t] = where(j >= hold[t], K[i, j, t], kn)  # held: the data say nothing new
+                dk = Knew[i, j, t] - K[i, j, t]
+                steps[t] += dk * dk
+                olds[t] += K[i, j, t] * K[i, j, t]
     for t in range(T):
-        norm = sqrt(w.norm[t])
+        norm = sqrt(norms[t])
         r = reason[t]
         if r == 0:
             r = GAIN_NOT_FINITE if not np.isfinite(norm) else (GAIN_TOO_LARGE if norm > gain_limit else 0)
         reason[t] = r
-        on = learn[t] != 0
-        rejected = on and r != 0
-        w.rejected[t] += 1 if rejected else 0
-        first = rejected and w.first_step[t] < 0
-        w.first_step[t] = k if first else w.first_step[t]
-        w.first_reason[t] = r if first else w.first_reason[t]
-        radius = max_gain_step * max(sqrt(w.old[t]), 1.0)  # the trust region
-        root = sqrt(w.step[t])
+        live = on[t] != 0
+        rejected = live and r != 0
+        rejections[t] += 1 if rejected else 0
+        first = rejected and first_step[t] < 0
+        first_step[t] = k if first else first_step[t]
+        first_reason[t] = r if first else first_reason[t]
+        radius = max_gain_step * max(sqrt(olds[t]), 1.0)  # the trust region
+        root = sqrt(steps[t])
         clip = root > radius
-        accept = on and r == 0
-        w.clipped[t] += 1 if (accept and clip) else 0
-        w.s[t] = (radius / root if clip else 1.0) if accept else 0.0  # alpha; 0: the gain stays
+        accept = live and r == 0
+        clipped[t] += 1 if (accept and clip) else 0
+        alpha[t] = (radius / root if clip else 1.0) if accept else 0.0  # 0: the gain stays
+        rel[t] = 0.0
     for i in range(m):
         for j in range(l):
             for t in range(T):
-                v = K[i, j, t] + w.s[t] * (Knew[i, j, t] - K[i, j, t])
-                K[i, j, t] = v if w.s[t] != 0.0 else K[i, j, t]
+                Kold[i, j, t] = K[i, j, t]
+                v = K[i, j, t] + alpha[t] * (Knew[i, j, t] - K[i, j, t])
+                K[i, j, t] = where(alpha[t] != 0.0, v, K[i, j, t])
+                dk = K[i, j, t] - Kold[i, j, t]
+                rel[t] += dk * dk
+    for t in range(T):
+        rel[t] = where(alpha[t] != 0.0, sqrt(rel[t]) / max(sqrt(olds[t]), 1e-300), 0.0)

@@ -37,7 +37,8 @@ class LSTDQLanes(NamedTuple):
     :data:`toolkit.critics.guard_lanes.GUARD_FIELDS`), all views of the one buffer ``u``
     (:data:`LANE_FIELDS`); and the step's workspace (``learn`` the lanes
     that learn this step, ``z``, ``phi``, ``chi``, ``Mp`` = ``[I; -K]``, ``Tm`` = ``T(K)``, the system
-    ``A`` (p, p + 1, TILE), its solution ``X``, ``H``, ``mu``, and the improvement's)."""
+    ``A`` (p, p + 1, TILE), its solution ``X``, ``H``, ``mu``, and the improvement's: ``hold`` (l, no
+    column held), ``rel``, ``Kold``)."""
 
     K: np.ndarray
     K0: np.ndarray
@@ -79,6 +80,9 @@ class LSTDQLanes(NamedTuple):
     step: np.ndarray
     old: np.ndarray
     u: np.ndarray
+    hold: np.ndarray
+    rel: np.ndarray
+    Kold: np.ndarray
 
 
 @njit(**JIT)
@@ -118,7 +122,7 @@ def lanes_workspace(l, m):
                       z((p, p + 1, TILE)), z((p, 1, TILE)), z((d, d, TILE)), z(TILE),
                       z((d, d, TILE)), z((m, m, TILE)), z((m, m + l, TILE)), z((m, l, TILE)),
                       z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64),
-                      z(TILE), z(TILE), z(TILE), z(TILE), z(TILE), u)
+                      z(TILE), z(TILE), z(TILE), z(TILE), z(TILE), u, np.full(TILE, l, i64), z(TILE), z((m, l, TILE)))
 
 
 @njit(**JIT)

@@ -2,10 +2,10 @@
 scalar environment and reference of Section IV: ``z = [x; p; f]``, p = 6 parameters, r = 3), unrolled into one
 loop over the lanes whose body is straight-line code on named scalars.
 
-Why generate it. :func:`toolkit.critics.lstdq_lanes.step_lanes` is about 520 short loops over the 16 lanes,
+Why generate it. :func:`toolkit.critics.lstdq_lanes.step_lanes` is about 520 short loops over the tile's lanes,
 each with its alias checks and remainder; unrolled at the sizes of Section IV, the step is one loop that LLVM
-vectorises whole (four lanes per AVX2 instruction), with every value of a lane in registers between its
-loads and its stores. Three rules make that loop vectorise, and the generator keeps them:
+vectorises whole (four lanes per AVX2 instruction, eight per AVX-512), with every value of a lane in registers
+between its loads and its stores. Three rules make that loop vectorise, and the generator keeps them:
 
 * every array it touches is one buffer (:func:`toolkit.critics.lstdq_lanes.lanes_workspace`'s ``u``, each field
   at a constant offset), so the vectoriser needs no runtime alias check (with several arrays it gave up:

@@ -14,8 +14,10 @@ from numba import njit
 from .config import INLINE
 from .simd import sqrt
 
-TILE = 16
-"""Lanes per tile: runs stepped together (16 doubles: four AVX2 vectors)."""
+TILE = 64
+"""Lanes per tile: runs stepped together. 64, not 16: LLVM vectorises a loop over the lanes eight doubles at a
+time on AVX-512 and interleaves, so a loop of 16 ran in its scalar remainder (docs/topics/ensemble-kernel.md,
+its last section: the drift critic's lanes took 0.77 of the per-run time at 16, 0.29 at 64)."""
 
 
 @njit(**INLINE)
@@ -23,8 +25,8 @@ def solve_lanes(M, p, r, X, ok, piv, best):
     """Solve ``A X = Bm`` in every lane by Gaussian elimination with partial pivoting, from the
     augmented ``M`` (p, p + r, TILE) = ``[A | Bm]`` (overwritten) into ``X`` (p, r, TILE); ``ok`` (TILE,)
     receives 1 where every pivot was nonzero and finite, else 0 (that lane's X undefined): lane by lane
-    :func:`toolkit.engine.linalg.solve`. A row swap is a select per lane (``piv``, ``best``: (TILE,)
-    int64 and float workspaces)."""
+    :func:`toolkit.engine.linalg.solve`. The row swap reads and writes each lane's pivot row (``piv``,
+    ``best``: (TILE,) int64 and float workspaces); column c below the pivot holds the rows' factors."""
     T = M.shape[2]  # the lanes: a length known at run time, so the loops over lanes vectorise
     for t in range(T):
         ok[t] = 1
@@ -44,20 +46,22 @@ def solve_lanes(M, p, r, X, ok, piv, best):
         swaps = 0
         for t in range(T):
             swaps += 1 if piv[t] != c else 0
-        for i in range(c + 1, p if swaps > 0 else 0):  # swap rows c and piv where piv == i (none: no lane pivots)
+        if swaps > 0:  # rows c and piv exchanged in each lane (piv == c: the row onto itself)
             for j in range(c, p + r):
                 for t in range(T):
-                    s = piv[t] == i
+                    pt = piv[t]
                     a = M[c, j, t]
-                    b = M[i, j, t]
-                    M[c, j, t] = b if s else a
-                    M[i, j, t] = a if s else b
+                    b = M[pt, j, t]
+                    M[c, j, t] = b
+                    M[pt, j, t] = a
         for t in range(T):
             best[t] = 1.0 / M[c, c, t]  # the pivot's inverse
         for i in range(c + 1, p):
-            for j in range(c + 1, p + r):  # column c below the pivot is never read again
+            for t in range(T):
+                M[i, c, t] = M[i, c, t] * best[t]  # the row's factor, where column c is never read again
+            for j in range(c + 1, p + r):
                 for t in range(T):
-                    fct = M[i, c, t] * best[t]
+                    fct = M[i, c, t]
                     v = M[i, j, t] - fct * M[c, j, t]
                     M[i, j, t] = v if fct != 0.0 else M[i, j, t]
     for j in range(r):

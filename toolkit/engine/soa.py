@@ -48,21 +48,32 @@ class LaneKernel(NamedTuple):
       (the spare lanes repeat the last run);
     * ``step(k, eta, f, g, eta_next, go, settings, w)``: the method's step in every lane where ``go``
       (TILE,) is 1, on the lanes' transitions (``eta`` (l, TILE), ...);
-    * ``store(state, b0, count, w)``: lanes 0 .. count - 1 back into the runs' state.
+    * ``store(state, b0, count, w)``: lanes 0 .. count - 1 back into the runs' state;
+    * ``explore(w)`` (optional, for a method with an exploration schedule): the factors (TILE,) of the
+      lanes' next noise (43), which the driver applies as the per-run driver does
+      (:func:`toolkit.engine.protocol.exploration_scale`);
+    * ``min_batch``: the fewest runs of a block the lanes are worth it for (1: always). A tile computes all
+      its TILE lanes however few runs it holds, and on one thread, so a method whose lane costs a sizeable
+      part of its per-run step runs a small block faster in the per-run driver (the same numbers).
     """
 
     workspace: Callable
     load: Callable
     step: Callable
     store: Callable
+    explore: Callable | None = None
+    min_batch: int = 1
 
 
-def has_lanes(state, settings=None) -> bool:
+def has_lanes(state, settings=None, batch=None) -> bool:
     """Whether ``state``'s method has a tile step the package's cached driver runs (one of the package's
-    own methods, without an exploration schedule, and with ``settings`` not asking for the guard's fallback,
-    which the tile step does not have; and compiled)."""
+    own methods, whose exploration schedule, if it has one, its tile step has too, and with ``settings``
+    not asking for the guard's fallback, which the tile step does not have; and compiled), and, given the
+    ``batch`` (runs in the block), whether the block has the tile step's ``min_batch`` runs."""
     kernel = _KERNELS.get(type(state))
-    return (kernel is not None and kernel.soa is not None and kernel.exploration is None
+    return (kernel is not None and kernel.soa is not None
+            and (kernel.exploration is None or kernel.soa.explore is not None)
+            and (batch is None or batch >= kernel.soa.min_batch)
             and type(state).__module__.startswith("toolkit.") and not getattr(settings, "fallback", False)
             and not interpreted())  # interpreted, the per-run loop: the tile step's resolution is a compiled one
 
@@ -85,6 +96,12 @@ def lanes_store(state, b0, count, w):
 def lanes_step(state, k, eta, f, g, eta_next, go, settings, w):
     """The registered tile ``step`` of ``state``'s method (resolved when the driver is compiled)."""
     raise NotImplementedError("lanes_step runs inside compiled drivers only")
+
+
+def lanes_explore(state, w, E, kc, x, alive, bound):
+    """Row ``kc`` of the lanes' noise ``E`` (CHUNK, m, TILE) times the method's exploration factors
+    (resolved when the driver is compiled; nothing for a method without a schedule)."""
+    raise NotImplementedError("lanes_explore runs inside compiled drivers only")
 
 
 def _lanes_of(state):
@@ -117,6 +134,29 @@ def _lanes_store(state, b0, count, w):
         return None
     store = lanes.store
     return lambda state, b0, count, w: store(state, b0, count, w)
+
+
+@overload(lanes_explore)
+def _lanes_explore(state, w, E, kc, x, alive, bound):
+    lanes = _lanes_of(state)
+    if lanes is None:
+        return None
+    if lanes.explore is None:
+        return lambda state, w, E, kc, x, alive, bound: None
+    explore = lanes.explore
+
+    def impl(state, w, E, kc, x, alive, bound):
+        # the per-run driver scales step k's noise unless the run stopped before it (toolkit.engine.fused.run_range)
+        factor = explore(w)
+        n, T = x.shape[0], x.shape[1]
+        for t in range(T):
+            on = alive[t] != 0
+            for i in range(n):
+                on = on and abs(x[i, t]) <= bound
+            for i in range(E.shape[1]):
+                E[kc, i, t] = factor[t] * E[kc, i, t] if on else E[kc, i, t]
+
+    return impl
 
 
 # Called, not inlined at the IR level: inlined (``overload(..., inline="always")``), the tile step's writes
@@ -321,6 +361,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             kc = k % CHUNK
             if kc == 0:
                 load_noise(noise, b0, count, k, E)
+            lanes_explore(state, w, E, kc, x, alive, bound)  # (43) times the method's factor, if it has one
             if scalar:  # n = q = m = 1: the loop below fused into one pass over the lanes, the same numbers
                 if score:
                     score_lanes(w.K, k, truth, sws, Kone, consts, scores, k)

@@ -49,9 +49,12 @@ def warm_method(name: str, per_step: bool = True) -> Compiled:
     with ``per_step``, the per-step entry a Python
     loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
     start = time.perf_counter()
+    lanes = _lanes_batch(name)
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
         run(sc, name, seeds=(0,), traces=False)
+        if lanes > 1:  # a small ensemble runs in the per-run loop: the tile loop wants its min_batch seeds
+            run(sc, name, seeds=range(lanes), traces=False)
         run(sc, name, seeds=(0,), traces=True)
     if per_step:
         method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
@@ -59,6 +62,15 @@ def warm_method(name: str, per_step: bool = True) -> Compiled:
         eta = np.full((1, l), 0.4)
         method.observe(0, eta, np.zeros((1, m)), np.zeros(1), 0.99 * eta, True)
     return Compiled(name, time.perf_counter() - start)
+
+
+def _lanes_batch(name: str) -> int:
+    """The fewest seeds of an ensemble of ``name`` its tile loop runs for (``LaneKernel.min_batch``; 0: no tile
+    loop)."""
+    for kernel in _KERNELS.values():
+        if kernel.name == name and kernel.soa is not None:
+            return kernel.soa.min_batch
+    return 0
 
 
 def _warm(job: tuple) -> Compiled:

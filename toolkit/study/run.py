@@ -166,9 +166,9 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     robot_options : RobotOptions, optional
         The robot's inner loop and sensors.
     lanes : bool, optional
-        Without traces, run a method that has a tile step (``lstdq``) in the lanes' driver
-        (:func:`toolkit.engine.soa.run_block_lanes`, the same numbers, faster) (True); False: the
-        per-run driver :func:`toolkit.engine.fused.run_block`.
+        Without traces, run a method that has a tile step (``lstdq``; ``drift`` for 32 seeds or more) in
+        the lanes' driver (:func:`toolkit.engine.soa.run_block_lanes`, the same numbers, faster) (True);
+        False: the per-run driver :func:`toolkit.engine.fused.run_block`.
 
     Returns
     -------
@@ -331,7 +331,7 @@ def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple
     x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
     outputs = fused.new_outputs(B)
     truth, steps = scoring
-    lanes = lanes and soa.has_lanes(runner.state, runner.settings)
+    lanes = lanes and soa.has_lanes(runner.state, runner.settings, B)
     driver = soa.run_block_lanes if lanes else fused.run_block
     n, m = inputs.x0.shape[1], noise.shape[2]
     q = inputs.P.shape[1]
