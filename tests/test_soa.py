@@ -124,6 +124,16 @@ def test_the_drift_critics_lanes_give_the_numbers_of_the_per_run_driver(scenario
 
 
 @pytest.mark.slow
+def test_the_drift_critics_general_lanes_give_the_numbers_of_the_per_run_driver_on_two_coupled_axes():
+    """n = 2 (l = 4, a 30-unknown system): the general loops and ``solve_lanes``, not Section IV's sizes."""
+    task = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2)
+    sc = task.scenario()
+    both = _both(sc, sc.problem.steps, list(range(5)), method="drift")
+    assert both[0][0].K.shape[2] == 4
+    _assert_bitwise(both)
+
+
+@pytest.mark.slow
 def test_the_drift_critics_lanes_keep_its_guard_and_watchdog():
     """The watchdog at 1.0 trips in one lane of the tile (at step 0) and in no other; the gain limit 3
     rejects updates in the others."""
