@@ -64,7 +64,9 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
         from toolkit.critics import registry
         from toolkit.engine import fused, protocol, soa
         from toolkit.study.precompile import precompile
-        precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,))
+        from toolkit.study.reproduce import SEEDS
+        precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,),
+                   batch=len(SEEDS))
         states = lambda d: sorted({a.instance_class.__name__ for s in d.signatures for a in s
                                    if getattr(a, "instance_class", None) in protocol._KERNELS})  # the methods' states
         print(" ".join(states(protocol.observe)), "|", " ".join(states(fused.run_range)), "|", " ".join(states(soa.run_tiles)))
@@ -73,4 +75,4 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
     stepped, loop, tiles = out.split("|")
     assert "LSTDQState" not in stepped and "DriftState" in stepped, out
     assert {"DriftState", "LSTDQState"} <= set(loop.split()) <= {"DriftState", "LSTDQState", "ScheduleState"}, out
-    assert tiles.split() == ["DriftState", "LSTDQState"], out  # both have a tile step
+    assert tiles.split() == ["LSTDQState"], out  # drift's tile loop is for 32 seeds or more: reproduce runs 5

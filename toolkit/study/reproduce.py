@@ -154,7 +154,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     rows, files = [], []
     try:  # from the status "running" on, whatever ends the run (the compile's minutes included) marks it
         precompile(workers=os.cpu_count() or 1, stream=None if show_progress else False,  # the drivers, cores at once
-                   per_step=(registry.RECOMMENDED,))  # what the study runs, no more
+                   per_step=(registry.RECOMMENDED,), batch=len(SEEDS))  # what the study runs, no more
         # --- paper scenario, the three weight cases (Figs. 2-10) ---------------------------------
         dt = build_scenario("paper").spec.sample_time
         by_case = {}
