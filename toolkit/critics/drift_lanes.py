@@ -37,23 +37,17 @@ from .guard_lanes import improve_held_lanes, load_guard, store_guard, watchdog_l
 
 __all__ = ["DriftLanes", "LANES"]
 
-TRACK_INT = ("last_k", "since", "after_retrigger", "scale_n", "changes", "first_change", "last_change")
-TRACK_FLOAT = ("ninfo", "resid_scale", "short", "exc_p", "exc_x", "resid", "explore")
-"""The fields of a :data:`toolkit.critics.drift.TRACK` record, each an array (TILE,) of the lanes'."""
-
-
 class DriftLanes(NamedTuple):
     """A tile's state: ``K``, ``K0`` (m, l, TILE), ``theta`` (2p, TILE), ``mom`` (3, p, p, TILE), ``cmom``
     (3, p, r, TILE), ``gmom`` (2, p, TILE), the fast estimator's ``thf`` (p, TILE), ``mf`` (1, p, p, TILE),
     ``cf`` (1, p, r, TILE), ``gf`` (1, p, TILE), ``theta_init`` (p, TILE), the record's fields
-    (``TRACK_INT``, ``TRACK_FLOAT``) and the guard's
+    (those of :data:`toolkit.critics.drift.TRACK`, each an array (TILE,)) and the guard's
     (:data:`toolkit.critics.guard_lanes.GUARD_FIELDS`); then the step's workspace: per lane ``learn``,
     ``gap``, ``fast`` (the fast estimator drives), ``act`` (the lane iterates), ``can`` (it may
     improve), ``nsw`` (its sweeps), ``hold`` (K2 held from this column), ``changed``, the sample's weight
     ``wt``, ``z2``, ``res``, ``mu0``, ``mu1``, ``tmp``; ``z``, ``phi``, ``chi``, ``Mp`` = ``[I; -K]``,
-    ``Tm`` = ``T(K)``, the systems ``A`` (2p + 1, 2p + 1, TILE) of the drift model and ``A1`` (p + 1, p + 1,
-    TILE) of the frozen Q (``[A | b]``, a spare row for the unrolled solve's flag), the solution ``X``, ``H``;
-    the improvement's."""
+    ``Tm`` = ``T(K)``, the systems ``[A | b]`` of the drift model, ``A`` (2p, 2p + 1, TILE), and of the frozen
+    Q, ``A1`` (p, p + 1, TILE), the solution ``X``, ``H``; the improvement's."""
 
     K: np.ndarray
     K0: np.ndarray
@@ -153,7 +147,7 @@ def lanes_workspace(l, m):
                       z(TILE, i64), z(TILE, i64),
                       z(TILE), z(TILE), z(TILE), z(TILE), z(TILE), z(TILE),
                       z((d, TILE)), z((p, TILE)), z((r, TILE)), Mp, z((p, r, TILE)),
-                      z((2 * p + 1, 2 * p + 1, TILE)), z((p + 1, p + 1, TILE)), z((2 * p, 1, TILE)),
+                      z((2 * p, 2 * p + 1, TILE)), z((p, p + 1, TILE)), z((2 * p, 1, TILE)),
                       z((d, d, TILE)),
                       z((d, d, TILE)), z((m, m, TILE)), z((m, m + l, TILE)), z((m, l, TILE)), z((m, l, TILE)),
                       z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64), z(TILE, i64),
@@ -320,7 +314,7 @@ def evaluate_lanes(mom, cmom, gmom, theta, P, delta, mu0, mu1, on, w):
     r = cmom.shape[2]
     T = mom.shape[3]
     drift = P > p
-    A = w.A if drift else w.A1  # [A | b] (P + 1, P + 1, TILE)
+    A = w.A if drift else w.A1  # [A | b] (P, P + 1, TILE)
     for a in range(p):
         for i in range(p):
             if r == 3:  # l = 2: the three monomials of eta(k+1) in one pass over the lanes, in the same order

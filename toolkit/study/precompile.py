@@ -117,8 +117,8 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, batch
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
     stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
-    two_loops = {k.name for k in _KERNELS.values() if k.soa is not None}
-    # the methods with lanes first: they compile two loops (the tiles' and the traced one), the longest
+    two_loops = {name for name in names if _lanes_batch(name) > 0 and (batch is None or _lanes_batch(name) <= batch)}
+    # the methods whose tile loop is warmed first: they compile two loops (the tiles' and the traced one), the longest
     # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
     # of 230 s at 0726f09 with the paper critic called)
     jobs = sorted(((name, name in stepping, batch) for name in names), key=lambda job: job[0] not in two_loops)
