@@ -112,3 +112,40 @@ def test_help_and_version_import_nothing_heavy():
                 "print('HEAVY', heavy, file=sys.stderr)\n")
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
         assert "HEAVY []" in proc.stderr, (flag, proc.stderr[-500:])
+
+
+DEFERRED = ("import os, signal, sys, time, weakref\n"
+            "from toolkit import shutdown\n"
+            "shutdown.install(); shutdown.arm()\n"
+            "def spin():\n"
+            "    end = time.perf_counter() + 0.2\n"
+            "    while time.perf_counter() < end:\n"
+            "        pass\n"
+            "class Held:\n"
+            "    def __del__(self):\n"
+            "        os.kill(os.getpid(), signal.SIGTERM)\n"
+            "        spin()  # the handler runs here, inside __del__\n"
+            "class Value:\n"
+            "    pass\n"
+            "def fire(_ref):\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    spin()  # inside a weakref callback\n"
+            "try:\n"
+            "    if sys.argv[1] == 'del':\n"
+            "        obj = Held(); del obj\n"
+            "    else:\n"
+            "        obj = Value(); ref = weakref.ref(obj, fire); del obj\n"
+            "    spin(); spin()\n"
+            "    print('not raised')\n"
+            "except KeyboardInterrupt as exc:\n"
+            "    print('raised', exc)\n")
+
+
+@pytest.mark.parametrize("where", ["del", "weakref"])
+def test_a_signal_inside_a_finaliser_is_raised_after_it_not_lost(where):
+    """Was: a SIGTERM that arrived in a ``__del__`` (llvmlite's ``ObjectRef.__del__``) or a weakref callback
+    raised its KeyboardInterrupt there, Python printed "Exception ignored" and went on: ``occ reproduce``
+    ran to its end and exited 0 (2 of 27 SIGTERMs at 2-15 s). The signal is taken again once that code is left."""
+    proc = subprocess.run([sys.executable, "-c", DEFERRED, where], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == "raised signal SIGTERM", (proc.stdout, proc.stderr[-800:])
+    assert "Exception ignored" not in proc.stderr, proc.stderr[-800:]
