@@ -4,7 +4,6 @@ detections, fallback trips (first step), watchdog step, rejected updates.
     python benchmarks/self_tuning_paper_seeds.py S1 R1
 """
 import sys
-import numpy as np
 from toolkit.model.scenarios import build_scenario
 from toolkit.study.run import run
 S1, R1 = float(sys.argv[1]), float(sys.argv[2])

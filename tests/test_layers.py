@@ -31,7 +31,6 @@ RANK = {"base": 0, "model": 1, "truth": 2, "engine": 3, "critics": 4, "robot": 4
 
 LAZY = {
     "control": "python-control takes 1.4 s to import",
-    "pinocchio": "Pinocchio takes about 1 s",
     "example_robot_data": "its loaders import Pinocchio and take 0.5 s",
     "matplotlib": "matplotlib takes 1.5 s (2 s with pyplot)",
     "optuna": "optuna takes 0.7 s",

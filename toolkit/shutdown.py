@@ -38,10 +38,10 @@ _DEFER_NAMES = ("__del__", "_raw_object_cache_notify", "_raw_object_cache_getbuf
 
 def _deferred(frame) -> bool:
     """Whether the signal arrived in a frame (or a caller of one) where a :class:`KeyboardInterrupt` must
-    not be raised. Was: raised in llvmlite's ``ObjectRef.__del__`` or a ``WeakValueDictionary``'s
-    callback, Python printed "Exception ignored" and went on, and ``occ reproduce`` ran to its end with
-    exit 0 (2 of 27 SIGTERMs at 2-15 s, tests/test_reliability_shutdown.py); a half-done ``__del__`` of an
-    LLVM object could also free it twice. Imports are here for the reason :func:`_terminate` gives."""
+    not be raised. Raised in a ``__del__`` (llvmlite's ``ObjectRef``) or a weakref callback (a
+    ``WeakValueDictionary``'s), Python prints "Exception ignored" and goes on: the signal is lost and the
+    command runs to its end. A ``__del__`` of an LLVM object stopped half-way may also free it twice.
+    Imports are here for the reason :func:`_terminate` gives."""
     while frame is not None:
         code = frame.f_code
         if code.co_name in _DEFER_NAMES or any(part in code.co_filename for part in _DEFER_FILES):

@@ -49,7 +49,7 @@ from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
 from .drift_detector import detect_change
-from .drift_estimator import age_moments, improve_at
+from .drift_estimator import age_moments, held_from, improve_at
 from .drift_lanes import LANES
 from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
@@ -240,15 +240,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)
     if fast_on:
         add_sample(st.mf, st.cf, st.gf, b, phi, chi, g, w)
-    ex_p = 0.0
-    ex_x = 0.0
-    for i in range(n, l):
-        ex_p += eta[r0, i] * eta[r0, i]
-    for i in range(n):
-        ex_x += eta[r0, i] * eta[r0, i]
-    rec.exc_p = lam * rec.exc_p + w * ex_p  # the window's excitation of p ...
-    rec.exc_x = lam * rec.exc_x + w * ex_x  # ... against that of x
-    hold_from = n if rec.exc_p < se.k2_hold * rec.exc_x else l  # K2 held while p is unexcited
+    hold_from = held_from(rec, eta, r0, n, lam, w, se.k2_hold)  # K2 held while p is unexcited
     rec.ninfo += 1.0
     rec.since += 1
     # --- policy iteration (21)-(22) ------------------------------------------------------------------

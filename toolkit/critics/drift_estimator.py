@@ -10,7 +10,7 @@ from ..engine.config import INLINE
 from .basis import h_at
 from .guard import improve_held
 
-__all__ = ["age_window", "age_moments", "improve_at"]
+__all__ = ["age_window", "age_moments", "held_from", "restart_window", "improve_at"]
 
 
 @njit(**INLINE)
@@ -44,6 +44,42 @@ def age_window(theta, mom, cmom, gmom, b, lam, drift):
             for j in range(r):
                 cmom[b, 0, i, j] *= lam
             gmom[b, 0, i] *= lam
+
+
+@njit(**INLINE)
+def restart_window(theta, mom, cmom, gmom, theta_init, b):
+    """Run b's window emptied (every sum of :func:`age_window` to 0), theta0 from ``theta_init`` (37) and
+    theta1 0: the estimator restarted, as on a detected change."""
+    p = mom.shape[2]
+    r = cmom.shape[3]
+    for a in range(p):
+        for j in range(p):
+            for q in range(3):
+                mom[b, q, a, j] = 0.0
+        for j in range(r):
+            for q in range(3):
+                cmom[b, q, a, j] = 0.0
+        gmom[b, 0, a] = 0.0
+        gmom[b, 1, a] = 0.0
+        theta[b, a] = theta_init[b, a]
+        theta[b, p + a] = 0.0
+
+
+@njit(**INLINE)
+def held_from(rec, eta, r0, n, lam, w, k2_hold):
+    """The window's excitation of p (``rec.exc_p``) and of x (``rec.exc_x``), forgotten by ``lam`` (39), with
+    row ``r0`` of ``eta = [x; p]`` at weight ``w`` added; returns the first column of K the gain step holds:
+    ``n`` (K2 held) while p's excitation is below ``k2_hold`` times x's, else ``l`` (none)."""
+    l = eta.shape[1]
+    ex_p = 0.0
+    ex_x = 0.0
+    for i in range(n, l):
+        ex_p += eta[r0, i] * eta[r0, i]
+    for i in range(n):
+        ex_x += eta[r0, i] * eta[r0, i]
+    rec.exc_p = lam * rec.exc_p + w * ex_p  # the window's excitation of p ...
+    rec.exc_x = lam * rec.exc_x + w * ex_x  # ... against that of x
+    return n if rec.exc_p < k2_hold * rec.exc_x else l  # K2 held while p is unexcited
 
 
 @njit(**INLINE)

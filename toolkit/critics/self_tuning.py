@@ -11,39 +11,24 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
 * per-sample weight ``w = (|z|^2 + w_eps)^-2``: the residual of a quadratic form scales with ``|z|^2``,
   so ``w res^2`` is the squared residual per unit of excitation, the same size for every sample
   (homoscedastic least squares);
-* exploration from what the critic does not know: the standard error of its gain. The residual
-  variance ``s2`` (the weighted mean of ``w res^2`` over the memory) and the sandwich covariance of
-  the frozen part of (21), ``Cov(theta0) = s2 A^-1 (M0 / (1 + lambda)) A^-T`` (``A = M0 - C0 T(K)'``, the
-  ``1/(1 + lambda)`` the ratio of ``sum lambda^2i`` to ``sum lambda^i``), give by the delta method
-  ``dK = H_ff^-1 (dH_f_eta - dH_ff K)`` of (52) the standard error of every entry of K1; its norm
-  over ``|K1|`` is ``se_rel``. The information of (21) grows with the excitation's power, so the
-  factor that brings ``se_rel`` to ``accuracy`` is the present one times ``se_rel / accuracy``: the
-  critic moves its factor halfway (geometrically) there each time it re-estimates, between 1 (the
-  run's sigma, the floor) and ``explore_max`` (the budget);
-* a change test with a chosen false-alarm rate: a one-sided CUSUM (Page 1954) of the standardised
-  log of ``w res^2`` (the log makes the heavy-tailed squared residual nearly Gaussian), reference
-  ``k = 1`` (a shift of two standard deviations), threshold ``h`` from Siegmund's approximation of
-  the in-control average run length, ``ARL0 = (exp(2 k h') - 2 k h' - 1) / (2 k^2)``,
-  ``h' = h + 1.166``, set to ``1 / false_alarm``; on an alarm the sums are reset (covariance
-  resetting, as (42) does for EWRLS), theta restarts from H0 and the exploration from its budget;
-* a fallback that never keeps a destabilising gain, the guard's (:func:`toolkit.critics.guard.fallback`):
-  when the smoothed energy of the measured ``eta`` grows geometrically (by ``growth^2`` over
-  ``grow_steps`` rising steps) the gain returns to the last one under which that energy did not grow
-  over ``grow_steps`` steps, never to one not measured so (``K0`` included), and is held ``memory``
-  samples (longer after each failed retry) while the estimator keeps learning; the critic explores at
-  its budget after every trip. The guard's watchdog (``|eta| > watchdog |eta(0)|``: ``K0`` for good)
-  stays as the last resort;
+* exploration from what the critic does not know, the relative standard error ``se_rel`` of its gain K1
+  (:func:`toolkit.critics.self_tuning_checks.relative_gain_error`): the information of (21) grows with the
+  excitation's power, so the factor that brings ``se_rel`` to ``accuracy`` is the present one times
+  ``se_rel / accuracy``; the critic moves its factor halfway (geometrically) there each time it
+  re-estimates, between 1 (the run's sigma, the floor) and ``explore_max`` (the budget);
+* a change test with a chosen false-alarm rate, a one-sided CUSUM of the standardised log TD residual
+  (:mod:`toolkit.critics.self_tuning_checks` has its threshold); on an alarm the sums are reset
+  (covariance resetting, as (42) does for EWRLS), theta restarts from H0 and the exploration from its budget;
+* a fallback that never keeps a destabilising gain, the guard's (:func:`toolkit.critics.guard.fallback`,
+  whose module has the rule), its hold ``memory`` samples; the critic explores at its budget after every
+  trip, and the guard's watchdog (``K0`` for good) stays as the last resort;
 * the first gain after p samples, not 2p: until the window holds the drift model's 2p unknowns, theta1 is
   held at 0 (the frozen model's p unknowns; a Tikhonov weight :data:`FROZEN_WEIGHT`), so a learner that
   starts from ``K0`` (or restarts after a change) waits as few steps as the frozen Q-function allows;
-* discount annealing (Perdomo et al., 2021) where no gain is known to contract: the Q-function of a gain
-  whose loop grows does not exist, its estimated H is indefinite and every gain step is refused. After a
-  fallback trip with no gain known to contract, or a gain step refused by ``h_test`` while the loop's
-  energy grows, (21) evaluates the gain discounted by
-  ``gamma = exp(-2 g)`` (``g`` the measured growth of ``log |eta|^2`` per step over ``grow_steps``: the
-  discounted loop contracts as fast as the loop grows), ``psi = gamma T(K) chi``; the improved gain is
-  optimal for the discounted problem, and ``gamma`` returns to 1 once the fallback certifies a gain that
-  contracts;
+* discount annealing (Perdomo et al., 2021; :mod:`toolkit.critics.discount`) where no gain is known to
+  contract: after a fallback trip with no gain known to contract, or a gain step refused by ``h_test``
+  while the loop's energy grows, (21) evaluates the gain discounted so that the measured loop contracts,
+  and undiscounted again once the fallback certifies a gain that contracts;
 * Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
   definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
   on the directions of z the window excites; the p rows, excited only while the decaying reference is,
@@ -70,11 +55,12 @@ from ..validation import as_matrix, check_in_open_closed, check_nonnegative_int,
     check_symmetric_pd
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, h_at, indices, policy_map
-from .drift_estimator import age_window, improve_at
+from .discount import anneal, discount_map, discount_to_growth
+from .drift_estimator import age_window, held_from, improve_at, restart_window
 from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings, gain_workspace, holding, initial_gain,
                     new_guard, report, safe_gains, watchdog)
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
-from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, cusum_step, cusum_threshold, excited_basis,
+from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, change_test, cusum_threshold, excited_basis,
                                  excited_definite, refuse_gain, regulator_definite, relative_gain_error)
 
 __all__ = ["TRACK", "FROZEN_WEIGHT", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
@@ -185,26 +171,6 @@ def workspace(state, settings, l, m):
 
 
 @njit(**JIT)
-def _restart(st, b):
-    """Covariance resetting on a detected change for run b: the sums emptied, theta0 from H0, no drift."""
-    mom, cmom, gmom, theta, theta_init = st.mom, st.cmom, st.gmom, st.theta, st.theta_init
-    p = mom.shape[2]
-    r = cmom.shape[3]
-    for a in range(p):
-        for j in range(p):
-            for q in range(3):
-                mom[b, q, a, j] = 0.0
-        for j in range(r):
-            for q in range(3):
-                cmom[b, q, a, j] = 0.0
-        gmom[b, 0, a] = 0.0
-        gmom[b, 1, a] = 0.0
-        theta[b, a] = theta_init[b, a]
-        theta[b, p + a] = 0.0
-    st.zmom[b, :, :] = 0.0
-
-
-@njit(**JIT)
 def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     """One step of the self-tuning critic for run b (row ``r0`` of the data): the window moved to step k,
     the growth monitor and its fallback, the change test, the sample added, policy iteration (21)-(22)
@@ -220,7 +186,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     lam = se.forgetting
     delta = 1.0 - lam
     K = st.K
-    theta, mom, cmom, gmom = st.theta[b], st.mom[b], st.cmom[b], st.gmom[b]
+    theta, mom, cmom = st.theta[b], st.mom[b], st.cmom[b]
     rec = st.track[b]
     # --- time: every step since the last sample ages the window (39) ---------------------------------
     gap = 1 if rec.last_k < 0 else k - rec.last_k
@@ -235,18 +201,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     if tripped > 0:
         rec.explore = se.explore_max
     if se.discount:  # discount annealing: a loop that grows with no gain known to contract
-        e0 = 1e-300
-        e1 = 1e-300
-        for i in range(l):
-            e0 += eta[r0, i] * eta[r0, i]
-            e1 += eta_next[r0, i] * eta_next[r0, i]
-        if gap == 1:
-            rec.lgrow += (math.log(e1 / e0) - rec.lgrow) / se.grow_steps  # log of the energy's growth per step
-        if tripped == 2 and rec.lgrow > 0.0:  # evaluate K discounted so that the measured loop contracts
-            rec.gamma = min(rec.gamma, math.exp(-2.0 * rec.lgrow))
-        if st.guard[b].certified > rec.certified_seen:  # a gain contracts again: undiscounted (21)
-            rec.certified_seen = st.guard[b].certified
-            rec.gamma = 1.0
+        anneal(rec, eta, eta_next, r0, gap, tripped, st.guard[b].certified, se.grow_steps)
     # --- the sample ----------------------------------------------------------------------------------
     z2 = 0.0
     for i in range(l):
@@ -272,20 +227,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             psi_i += T[i, jj] * chi[jj]
         res += phi[i] * theta[i] - psi_i * (theta[i] + delta * theta[p + i])  # phi' theta(k) - g - psi' theta(k+1)
     rn2 = w * res * res
-    changed = False
-    if rec.after_retrigger >= se.cd_skip:
-        changed = cusum_step(rec, rn2, se) and rec.since >= se.cd_warm
-    rec.after_retrigger += 1
-    if changed:
-        if rec.changes == 0:
-            rec.first_change = k
-        rec.last_change = k
-        rec.changes += 1
-        rec.since = 0
-        rec.cd_n = 0
-        rec.cusum = 0.0
-        rec.explore = se.explore_max
-        _restart(st, b)
+    if change_test(rec, rn2, k, se):  # covariance resetting: the sums emptied, theta0 from H0, no drift
+        restart_window(st.theta, st.mom, st.cmom, st.gmom, st.theta_init, b)
+        st.zmom[b, :, :] = 0.0
     rec.s2 = rn2 if rec.since == 0 else lam * rec.s2 + delta * rn2  # the residual variance over the memory
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
     add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)  # the sums of (21)
@@ -293,15 +237,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     for i in range(l + m):
         for j in range(l + m):
             zmom[i, j] += w * z[i] * z[j]  # the excited directions of z
-    ex_p = 0.0
-    ex_x = 0.0
-    for i in range(n, l):
-        ex_p += eta[r0, i] * eta[r0, i]
-    for i in range(n):
-        ex_x += eta[r0, i] * eta[r0, i]
-    rec.exc_p = lam * rec.exc_p + w * ex_p
-    rec.exc_x = lam * rec.exc_x + w * ex_x
-    hold_from = n if rec.exc_p < se.k2_hold * rec.exc_x else l  # K2 held while p is unexcited
+    hold_from = held_from(rec, eta, r0, n, lam, w, se.k2_hold)  # K2 held while p is unexcited
     rec.since += 1
     # --- policy iteration (21)-(22) on the drift model --------------------------------------------------
     trace = 0.0
@@ -320,9 +256,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
         if rec.gamma < 1.0:  # the discounted Q-function of K: psi = gamma T(K) chi
-            for i in range(p):
-                for jj in range(r):
-                    T[i, jj] *= rec.gamma
+            discount_map(T, rec.gamma)
         evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
         if not can_improve:
             break
@@ -337,7 +271,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
                 refuse_gain(st.guard, b, k)
                 rec.h_rejected += 1
                 if se.discount and rec.lgrow > 0.0:  # refused while the loop grows: K's Q-function may not exist
-                    rec.gamma = min(rec.gamma, math.exp(-2.0 * rec.lgrow))
+                    discount_to_growth(rec)
                 break
         if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
             break

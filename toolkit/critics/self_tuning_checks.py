@@ -1,7 +1,18 @@
-"""The self-tuning critic's decisions (:mod:`toolkit.critics.self_tuning` has the equations): the change
-test (a CUSUM of the standardised log TD residual with a threshold for a chosen false-alarm rate), the
-relative standard error of its gain K1, and Lemma 2 tested where H is determined (its fallback is the
-guard's, :func:`toolkit.critics.guard.fallback`)."""
+"""The self-tuning critic's decisions (:mod:`toolkit.critics.self_tuning` has the critic): the change
+test, the relative standard error of its gain K1, and Lemma 2 tested where H is determined (its fallback
+is the guard's, :func:`toolkit.critics.guard.fallback`).
+
+* The change test: a one-sided CUSUM (Page 1954) of the standardised log of ``w res^2`` (the log makes the
+  heavy-tailed squared residual nearly Gaussian), reference ``k = 1`` (a shift of two standard
+  deviations), threshold ``h`` from Siegmund's approximation of the in-control average run length,
+  ``ARL0 = (exp(2 k h') - 2 k h' - 1) / (2 k^2)``, ``h' = h + 1.166``, set to ``1 / false_alarm``.
+* The standard error of K1: the residual variance ``s2`` (the weighted mean of ``w res^2`` over the
+  memory) and the sandwich covariance of the frozen part of (21),
+  ``Cov(theta0) = s2 A^-1 (M0 / (1 + lambda)) A^-T`` (``A = M0 - C0 T(K)'``, the ``1/(1 + lambda)`` the
+  ratio of ``sum lambda^2i`` to ``sum lambda^i``), give by the delta method
+  ``dK = H_ff^-1 (dH_f_eta - dH_ff K)`` of (52) the standard error of every entry of K1; its norm over
+  ``|K1|`` is ``se_rel``.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +24,8 @@ from numba import njit
 from ..engine.config import JIT
 from ..engine.linalg import is_pd, solve
 
-__all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "relative_gain_error", "regulator_definite", "excited_basis",
-           "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold"]
+__all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "change_test", "relative_gain_error", "regulator_definite",
+           "excited_basis", "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold"]
 
 H_TESTS = ("full", "inputs", "regulator", "excited", "regulator-excited")
 """What the gain step (52) requires positive definite (``h_test``, an index of this tuple): ``full`` all
@@ -53,6 +64,28 @@ def cusum_step(rec, rn2, se):
             rec.lvar = c * (rec.lvar + (1.0 - c) * dev * dev)
     rec.cd_n += 1
     return fired
+
+
+@njit(**JIT)
+def change_test(rec, rn2, k, se):
+    """The change test at step k on run ``rec``: :func:`cusum_step` on ``rn2`` once ``cd_skip`` samples
+    have passed since a re-trigger of (46), an alarm counted only after ``cd_warm`` samples since the start
+    or the last change. On an alarm (True) the alarm is recorded, the test restarts and the exploration
+    returns to its budget; the caller resets the estimator."""
+    changed = False
+    if rec.after_retrigger >= se.cd_skip:
+        changed = cusum_step(rec, rn2, se) and rec.since >= se.cd_warm
+    rec.after_retrigger += 1
+    if changed:
+        if rec.changes == 0:
+            rec.first_change = k
+        rec.last_change = k
+        rec.changes += 1
+        rec.since = 0
+        rec.cd_n = 0
+        rec.cusum = 0.0
+        rec.explore = se.explore_max
+    return changed
 
 
 @njit(**JIT)
