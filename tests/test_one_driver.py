@@ -55,8 +55,8 @@ def test_the_empty_arguments_have_the_types_of_the_real_ones():
 def test_occ_reproduce_compiles_ahead_only_what_it_runs():
     """Its compile ahead leaves out the per-step entry of the methods it does not put on the arm (the robot
     loop's, :func:`toolkit.engine.protocol.observe`), and every method's loop is one compiled kernel: the
-    traced path and the ensemble share :func:`toolkit.engine.fused.run_range`, and a method with lanes
-    adds its tile loop, :func:`toolkit.engine.soa.run_tiles`, nothing else."""
+    traced path and the ensemble share :func:`toolkit.engine.fused.run_range`, nothing else: its ensembles
+    of 5 seeds run in the per-run loop, so no tile loop (:func:`toolkit.engine.soa.run_tiles`) is compiled."""
     import subprocess
     import sys
 
@@ -64,9 +64,8 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
         from toolkit.critics import registry
         from toolkit.engine import fused, protocol, soa
         from toolkit.study.precompile import precompile
-        from toolkit.study.reproduce import SEEDS
         precompile(["lstdq", registry.RECOMMENDED], workers=1, stream=False, per_step=(registry.RECOMMENDED,),
-                   batch=len(SEEDS))
+                   lanes=False)
         states = lambda d: sorted({a.instance_class.__name__ for s in d.signatures for a in s
                                    if getattr(a, "instance_class", None) in protocol._KERNELS})  # the methods' states
         print(" ".join(states(protocol.observe)), "|", " ".join(states(fused.run_range)), "|", " ".join(states(soa.run_tiles)))
@@ -75,4 +74,4 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
     stepped, loop, tiles = out.split("|")
     assert "LSTDQState" not in stepped and "DriftState" in stepped, out
     assert {"DriftState", "LSTDQState"} <= set(loop.split()) <= {"DriftState", "LSTDQState", "ScheduleState"}, out
-    assert tiles.split() == ["LSTDQState"], out  # drift's tile loop is for 32 seeds or more: reproduce runs 5
+    assert tiles.split() == [], out  # reproduce runs its ensembles of 5 seeds in the per-run loop

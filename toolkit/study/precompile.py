@@ -42,22 +42,19 @@ class Compiled:
     wall_s: float
 
 
-def warm_method(name: str, per_step: bool = True, batch: int | None = None) -> Compiled:
+def warm_method(name: str, per_step: bool = True, lanes: bool = True) -> Compiled:
     """Compile (or load from the cache) the drivers ``name`` runs: the ensemble and the traced path on a
     :data:`WARM_STEPS`-step ``paper`` scenario and the episodic profile's re-triggered reference (one
-    compiled variant of the loop serves them all, and a method with lanes runs its tile loop in the ensemble);
-    with ``per_step``, the per-step entry a Python
-    loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one transition. A tile loop that
-    takes ensembles of ``min_batch`` seeds or more only is warmed unless ``batch`` (the largest ensemble the
-    caller runs; None: any) is below that."""
+    compiled variant of the loop serves them all, and a method with lanes runs its tile loop in the ensemble,
+    unless ``lanes`` is False: the ensemble in the per-run loop); with ``per_step``, the per-step entry a
+    Python loop calls (the robot's: :func:`toolkit.engine.protocol.observe`) on one transition."""
     start = time.perf_counter()
-    lanes = _lanes_batch(name)
-    lanes = 0 if batch is not None and lanes > batch else lanes
+    seeds = _lanes_batch(name) if lanes else 0
     for scenario in ("paper", "episodic"):
         sc = build_scenario(scenario, steps=WARM_STEPS)
-        run(sc, name, seeds=(0,), traces=False)
-        if lanes > 1:  # a small ensemble runs in the per-run loop: the tile loop wants its min_batch seeds
-            run(sc, name, seeds=range(lanes), traces=False)
+        run(sc, name, seeds=(0,), traces=False, lanes=lanes)
+        if seeds > 1:  # a small ensemble runs in the per-run loop: the tile loop wants its min_batch seeds
+            run(sc, name, seeds=range(seeds), traces=False)
         run(sc, name, seeds=(0,), traces=True)
     if per_step:
         method = registry.make(name, sc, cached_ground_truth(sc.problem), 1, {})
@@ -80,7 +77,7 @@ def _warm(job: tuple) -> Compiled:
     return warm_method(*job)
 
 
-def precompile(methods=None, workers: int = 2, stream=None, per_step=None, batch=None) -> list[Compiled]:
+def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes: bool = True) -> list[Compiled]:
     """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
     once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
 
@@ -95,9 +92,11 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, batch
     per_step : iterable of str, optional
         The methods whose per-step entry (the robot loop's) is compiled too (default: all of ``methods``;
         ``occ reproduce`` runs the arm with the recommended critic only).
-    batch : int, optional
-        The largest ensemble (seeds in one block) the caller runs: a tile loop for larger ensembles only
-        (``toolkit.engine.soa.LaneKernel.min_batch``) is left to compile on first use (default: any size).
+    lanes : bool, optional
+        Compile the tile loops (:func:`toolkit.engine.soa.run_tiles`) of the methods that have one (True).
+        False for a caller that runs its few ensembles in the per-run loop (``run(..., lanes=False)``): the
+        same numbers, and a tile loop's cold compile (about a minute) is more than its small ensembles
+        would save (``occ reproduce``: 5 seeds). A tile loop not compiled ahead compiles on first use.
 
     Returns
     -------
@@ -117,11 +116,11 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, batch
     """
     names = list(dict.fromkeys(registry.resolve(m) for m in (methods or registry.names())))
     stepping = set(names) if per_step is None else {registry.resolve(m) for m in per_step}
-    two_loops = {name for name in names if _lanes_batch(name) > 0 and (batch is None or _lanes_batch(name) <= batch)}
+    two_loops = {name for name in names if lanes and _lanes_batch(name) > 0}
     # the methods whose tile loop is warmed first: they compile two loops (the tiles' and the traced one), the longest
     # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
     # of 230 s at 0726f09 with the paper critic called)
-    jobs = sorted(((name, name in stepping, batch) for name in names), key=lambda job: job[0] not in two_loops)
+    jobs = sorted(((name, name in stepping, lanes) for name in names), key=lambda job: job[0] not in two_loops)
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream

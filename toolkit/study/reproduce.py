@@ -154,7 +154,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
     rows, files = [], []
     try:  # from the status "running" on, whatever ends the run (the compile's minutes included) marks it
         precompile(workers=os.cpu_count() or 1, stream=None if show_progress else False,  # the drivers, cores at once
-                   per_step=(registry.RECOMMENDED,), batch=len(SEEDS))  # what the study runs, no more
+                   per_step=(registry.RECOMMENDED,), lanes=False)  # what the study runs, no more
         # --- paper scenario, the three weight cases (Figs. 2-10) ---------------------------------
         dt = build_scenario("paper").spec.sample_time
         by_case = {}
@@ -194,7 +194,7 @@ def reproduce(out, show_progress: bool = True) -> dict:
         dte = sc.spec.sample_time
         epi = {}
         for name in EPISODIC:
-            epi[name] = run(sc, name, seeds=SEEDS, traces=False)
+            epi[name] = run(sc, name, seeds=SEEDS, traces=False, lanes=False)  # 5 seeds: no tile loop to compile
             bar.advance()
             rows.append(_row("episodic_S1-1_R1-0.2", epi[name], sc))
         # the comparison figures: every method at one noise level, seed 0 (Figs. 11, 12 and the episodic ones)
