@@ -48,7 +48,7 @@ from ..validation import as_matrix, check_flag, check_in_open_closed, check_nonn
 from .base import CompiledMethod
 from .basis import QuadraticBasis, dimensions, indices, policy_map
 from .exploration import factor as exploration_factor, initial_factor
-from .drift_detector import detect_change
+from .drift_detector import detect_change, record_change
 from .drift_estimator import age_moments, held_from, improve_at
 from .drift_lanes import LANES
 from .guard import GainWorkspace, gain_workspace, initial_gain, new_guard, report, watchdog
@@ -210,11 +210,7 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     # --- change detection: the short mean of rn2 against its long-term scale (before this sample) -----
     changed = detect_change(rec, rn2, se)  # toolkit.critics.drift_detector
     if changed:
-        if rec.changes == 0:
-            rec.first_change = k
-        rec.last_change = k
-        rec.changes += 1
-        rec.since = 0
+        record_change(rec, k)
         rec.ninfo = 0.0
         keep = se.cd_keep
         for a in range(p):  # covariance resetting, as (42) does for EWRLS: keep cd_keep of the information

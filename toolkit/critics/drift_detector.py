@@ -9,7 +9,7 @@ from numba import njit
 
 from ..engine.config import INLINE
 
-__all__ = ["detect_change"]
+__all__ = ["detect_change", "record_change"]
 
 
 @njit(**INLINE)
@@ -50,3 +50,14 @@ def detect_change(rec, rn2, se):
         rec.scale_n += 1
     rec.after_retrigger += 1
     return changed
+
+
+@njit(**INLINE)
+def record_change(rec, k):
+    """A change detected at step k on run ``rec``: counted, its step the last (and the first, if none was
+    before), and the samples since the start or the last change back to 0."""
+    if rec.changes == 0:
+        rec.first_change = k
+    rec.last_change = k
+    rec.changes += 1
+    rec.since = 0

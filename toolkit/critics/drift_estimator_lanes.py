@@ -15,7 +15,7 @@ from ..engine.lanes import solve_lanes
 from ..engine.simd import where
 from .guard_lanes import improve_held_lanes
 
-__all__ = ["age_lanes", "add_lanes", "policy_map_lanes", "evaluate_lanes", "improve_at_lanes", "reset_lane"]
+__all__ = ["age_lanes", "add_lanes", "evaluate_lanes", "improve_at_lanes", "reset_lane"]
 
 
 @njit(**JIT)
@@ -86,28 +86,6 @@ def add_lanes(mom, cmom, gmom, on, w, g):
                                          cmom[0, a, j, t])
         for t in range(T):
             gmom[0, a, t] = where(on[t] != 0, gmom[0, a, t] + wt[t] * phi[a, t] * g[t], gmom[0, a, t])
-
-
-@njit(**JIT)
-def policy_map_lanes(w):
-    """(23) ``T(K)`` (p, r, TILE) of every lane's gain into ``w.Tm`` (:func:`toolkit.critics.basis.policy_map`)."""
-    K, Mp, Tm, rows, cols = w.K, w.Mp, w.Tm, w.rows, w.cols
-    m, l, T = K.shape[0], K.shape[1], K.shape[2]
-    for i in range(m):
-        for j in range(l):
-            for t in range(T):
-                Mp[l + i, j, t] = -K[i, j, t]  # (23) u(k+1) = -K eta(k+1)
-    for i in range(rows.shape[0]):  # phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
-        ri, ci = rows[i], cols[i]
-        j = 0
-        for c in range(l):
-            for t in range(T):
-                Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, c, t]
-            j += 1
-            for e in range(c + 1, l):
-                for t in range(T):
-                    Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, e, t] + Mp[ri, e, t] * Mp[ci, c, t]
-                j += 1
 
 
 @njit(**JIT)

@@ -34,7 +34,8 @@ from ..engine.simd import where
 from ..engine.soa import LaneKernel
 from .basis import dimensions, indices
 from .exploration import factor as exploration_factor
-from .drift_estimator_lanes import add_lanes, age_lanes, evaluate_lanes, improve_at_lanes, policy_map_lanes, reset_lane
+from .drift_estimator_lanes import add_lanes, age_lanes, evaluate_lanes, improve_at_lanes, reset_lane
+from .lstdq_lanes import policy_map_lanes
 from .guard_lanes import load_guard, store_guard, watchdog_lanes
 
 __all__ = ["DriftLanes", "LANES"]

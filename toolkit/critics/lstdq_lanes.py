@@ -167,6 +167,29 @@ def store_lanes(st, b0, count, w):
     store_guard(st.guard, b0, count, w)
 
 
+@njit(**JIT)
+def policy_map_lanes(w):
+    """(23) ``T(K)`` (p, r, TILE) of every lane's gain ``w.K`` into ``w.Tm``, through ``w.Mp`` = ``[I; -K]``
+    (:func:`toolkit.critics.basis.policy_map`): for the lanes' workspace of any critic with those fields."""
+    K, Mp, Tm, rows, cols = w.K, w.Mp, w.Tm, w.rows, w.cols
+    m, l, T = K.shape[0], K.shape[1], K.shape[2]
+    for i in range(m):
+        for j in range(l):
+            for t in range(T):
+                Mp[l + i, j, t] = -K[i, j, t]  # (23) u(k+1) = -K eta(k+1)
+    for i in range(rows.shape[0]):  # phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
+        ri, ci = rows[i], cols[i]
+        j = 0
+        for c in range(l):
+            for t in range(T):
+                Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, c, t]
+            j += 1
+            for e in range(c + 1, l):
+                for t in range(T):
+                    Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, e, t] + Mp[ri, e, t] * Mp[ci, c, t]
+                j += 1
+
+
 @njit(**INLINE)
 def step_lanes(k, eta, f, g, eta_next, go, se, w):
     """``toolkit.critics.lstdq.step`` in every lane where ``go`` (TILE,) is 1, on the lanes'
@@ -188,8 +211,8 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
         load_transitions(eta, f, g, eta_next, go, w.u, T)
         step_l2m1(k, w.u, T, se.forgetting, se.reg, se.watchdog, se.gain_limit, se.max_gain_step, se.require_h_pd)
         return
-    K, mom, cmom, gmom, theta = w.K, w.mom, w.cmom, w.gmom, w.theta
-    learn, phi, chi, Mp, Tm, A, X, H, mu = w.learn, w.phi, w.chi, w.Mp, w.Tm, w.A, w.X, w.H, w.mu
+    mom, cmom, gmom, theta = w.mom, w.cmom, w.gmom, w.theta
+    learn, phi, chi, Tm, A, X, H, mu = w.learn, w.phi, w.chi, w.Tm, w.A, w.X, w.H, w.mu
     rows, cols = w.rows, w.cols
     lam, reg = se.forgetting, se.reg
     p = rows.shape[0]
@@ -224,21 +247,7 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
         for t in range(T):
             v = gmom[a, t] * lam + phi[a, t] * g[t]
             gmom[a, t] = v if learn[t] != 0 else gmom[a, t]
-    for i in range(m):  # (23) M = [I; -K]
-        for j in range(l):
-            for t in range(T):
-                Mp[l + i, j, t] = -K[i, j, t]
-    for i in range(p):  # (23) T(K): phi_i(M eta) = sum_(c<=e) T[i, ce] eta_c eta_e
-        ri, ci = rows[i], cols[i]
-        j = 0
-        for c in range(l):
-            for t in range(T):
-                Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, c, t]
-            j += 1
-            for e in range(c + 1, l):
-                for t in range(T):
-                    Tm[i, j, t] = Mp[ri, c, t] * Mp[ci, e, t] + Mp[ri, e, t] * Mp[ci, c, t]
-                j += 1
+    policy_map_lanes(w)  # (23) T(K)
     for t in range(T):
         mu[t] = 0.0
     for a in range(p):

@@ -23,6 +23,7 @@ from numba import njit
 
 from ..engine.config import JIT
 from ..engine.linalg import is_pd, solve
+from .drift_detector import record_change
 
 __all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "change_test", "relative_gain_error", "regulator_definite",
            "excited_basis", "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold"]
@@ -77,11 +78,7 @@ def change_test(rec, rn2, k, se):
         changed = cusum_step(rec, rn2, se) and rec.since >= se.cd_warm
     rec.after_retrigger += 1
     if changed:
-        if rec.changes == 0:
-            rec.first_change = k
-        rec.last_change = k
-        rec.changes += 1
-        rec.since = 0
+        record_change(rec, k)
         rec.cd_n = 0
         rec.cusum = 0.0
         rec.explore = se.explore_max
