@@ -5,6 +5,7 @@ noise for both; best of 2 each, the two drivers alternating.
 
     python benchmarks/lanes_speed.py --method drift            # batch 128
     python benchmarks/lanes_speed.py --method lstdq --batch 256
+    python benchmarks/lanes_speed.py --method lstdq --dimension 2 --steps 2000   # n = 2 (occ bench dimension's task)
 
 Prints one JSON line: both figures and their ratio (lanes / per run). The ratio is what to compare across
 commits: the machine's speed drifts by up to 40 % within an hour here, and both drivers move with it.
@@ -25,6 +26,8 @@ def main() -> None:
     parser.add_argument("--method", default="drift")
     parser.add_argument("--batch", type=int, default=128)
     parser.add_argument("--steps", type=int, default=26000)
+    parser.add_argument("--dimension", type=int, default=None,
+                        help="run occ bench dimension's task of this n (the general loops) instead of episodic")
     args = parser.parse_args()
 
     from toolkit.critics import registry
@@ -32,12 +35,13 @@ def main() -> None:
     from toolkit.engine.lanes import TILE
     from toolkit.engine.noise import exploration_noise
     from toolkit.model.scenarios import build_scenario
+    from toolkit.study.bench import dimension_scenario
     from toolkit.study.run import engine_inputs
     from toolkit.truth.ground_truth import cached_ground_truth
 
     numba.set_num_threads(1)
     name, B, steps = registry.resolve(args.method), args.batch, args.steps
-    sc = build_scenario("episodic", steps=steps)
+    sc = build_scenario("episodic", steps=steps) if args.dimension is None else dimension_scenario(args.dimension, steps)
     truth = cached_ground_truth(sc.problem)
     inputs, (tr, scoring) = engine_inputs(sc, truth)
     pb = sc.problem
@@ -57,7 +61,7 @@ def main() -> None:
             if _ > 0:
                 best[label] = min(best[label], seconds)
     ns = {k: round(v * 1e9 / (B * steps), 1) for k, v in best.items()}
-    print(json.dumps({"bench": "lanes_speed", "method": name, "batch": B, "steps": steps, "tile": TILE,
+    print(json.dumps({"bench": "lanes_speed", "method": name, "batch": B, "steps": steps, "tile": TILE, "l": pb.l, "m": pb.m,
                       "per_run_ns_per_seed_step": ns["per_run"], "lanes_ns_per_seed_step": ns["lanes"],
                       "ratio": round(ns["lanes"] / ns["per_run"], 3)}), flush=True)
 

@@ -146,6 +146,11 @@ def test_the_drift_critics_lanes_keep_its_guard_and_watchdog():
 def test_only_methods_with_a_tile_step_take_the_lanes():
     sc = build_scenario("paper", steps=10)
     assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state)
+    assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=TILE // 8)  # the unrolled step
+    assert not soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=TILE // 8 - 1)
+    wide = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2).scenario()  # the general loops
+    assert not soa.has_lanes(registry.make("lstdq", wide, None, 1, {}).state, batch=TILE // 2 - 1)
+    assert soa.has_lanes(registry.make("lstdq", wide, None, 1, {}).state, batch=TILE // 2)
     assert soa.has_lanes(registry.make("drift", sc, None, 1, {}).state, batch=TILE // 2)
     assert not soa.has_lanes(registry.make("drift", sc, None, 1, {}).state, batch=TILE // 2 - 1)  # a small block
     assert not soa.has_lanes(registry.make("paper", sc, None, 1, {}).state)  # no tile step

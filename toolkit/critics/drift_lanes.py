@@ -425,8 +425,13 @@ def explore_lanes(w):
     return w.explore
 
 
-LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes, explore_lanes, min_batch=TILE // 2)
-"""The drift critic's step on a tile of runs, registered with :data:`toolkit.critics.drift.KERNEL`. A lane
-costs about 0.3 of the per-run step (``python benchmarks/lanes_speed.py --method drift``: 1.2 against
-4.2 µs per seed-step at TILE = 64), so a tile of 64 lanes costs about 19 per-run runs, and the per-run
-driver shares a block's runs out over the threads: below TILE / 2 runs the per-run driver is as fast."""
+def min_batch(l: int, m: int) -> int:
+    """The fewest runs of a block the lanes take: TILE / 2. A lane costs about 0.3 of the per-run step
+    (``python benchmarks/lanes_speed.py --method drift``: 1.2 against 4.2 µs per seed-step at TILE = 64),
+    so a tile of 64 lanes costs about 19 per-run runs, and the per-run driver shares a block's runs out over
+    the threads: below TILE / 2 runs the per-run driver is as fast."""
+    return TILE // 2
+
+
+LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes, explore_lanes, min_batch=min_batch)
+"""The drift critic's step on a tile of runs, registered with :data:`toolkit.critics.drift.KERNEL`."""

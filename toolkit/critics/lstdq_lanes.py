@@ -287,5 +287,14 @@ def step_lanes(k, eta, f, g, eta_next, go, se, w):
     improve_lanes(k, H, l, se, w)  # (22)/(52) K = H_ff^-1 H_f_eta
 
 
-LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes)
+def min_batch(l: int, m: int) -> int:
+    """The fewest runs of a block the lanes take: 8 at Section IV's sizes (l = 2, m = 1, the unrolled step),
+    TILE / 2 at the others. ``python benchmarks/lanes_speed.py --method lstdq --batch 64``: a lane costs
+    0.043 of the per-run step at l = 2, m = 1 (61 against 1 420 ns per seed-step), 0.28 at n = 2 and 0.39 at
+    n = 3 (``--dimension 2``, ``3``: the general loops), so a tile of 64 costs about 3, 18 and 25 per-run
+    runs, and the per-run driver shares a small block out over the threads."""
+    return TILE // 8 if (l, m) == (2, 1) else TILE // 2
+
+
+LANES = LaneKernel(lanes_workspace, load_lanes, step_lanes, store_lanes, min_batch=min_batch)
 """The LSTD-Q step on a tile of runs, registered with :data:`toolkit.critics.lstdq.KERNEL`."""

@@ -33,10 +33,15 @@ from .score import score_workspace
 from .score_lanes import N1_CONSTS, score_lanes, summarise_tile
 from .threads import split
 
-__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes"]
+__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes", "lanes_batch", "always"]
 
 CHUNK = 64
 """Steps of a tile's noise moved into the lanes' layout at once."""
+
+
+def always(l: int, m: int) -> int:
+    """The lanes for a block of any size: ``LaneKernel.min_batch`` 1."""
+    return 1
 
 
 class LaneKernel(NamedTuple):
@@ -52,9 +57,11 @@ class LaneKernel(NamedTuple):
     * ``explore(w)`` (optional, for a method with an exploration schedule): the factors (TILE,) of the
       lanes' next noise (43), which the driver applies as the per-run driver does
       (:func:`toolkit.engine.protocol.exploration_scale`);
-    * ``min_batch``: the fewest runs of a block the lanes are worth it for (1: always). A tile computes all
-      its TILE lanes however few runs it holds, and on one thread, so a method whose lane costs a sizeable
-      part of its per-run step runs a small block faster in the per-run driver (the same numbers).
+    * ``min_batch(l, m)``: the fewest runs of a block of the sizes ``l``, ``m`` the lanes are worth it for
+      (:func:`always`: 1). A tile computes all its TILE lanes however few runs it holds, and on one thread,
+      so where a lane costs a sizeable part of the per-run step a small block runs faster in the per-run
+      driver (the same numbers), which also shares it over the threads. ``benchmarks/lanes_speed.py``
+      measures the lane's cost against the per-run step (``--dimension`` for the general sizes).
     """
 
     workspace: Callable
@@ -62,7 +69,7 @@ class LaneKernel(NamedTuple):
     step: Callable
     store: Callable
     explore: Callable | None = None
-    min_batch: int = 1
+    min_batch: Callable = always
 
 
 def has_lanes(state, settings=None, batch=None) -> bool:
@@ -73,9 +80,14 @@ def has_lanes(state, settings=None, batch=None) -> bool:
     kernel = _KERNELS.get(type(state))
     return (kernel is not None and kernel.soa is not None
             and (kernel.exploration is None or kernel.soa.explore is not None)
-            and (batch is None or batch >= kernel.soa.min_batch)
+            and (batch is None or batch >= lanes_batch(kernel.soa, state.K.shape[2], state.K.shape[1]))
             and type(state).__module__.startswith("toolkit.") and not getattr(settings, "fallback", False)
             and not interpreted())  # interpreted, the per-run loop: the tile step's resolution is a compiled one
+
+
+def lanes_batch(soa_kernel: LaneKernel, l: int, m: int) -> int:
+    """The fewest runs of a block of sizes ``l``, ``m`` the tile step ``soa_kernel`` takes (its ``min_batch``)."""
+    return int(soa_kernel.min_batch(l, m))
 
 
 def lanes_workspace(state, l, m):

@@ -201,8 +201,8 @@ def dimension_scenario(n: int, steps: int):
 
 
 def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2) -> None:
-    """Microseconds per step of one critic (its step only: no scoring) against the dimension n of x,
-    for the recommended critic (LSTD-Q) and the paper's (EWRLS), with the exponent of a
+    """Microseconds per step of one critic (its per-run step only: no scoring, not the lanes) against the
+    dimension n of x, for the recommended critic (LSTD-Q) and the paper's (EWRLS), with the exponent of a
     least-squares fit ``us ~ p^a`` over the parameter counts p = (l+m)(l+m+1)/2. Each size runs
     ``steps`` steps (default ``max(300, 60000 // p)``, so that small sizes are timed long enough),
     best of five."""
@@ -217,12 +217,12 @@ def bench_dimension(dims=(1, 2, 3, 6), steps: int | None = None, batch: int = 2)
         for name in ("lstdq", "paper"):
             noise = exploration_noise(range(batch), n_steps, sc.problem.m, registry.spec(name).default_noise)
             fused_block(registry.make(name, sc, truth, batch, {}), inputs, scoring, np.ascontiguousarray(noise[:, :5]),
-                        1e100, score=False, reference=False)  # compile
+                        1e100, score=False, reference=False, lanes=False)  # compile
             best = np.inf
             for _ in range(5):
                 runner = registry.make(name, sc, truth, batch, {})
                 t0 = time.perf_counter()
-                fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False)
+                fused_block(runner, inputs, scoring, noise, 1e100, score=False, reference=False, lanes=False)
                 best = min(best, time.perf_counter() - t0)
             us = best / (batch * n_steps) * 1e6
             p = runner.basis.size

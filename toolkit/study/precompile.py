@@ -22,6 +22,7 @@ import numpy as np
 from .. import shutdown
 from ..critics import registry
 from ..engine.protocol import _KERNELS
+from ..engine.soa import lanes_batch
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..truth.ground_truth import cached_ground_truth
@@ -65,11 +66,11 @@ def warm_method(name: str, per_step: bool = True, lanes: bool = True) -> Compile
 
 
 def _lanes_batch(name: str) -> int:
-    """The fewest seeds of an ensemble of ``name`` its tile loop runs for (``LaneKernel.min_batch``; 0: no tile
-    loop)."""
+    """The fewest seeds of an ensemble of ``name`` on the warm-up's scenarios (l = 2, m = 1) its tile loop runs
+    for (``LaneKernel.min_batch``; 0: no tile loop)."""
     for kernel in _KERNELS.values():
         if kernel.name == name and kernel.soa is not None:
-            return kernel.soa.min_batch
+            return lanes_batch(kernel.soa, 2, 1)
     return 0
 
 
