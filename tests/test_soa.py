@@ -22,6 +22,11 @@ from toolkit.study.run import engine_inputs, run
 from toolkit.truth.ground_truth import cached_ground_truth
 
 
+def _coupled_axes():
+    """The first n = 2 task of family seed 0: two coupled axes, the lanes' general loops."""
+    return next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2)
+
+
 def _both(scenario, steps, seeds, params=None, bound=1e100, method="lstdq"):
     """The block run by both drivers from the same state: ``(state, outputs)`` of each (``scenario`` a name
     or a built :class:`toolkit.model.scenarios.Scenario`)."""
@@ -72,7 +77,7 @@ def test_the_lanes_give_the_numbers_of_the_per_run_driver(scenario, steps, seeds
 def test_the_general_lanes_give_the_numbers_of_the_per_run_driver_on_two_coupled_axes():
     """n = 2: the lanes' general path (every step a loop per equation), not the one unrolled for n = 1
     (toolkit.engine.loop_lanes_n1, toolkit.critics.lstdq_lanes_l2m1); 17 seeds, a spare lane."""
-    task = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2)
+    task = _coupled_axes()
     sc = task.scenario()
     both = _both(sc, sc.problem.steps, list(range(17)))
     assert both[0][0].K.shape[2] == 4  # l = n + q = 4: the general path
@@ -101,8 +106,10 @@ def test_every_branch_fires_alike_in_the_lanes(case, params, bound, fired):
 @pytest.mark.slow
 def test_run_takes_the_lanes_and_can_be_told_not_to():
     sc = build_scenario("paper", steps=300)
-    fast = run(sc, "lstdq", seeds=range(5), traces=False)
-    per_run = run(sc, "lstdq", seeds=range(5), traces=False, lanes=False)
+    seeds = range(TILE // 8)  # lstdq's min_batch at l = 2, m = 1: a smaller block runs in the per-run driver
+    assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=len(seeds))
+    fast = run(sc, "lstdq", seeds=seeds, traces=False)
+    per_run = run(sc, "lstdq", seeds=seeds, traces=False, lanes=False)
     assert fast.metrics == per_run.metrics and fast.diagnostics == per_run.diagnostics
 
 
@@ -126,7 +133,7 @@ def test_the_drift_critics_lanes_give_the_numbers_of_the_per_run_driver(scenario
 @pytest.mark.slow
 def test_the_drift_critics_general_lanes_give_the_numbers_of_the_per_run_driver_on_two_coupled_axes():
     """n = 2 (l = 4, a 30-unknown system): the general loops and ``solve_lanes``, not Section IV's sizes."""
-    task = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2)
+    task = _coupled_axes()
     sc = task.scenario()
     both = _both(sc, sc.problem.steps, list(range(5)), method="drift")
     assert both[0][0].K.shape[2] == 4
@@ -148,7 +155,7 @@ def test_only_methods_with_a_tile_step_take_the_lanes():
     assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state)
     assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=TILE // 8)  # the unrolled step
     assert not soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=TILE // 8 - 1)
-    wide = next(t for t in draw_tasks(TaskFamily(), 0, 40) if t.n == 2).scenario()  # the general loops
+    wide = _coupled_axes().scenario()  # the general loops
     assert not soa.has_lanes(registry.make("lstdq", wide, None, 1, {}).state, batch=TILE // 2 - 1)
     assert soa.has_lanes(registry.make("lstdq", wide, None, 1, {}).state, batch=TILE // 2)
     assert soa.has_lanes(registry.make("drift", sc, None, 1, {}).state, batch=TILE // 2)

@@ -33,7 +33,7 @@ from .score import score_workspace
 from .score_lanes import N1_CONSTS, score_lanes, summarise_tile
 from .threads import split
 
-__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes", "lanes_batch", "always"]
+__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes", "always"]
 
 CHUNK = 64
 """Steps of a tile's noise moved into the lanes' layout at once."""
@@ -80,14 +80,9 @@ def has_lanes(state, settings=None, batch=None) -> bool:
     kernel = _KERNELS.get(type(state))
     return (kernel is not None and kernel.soa is not None
             and (kernel.exploration is None or kernel.soa.explore is not None)
-            and (batch is None or batch >= lanes_batch(kernel.soa, state.K.shape[2], state.K.shape[1]))
+            and (batch is None or batch >= kernel.soa.min_batch(state.K.shape[2], state.K.shape[1]))
             and type(state).__module__.startswith("toolkit.") and not getattr(settings, "fallback", False)
             and not interpreted())  # interpreted, the per-run loop: the tile step's resolution is a compiled one
-
-
-def lanes_batch(soa_kernel: LaneKernel, l: int, m: int) -> int:
-    """The fewest runs of a block of sizes ``l``, ``m`` the tile step ``soa_kernel`` takes (its ``min_batch``)."""
-    return int(soa_kernel.min_batch(l, m))
 
 
 def lanes_workspace(state, l, m):

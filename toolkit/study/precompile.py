@@ -22,7 +22,6 @@ import numpy as np
 from .. import shutdown
 from ..critics import registry
 from ..engine.protocol import _KERNELS
-from ..engine.soa import lanes_batch
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..truth.ground_truth import cached_ground_truth
@@ -70,7 +69,7 @@ def _lanes_batch(name: str) -> int:
     for (``LaneKernel.min_batch``; 0: no tile loop)."""
     for kernel in _KERNELS.values():
         if kernel.name == name and kernel.soa is not None:
-            return lanes_batch(kernel.soa, 2, 1)
+            return kernel.soa.min_batch(2, 1)
     return 0
 
 

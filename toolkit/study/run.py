@@ -166,9 +166,10 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     robot_options : RobotOptions, optional
         The robot's inner loop and sensors.
     lanes : bool, optional
-        Without traces, run a method that has a tile step (``lstdq``; ``drift`` for 32 seeds or more) in
-        the lanes' driver (:func:`toolkit.engine.soa.run_block_lanes`, the same numbers, faster) (True);
-        False: the per-run driver :func:`toolkit.engine.fused.run_block`.
+        Without traces, run a method that has a tile step (``lstdq``, ``drift``) in the lanes' driver
+        (:func:`toolkit.engine.soa.run_block_lanes`, the same numbers, faster) where the block has the tile
+        step's ``min_batch`` seeds for its sizes (``toolkit.engine.soa.LaneKernel``) (True); False: the
+        per-run driver :func:`toolkit.engine.fused.run_block`.
 
     Returns
     -------
