@@ -1,7 +1,8 @@
 """Where the lanes' driver spends its time: ns per seed-step of ``toolkit.engine.soa.run_block_lanes``
 for ``lstdq`` on ``episodic`` (26 000 steps), whole, without the score against the ground truth (and
 its summary), without the ``lqr`` reference run, and without both (the closed loop and the critic's
-step). The driver's call alone on one block, the noise drawn beforehand; best of 2.
+step). The driver's call alone on one block, the noise drawn beforehand, the tiles' scratch kept from one
+call to the next (``toolkit.engine.soa.ScratchPool``, as ``run`` keeps it from block to block); best of 2.
 
     python benchmarks/ensemble_split.py                 # batch 256, one thread
     python benchmarks/ensemble_split.py --batch 1000 --threads 2
@@ -43,6 +44,7 @@ def main() -> None:
     parts = {"whole": (tr, scoring, tr.K_opt), "no score": (no_truth, no_scoring, tr.K_opt),
              "no reference": (tr, scoring, tr.K_opt[:0]), "neither": (no_truth, no_scoring, tr.K_opt[:0])}
     row = {}
+    pool = soa.ScratchPool()  # the tiles' scratch kept from call to call, as run() keeps it from block to block
     for name, (truth_k, scoring_k, K_ref) in parts.items():
         best = np.inf
         for _ in range(2):
@@ -50,7 +52,7 @@ def main() -> None:
             outputs = fused.new_outputs(batch)
             t0 = time.perf_counter()
             soa.run_block_lanes(runner.state, runner.settings, inputs, fused.Block(noise, 1e100, 0), truth_k,
-                                scoring_k, K_ref, outputs)
+                                scoring_k, K_ref, outputs, pool=pool)
             best = min(best, time.perf_counter() - t0)
         row[name] = round(best / (batch * steps) * 1e9, 1)
     print(json.dumps({"bench": "ensemble_split", "method": "lstdq", "batch": batch, "threads": args.threads,

@@ -16,6 +16,7 @@ from toolkit.engine import fused, soa
 from toolkit.engine.lanes import TILE, is_pd_lanes, solve_lanes
 from toolkit.engine.linalg import is_pd_shifted, solve_small
 from toolkit.engine.noise import exploration_noise
+from toolkit.errors import InputError
 from toolkit.model.scenarios import build_scenario
 from toolkit.model.tasks import TaskFamily, draw_tasks
 from toolkit.study.run import engine_inputs, run
@@ -111,6 +112,42 @@ def test_run_takes_the_lanes_and_can_be_told_not_to():
     fast = run(sc, "lstdq", seeds=seeds, traces=False)
     per_run = run(sc, "lstdq", seeds=seeds, traces=False, lanes=False)
     assert fast.metrics == per_run.metrics and fast.diagnostics == per_run.diagnostics
+
+
+def test_blocks_that_share_the_tiles_scratch_and_the_noise_buffer_give_the_numbers_of_one_block():
+    """run() gives its blocks one scratch pool and one noise buffer: three blocks of 8 seeds in the lanes (the
+    scratch and the noise of one block written over the last's, the last block in a part of the buffer) give
+    what one block of 24 gives."""
+    sc = build_scenario("paper", steps=300)
+    seeds = range(3 * (TILE // 8))
+    assert soa.has_lanes(registry.make("lstdq", sc, None, 1, {}).state, batch=TILE // 8)
+    one = run(sc, "lstdq", seeds=seeds, traces=False)
+    blocks = run(sc, "lstdq", seeds=seeds, traces=False, block=TILE // 8)
+    uneven = run(sc, "lstdq", seeds=seeds, traces=False, block=2 * (TILE // 8))  # 16 then 8 seeds
+    assert one.metrics == blocks.metrics == uneven.metrics and one.diagnostics == blocks.diagnostics
+
+
+def test_the_scratch_pool_gives_back_what_it_was_given_for_the_same_steps():
+    pool = soa.ScratchPool()
+    first = pool.take(300)
+    assert first.lane_scores.shape == (5, TILE, 300) and first.selection.shape == (900,)
+    pool.give(first)
+    assert pool.take(300) is first  # reused, not a new allocation
+    pool.give(first)
+    other = pool.take(200)  # another length: a new scratch, the first kept for its length
+    assert other is not first and other.lane_scores.shape[2] == 200 and pool.take(300) is first
+    assert pool.take(300) is not first  # taken already: a second chunk at once gets its own
+
+
+def test_the_noise_is_drawn_into_a_buffer_as_into_a_new_array():
+    buffer = np.full((5, 40, 1), np.nan)
+    drawn = exploration_noise([4, 9, 2], 40, 1, 0.3, out=buffer)
+    assert np.shares_memory(drawn, buffer) and drawn.shape == (3, 40, 1)
+    assert np.array_equal(drawn, exploration_noise([4, 9, 2], 40, 1, 0.3))
+    for bad in (np.empty((2, 40, 1)), np.empty((5, 41, 1)), np.empty((5, 40, 1), dtype=np.float32),
+                np.empty((5, 40, 2))[:, :, :1]):
+        with pytest.raises(InputError, match="out: expected"):
+            exploration_noise([4, 9, 2], 40, 1, 0.3, out=bad)
 
 
 @pytest.mark.slow

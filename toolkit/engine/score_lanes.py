@@ -12,7 +12,7 @@ from .lanes import TILE
 from .simd import sqrt, where
 from .score import StepScores, score_one_inline, score_workspace, summarise_one
 
-__all__ = ["score_lanes", "score_range", "summarise_tile", "N1_CONSTS", "TRANSPOSE_STEPS"]
+__all__ = ["score_lanes", "score_range", "lane_rows", "summarise_tile", "N1_CONSTS", "TRANSPOSE_STEPS"]
 
 
 @njit(**INLINE)
@@ -101,23 +101,32 @@ def _score_n1(K, out, row, consts):
 
 
 TRANSPOSE_STEPS = 64
-"""Steps of a tile's scores moved into each lane's row at a time by :func:`summarise_tile`."""
+"""Steps of a tile's scores kept in the lanes' layout (:func:`score_lanes`' rows) before :func:`lane_rows`
+moves them into each lane's row: (5, 64, TILE) doubles (160 KiB for 64 lanes) stay in the core's cache."""
 
 
 @njit(**INLINE)
-def summarise_tile(scores, lane_scores, count, diverged, scratch, scoring, out, b0):
-    """Lanes ``0 .. count - 1`` of a tile's scores ``scores`` (5, N, TILE) (:func:`score_lanes`' rows) reduced
-    by :func:`toolkit.engine.score.summarise_one` into ``out[b0 + t]``, where the lane's run did not diverge
-    (``diverged[t] < 0``). The scores are first moved into ``lane_scores`` (5, TILE, N), a lane's steps in
-    a row, :data:`TRANSPOSE_STEPS` steps at a time: each lane read alone out of the tile's array would read
-    every cache line of it once per lane (``scratch`` (3N,) the selection's buffer)."""
-    J, N = scores.shape[0], scores.shape[1]
-    for k0 in range(0, N, TRANSPOSE_STEPS):
-        k1 = min(N, k0 + TRANSPOSE_STEPS)
-        for j in range(J):
-            for t in range(count):
-                for k in range(k0, k1):
-                    lane_scores[j, t, k] = scores[j, k, t]
+def lane_rows(scores, lane_scores, count, k):
+    """After step k: where the step ends a block of :data:`TRANSPOSE_STEPS` steps or the run (``N``, the
+    length of ``lane_scores`` (5, TILE, N)), the block's rows of ``scores`` (5, TRANSPOSE_STEPS, TILE)
+    (:func:`score_lanes` writes step k into row ``k % TRANSPOSE_STEPS``) into the rows of lanes
+    ``0 .. count - 1``: a lane's steps one after the other, for :func:`summarise_tile`. Moved from a buffer
+    of the whole run (5, N, TILE), each block's values went out to memory and came back."""
+    N = lane_scores.shape[2]
+    if (k + 1) % TRANSPOSE_STEPS != 0 and k != N - 1:
+        return
+    k0 = k - k % TRANSPOSE_STEPS
+    for j in range(scores.shape[0]):
+        for t in range(count):
+            for kk in range(k0, k + 1):
+                lane_scores[j, t, kk] = scores[j, kk - k0, t]
+
+
+@njit(**INLINE)
+def summarise_tile(lane_scores, count, diverged, scratch, scoring, out, b0):
+    """Lanes ``0 .. count - 1`` of a tile's scores ``lane_scores`` (5, TILE, N) (:func:`lane_rows`' rows)
+    reduced by :func:`toolkit.engine.score.summarise_one` into ``out[b0 + t]``, where the lane's run did not
+    diverge (``diverged[t] < 0``) (``scratch`` (3N,) the selection's buffer)."""
     for t in range(count):
         if diverged[t] < 0:
             summarise_one(StepScores(lane_scores[0, t], lane_scores[1, t], lane_scores[2, t], lane_scores[3, t],
@@ -146,7 +155,7 @@ def score_range(runs, outputs, truth, scoring):
     consts = np.empty(N1_CONSTS)
     T = min(TILE, b1 - b0)
     Kl = np.empty((m, l, T))
-    scores = np.empty((5, N, T))
+    scores = np.empty((5, TRANSPOSE_STEPS, T))
     lane_scores = np.empty((5, T, N))
     scratch = np.empty(3 * N)
     for t0 in range(b0, b1, T):
@@ -157,6 +166,6 @@ def score_range(runs, outputs, truth, scoring):
                 for i in range(m):
                     for j in range(l):
                         Kl[i, j, t] = G[r, k, i, j]
-            score_lanes(Kl, k, truth, sws, Kone, consts, scores, k)
-        summarise_tile(scores, lane_scores, count, outputs.diverged[t0:t0 + count], scratch, scoring, outputs.summary,
-                       t0)
+            score_lanes(Kl, k, truth, sws, Kone, consts, scores, k % TRANSPOSE_STEPS)
+            lane_rows(scores, lane_scores, count, k)
+        summarise_tile(lane_scores, count, outputs.diverged[t0:t0 + count], scratch, scoring, outputs.summary, t0)

@@ -15,6 +15,7 @@ generator, so seed s gives the same metrics whichever path runs it (tests/test_e
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -221,14 +222,19 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     inputs, scoring = engine_inputs(scenario, truth)
     c_opt = optimum_cost(scenario, truth)
     metrics, diagnostics = [], []
+    pool = soa.ScratchPool()  # the tiles' scratch, reused from block to block, freed on return
+    noise_buffer = None  # the same: the blocks' noise drawn into one buffer (the compiled path keeps none of it)
     for i in range(0, len(seeds), block):
         chunk = seeds[i:i + block]
-        noise_b = exploration_noise(chunk, scenario.steps, scenario.problem.m, sigma)
         runner = registry.make(name, scenario, truth, len(chunk), params)
-        if isinstance(runner, CompiledMethod):
+        compiled = isinstance(runner, CompiledMethod)
+        if compiled and noise_buffer is None:
+            noise_buffer = np.empty((min(block, len(seeds)), scenario.steps, scenario.problem.m))
+        noise_b = exploration_noise(chunk, scenario.steps, scenario.problem.m, sigma, out=noise_buffer)
+        if compiled:
             with fused.KERNEL_LOCK:
                 rows, cost, cost_lqr, diverged = fused_block(runner, inputs, scoring, noise_b, divergence_bound,
-                                                             reference=name != "lqr", lanes=lanes)
+                                                             reference=name != "lqr", lanes=lanes, pool=pool)
             if name == "lqr":
                 cost_lqr = cost
         else:
@@ -322,18 +328,19 @@ def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInp
 
 
 def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple, noise: np.ndarray,
-                bound: float, score: bool = True, reference: bool = True, lanes: bool = True):
+                bound: float, score: bool = True, reference: bool = True, lanes: bool = True,
+                pool: soa.ScratchPool | None = None):
     """One call of :func:`toolkit.engine.fused.run_block` for the block (with the ``lqr`` reference run
     in the same pass when ``reference``); the runner's state is updated in place. Returns the rows, the
     costs, the reference costs (NaN without) and the divergence steps. A method with a tile step runs
-    in the lanes' driver :func:`toolkit.engine.soa.run_block_lanes` (the same numbers) unless ``lanes``
-    is False."""
+    in the lanes' driver :func:`toolkit.engine.soa.run_block_lanes` (the same numbers; its tiles' scratch
+    from ``pool``, default a new one) unless ``lanes`` is False."""
     B = noise.shape[0]
     x0 = np.ascontiguousarray(np.broadcast_to(inputs.x0[0], (B, inputs.x0.shape[1])))
     outputs = fused.new_outputs(B)
     truth, steps = scoring
     lanes = lanes and soa.has_lanes(runner.state, runner.settings, B)
-    driver = soa.run_block_lanes if lanes else fused.run_block
+    driver = functools.partial(soa.run_block_lanes, pool=pool) if lanes else fused.run_block
     n, m = inputs.x0.shape[1], noise.shape[2]
     q = inputs.P.shape[1]
     c = fused.contiguous_fields  # read-only arrays would be another compiled variant
