@@ -7,7 +7,7 @@ import pytest
 from toolkit.errors import InputError
 from toolkit.model.scenarios import build_scenario
 from toolkit.robot import RobotOptions, load_robot
-from toolkit.robot.contact import admittance_stability, loop_input, loop_matrix, spring_damper
+from toolkit.robot.contact import admittance_stability, loop_input, loop_matrices, loop_matrix, spring_damper
 from toolkit.robot.linearised import certify_robot_loop, lifted_loop
 from toolkit.truth.ground_truth import cached_ground_truth
 
@@ -44,6 +44,17 @@ def test_inner_matrices_are_the_contact_loop(short_episodic):
     frozen = admittance_stability(c, 0.002, 400.0, 40.0, 1e-3)
     cert = certify_robot_loop(sc, load_robot("planar2"), np.zeros(sc.steps))
     assert cert.inner_frozen_max_radius == pytest.approx(frozen.spectral_radius.max(), rel=1e-12)
+
+
+def test_the_batched_loop_matrices_are_the_loop_matrix_at_every_step(short_episodic):
+    c = spring_damper(short_episodic.env, short_episodic.spec.sample_time)
+    damping, stiffness = np.r_[c.damping, 3.0, 0.0], np.r_[c.stiffness, 0.0, 0.0]  # and a zero spring, a zero damper
+    A = loop_matrices(damping, stiffness, 0.002, 400.0, 40.0, 1e-3)
+    assert A.shape == (damping.size, 4, 4)
+    for i in range(damping.size):
+        np.testing.assert_array_equal(A[i], loop_matrix(damping[i], stiffness[i], 0.002, 400.0, 40.0, 1e-3))
+    rho = admittance_stability(c, 0.002, 400.0, 40.0, 1e-3).spectral_radius
+    np.testing.assert_array_equal(rho, [np.max(np.abs(np.linalg.eigvals(a))) for a in A[:-2]])
 
 
 def test_planar_arm_loop_certified_and_a_too_light_admittance_is_not(short_episodic):

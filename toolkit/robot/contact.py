@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.environment import Environment
 
-__all__ = ["SpringDamper", "spring_damper", "admittance_acceleration", "force_ramp", "loop_matrix", "loop_input",
+__all__ = ["SpringDamper", "spring_damper", "admittance_acceleration", "force_ramp", "loop_matrix", "loop_matrices", "loop_input",
            "AdmittanceStability", "admittance_stability"]
 
 
@@ -106,6 +106,21 @@ def loop_matrix(damping: float, stiffness: float, admittance_mass: float, kp: fl
     return np.vstack([s_new, sd_new, xr_new, vr_new])
 
 
+def loop_matrices(damping, stiffness, admittance_mass: float, kp: float, kd: float, dt: float) -> np.ndarray:
+    """:func:`loop_matrix` at every ``(damping[i], stiffness[i])``, (N, 4, 4), the same arithmetic on arrays
+    (so the same numbers: tests/test_robot_certificate.py), without a Python loop over the steps."""
+    c, k = np.asarray(damping, dtype=float), np.asarray(stiffness, dtype=float)
+    m, h = admittance_mass, dt
+    ar = np.zeros((c.size, 4))
+    ar[:, 0], ar[:, 1] = -k / m, -c / m
+    vr_new = np.array([0.0, 0.0, 0.0, 1.0]) + h * ar
+    xr_new = np.array([0.0, 0.0, 1.0, 0.0]) + h * vr_new
+    sdd = ar + np.array([-kp, -kd, kp, kd])
+    sd_new = np.array([0.0, 1.0, 0.0, 0.0]) + h * sdd
+    s_new = np.array([1.0, 0.0, 0.0, 0.0]) + h * sd_new
+    return np.stack([s_new, sd_new, xr_new, vr_new], axis=1)
+
+
 def loop_input(admittance_mass: float, dt: float) -> np.ndarray:
     """The (4,) input column of :func:`loop_matrix` for the force reference: ``x+ = A x + b f_ref``
     (``a_r = (f - f_ref)/m_v`` enters ``v_r``, ``x_r`` and, through the feedforward of computed torque, ``s̈``)."""
@@ -132,8 +147,8 @@ def admittance_stability(contact: SpringDamper, admittance_mass: float, kp: floa
     python-control (a discrete ``ss`` with sample time ``dt``)."""
     import control  # lazy: python-control takes 1.4 s to import, and only this check needs it
 
-    rho = np.array([np.max(np.abs(np.linalg.eigvals(loop_matrix(c, k, admittance_mass, kp, kd, dt))))
-                    for c, k in zip(contact.damping, contact.stiffness)])
+    A_all = loop_matrices(contact.damping, contact.stiffness, admittance_mass, kp, kd, dt)
+    rho = np.max(np.abs(np.linalg.eigvals(A_all)), axis=1)  # LAPACK's geev per matrix, as one call
     worst = int(np.argmax(rho))
     A = loop_matrix(contact.damping[worst], contact.stiffness[worst], admittance_mass, kp, kd, dt)
     sys = control.ss(A, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1)), dt)

@@ -37,7 +37,7 @@ from ..errors import InputError
 from ..truth.certificate import Certificate, certify_schedule
 from ..truth.products import product_into
 from ..validation import _real_array, check_finite
-from .contact import force_ramp, loop_input, loop_matrix, spring_damper
+from .contact import force_ramp, loop_input, loop_matrices, spring_damper
 
 __all__ = ["RobotLoopCertificate", "lifted_loop", "certify_robot_loop"]
 
@@ -94,8 +94,7 @@ def lifted_loop(scenario, options, K1, n_inner: int):
     T = scenario.spec.sample_time
     dt = T / n_inner
     contact = spring_damper(scenario.env, T)
-    A_in = np.array([loop_matrix(c, k, options.admittance_mass, options.kp, options.kd, dt)
-                     for c, k in zip(contact.damping, contact.stiffness)])
+    A_in = loop_matrices(contact.damping, contact.stiffness, options.admittance_mass, options.kp, options.kd, dt)
     b = loop_input(options.admittance_mass, dt)
     h = np.ascontiguousarray(force_ramp(n_inner, dt, options.force_ramp_s), dtype=float)
     N = A_in.shape[0]

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from ..model.environment import Environment
-from .contact import force_ramp, loop_input, loop_matrix
+from .contact import force_ramp, loop_input, loop_matrices, loop_matrix
 
 __all__ = ["OuterPlant", "outer_plant", "outer_plant_profile", "seen_environment", "LoopLQR", "loop_lqr",
            "loop_lqr_profile"]
@@ -119,7 +119,7 @@ def outer_plant_profile(contact, admittance_mass: float, kp: float, kd: float, d
     idx = np.arange(len(contact.damping)) if steps is None else np.asarray(list(steps), dtype=int)
     c, k = np.asarray(contact.damping, dtype=float)[idx], np.asarray(contact.stiffness, dtype=float)[idx]
     N = idx.size
-    A = np.stack([loop_matrix(ci, ki, admittance_mass, kp, kd, dt) for ci, ki in zip(c, k)])
+    A = loop_matrices(c, k, admittance_mass, kp, kd, dt)
     b = loop_input(admittance_mass, dt)
     h = force_ramp(n_inner, dt, ramp_s)
     sensor = np.zeros((N, 4))
