@@ -46,15 +46,30 @@ def test_inner_matrices_are_the_contact_loop(short_episodic):
     assert cert.inner_frozen_max_radius == pytest.approx(frozen.spectral_radius.max(), rel=1e-12)
 
 
-def test_the_batched_loop_matrices_are_the_loop_matrix_at_every_step(short_episodic):
+def _inner_step(state, c, k, m, kp, kd, h):
+    """One inner step of loop_matrix's docstring, stepped by hand (f* = 0)."""
+    s, sd, xr, vr = state
+    ar = (-c * sd - k * s) / m
+    vr_new = vr + h * ar
+    xr_new = xr + h * vr_new
+    sdd = ar + kd * (vr - sd) + kp * (xr - s)  # the old x_r, v_r
+    sd_new = sd + h * sdd
+    return np.array([s + h * sd_new, sd_new, xr_new, vr_new])
+
+
+def test_the_loop_matrices_step_the_inner_loop_at_every_step_of_a_profile(short_episodic):
     c = spring_damper(short_episodic.env, short_episodic.spec.sample_time)
     damping, stiffness = np.r_[c.damping, 3.0, 0.0], np.r_[c.stiffness, 0.0, 0.0]  # and a zero spring, a zero damper
     A = loop_matrices(damping, stiffness, 0.002, 400.0, 40.0, 1e-3)
     assert A.shape == (damping.size, 4, 4)
+    rng = np.random.default_rng(5)
     for i in range(damping.size):
+        x = rng.standard_normal(4)
+        np.testing.assert_allclose(A[i] @ x, _inner_step(x, damping[i], stiffness[i], 0.002, 400.0, 40.0, 1e-3),
+                                   rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(A[i], loop_matrix(damping[i], stiffness[i], 0.002, 400.0, 40.0, 1e-3))
     rho = admittance_stability(c, 0.002, 400.0, 40.0, 1e-3).spectral_radius
-    np.testing.assert_array_equal(rho, [np.max(np.abs(np.linalg.eigvals(a))) for a in A[:-2]])
+    np.testing.assert_array_equal(rho, [np.max(np.abs(np.linalg.eigvals(a))) for a in A[:-2]])  # one call, per matrix
 
 
 def test_planar_arm_loop_certified_and_a_too_light_admittance_is_not(short_episodic):

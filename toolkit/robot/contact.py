@@ -95,22 +95,16 @@ def loop_matrix(damping: float, stiffness: float, admittance_mass: float, kp: fl
     ``f = -c ṡ - k s``; ``a_r = (f - f*)/m_v``; ``v_r += dt a_r``; ``x_r += dt v_r``;
     ``s̈ = a_r + k_d (v_r - ṡ) + k_p (x_r - s)``; ``ṡ += dt s̈``; ``s += dt ṡ`` (old ``x_r, v_r`` in ``s̈``).
     """
-    c, k, m, h = damping, stiffness, admittance_mass, dt
-    # rows of the update written as x+ = A x with x = (s, sd, xr, vr); a_r = (-k s - c sd)/m
-    ar = np.array([-k / m, -c / m, 0.0, 0.0])
-    vr_new = np.array([0.0, 0.0, 0.0, 1.0]) + h * ar
-    xr_new = np.array([0.0, 0.0, 1.0, 0.0]) + h * vr_new
-    sdd = ar + np.array([-kp, -kd, kp, kd])
-    sd_new = np.array([0.0, 1.0, 0.0, 0.0]) + h * sdd
-    s_new = np.array([1.0, 0.0, 0.0, 0.0]) + h * sd_new
-    return np.vstack([s_new, sd_new, xr_new, vr_new])
+    return loop_matrices(np.array([damping], dtype=float), np.array([stiffness], dtype=float), admittance_mass, kp, kd,
+                         dt)[0]
 
 
 def loop_matrices(damping, stiffness, admittance_mass: float, kp: float, kd: float, dt: float) -> np.ndarray:
-    """:func:`loop_matrix` at every ``(damping[i], stiffness[i])``, (N, 4, 4), the same arithmetic on arrays
-    (so the same numbers: tests/test_robot_certificate.py), without a Python loop over the steps."""
+    """:func:`loop_matrix` at every ``(damping[i], stiffness[i])``, (N, 4, 4), without a Python loop over the
+    steps."""
     c, k = np.asarray(damping, dtype=float), np.asarray(stiffness, dtype=float)
     m, h = admittance_mass, dt
+    # rows of the update written as x+ = A x with x = (s, sd, xr, vr); a_r = (-k s - c sd)/m
     ar = np.zeros((c.size, 4))
     ar[:, 0], ar[:, 1] = -k / m, -c / m
     vr_new = np.array([0.0, 0.0, 0.0, 1.0]) + h * ar
