@@ -2,7 +2,7 @@
 for ``lstdq`` on ``episodic`` (26 000 steps), whole, without the score against the ground truth (and
 its summary), without the ``lqr`` reference run, and without both (the closed loop and the critic's
 step). The driver's call alone on one block, the noise drawn beforehand, the tiles' scratch kept from one
-call to the next (``toolkit.engine.soa.ScratchPool``, as ``run`` keeps it from block to block); best of 2.
+call to the next (``toolkit.engine.scratch.ScratchPool``, as ``run`` keeps it from block to block); best of 2.
 
     python benchmarks/ensemble_split.py                 # batch 256, one thread
     python benchmarks/ensemble_split.py --batch 1000 --threads 2
@@ -27,7 +27,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from toolkit.critics import registry
-    from toolkit.engine import fused, soa
+    from toolkit.engine import fused, scratch, soa
     from toolkit.engine.noise import exploration_noise
     from toolkit.model.scenarios import build_scenario
     from toolkit.study.run import engine_inputs
@@ -44,7 +44,7 @@ def main() -> None:
     parts = {"whole": (tr, scoring, tr.K_opt), "no score": (no_truth, no_scoring, tr.K_opt),
              "no reference": (tr, scoring, tr.K_opt[:0]), "neither": (no_truth, no_scoring, tr.K_opt[:0])}
     row = {}
-    pool = soa.ScratchPool()  # the tiles' scratch kept from call to call, as run() keeps it from block to block
+    pool = scratch.ScratchPool()  # the tiles' scratch kept from call to call, as run() keeps it from block to block
     for name, (truth_k, scoring_k, K_ref) in parts.items():
         best = np.inf
         for _ in range(2):

@@ -65,3 +65,47 @@ def test_the_cached_kernels_share_the_package_stamp(tmp_path, monkeypatch):
     critic = copies[1] / "drift.py"
     critic.write_text(critic.read_text() + "\n# an edit\n")
     assert config._package_stamp() != stamp
+
+
+STALE_MODULE = """
+from typing import NamedTuple
+from numba import njit
+
+
+class {name}(NamedTuple):
+    a: float
+
+
+@njit(cache=True)
+def twice(p):
+    return 2.0 * p.a
+"""
+
+STALE_RUN = """
+import sys
+sys.path.insert(0, {folder!r})
+import toolkit.engine.config  # the package's cache machinery, as every kernel module imports it
+import stale_kernel
+print(stale_kernel.twice(stale_kernel.{name}(1.5)))
+"""
+
+
+def test_a_cache_index_naming_a_class_that_moved_away_is_recompiled_not_raised(tmp_path):
+    """Numba unpickles a kernel's cache index before it compares the source stamp; the index names the
+    classes of the cached signatures. With the class renamed (as ``TileScratch`` moved from soa to scratch),
+    the old index raised ``AttributeError: Can't get attribute`` at the first call. Now it is stale: the
+    kernel compiles again."""
+    import subprocess
+    import sys
+
+    from toolkit.engine import config
+
+    assert config.tolerates_stale_index()
+    module = tmp_path / "stale_kernel.py"
+    for name in ("Before", "After"):  # the second run finds the first's index, which names Before
+        module.write_text(STALE_MODULE.format(name=name))
+        out = subprocess.run([sys.executable, "-c", STALE_RUN.format(folder=str(tmp_path), name=name)],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert out.stdout.strip() == "3.0"
+    assert list((tmp_path / "__pycache__").glob("stale_kernel.twice-*.nbi"))  # the cache was used

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from toolkit.critics import registry
-from toolkit.engine import fused, soa
+from toolkit.engine import fused, scratch, soa
 from toolkit.engine.lanes import TILE, is_pd_lanes, solve_lanes
 from toolkit.engine.linalg import is_pd_shifted, solve_small
 from toolkit.engine.noise import exploration_noise
@@ -128,7 +128,7 @@ def test_blocks_that_share_the_tiles_scratch_and_the_noise_buffer_give_the_numbe
 
 
 def test_the_scratch_pool_gives_back_what_it_was_given_for_the_same_steps():
-    pool = soa.ScratchPool()
+    pool = scratch.ScratchPool()
     first = pool.take(300)
     assert first.lane_scores.shape == (5, TILE, 300) and first.selection.shape == (900,)
     pool.give(first)

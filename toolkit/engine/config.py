@@ -15,6 +15,7 @@ A critic defined outside the package (a test's) keeps the per-file stamp.
 from __future__ import annotations
 
 import hashlib
+import pickle
 from pathlib import Path
 
 import numba
@@ -81,4 +82,35 @@ def _install_locator() -> None:
         classes.insert(classes.index(base), _PackageCacheLocator)
 
 
+def _tolerate_stale_index() -> None:
+    """A cache index that names a class or module the sources no longer have is no index: recompile.
+
+    Numba keeps each kernel's compiled signatures in an index (``*.nbi``), pickled together with the source
+    stamp, and unpickles it before it compares the stamp. A signature names the classes of its arguments
+    (a ``NamedTuple`` of arrays: ``toolkit.engine.scratch.TileScratch``), so after a class moved to another
+    module, or a module was renamed, loading the old index raised ``AttributeError`` at the first call, in a
+    checkout updated over its old cache, instead of compiling anew. The same index with the same stamp loads
+    as before; what cannot be unpickled is treated as stale, as Numba treats an index of another stamp
+    (tests/test_protocol.py). Where Numba has no ``IndexDataCacheFile._load_index`` nothing is changed."""
+    cache_file = getattr(caching, "IndexDataCacheFile", None)
+    load = getattr(cache_file, "_load_index", None)
+    if load is None or getattr(load, "_occ_tolerant", False):
+        return
+
+    def _load_index(self):
+        try:
+            return load(self)
+        except (AttributeError, ImportError, pickle.UnpicklingError, EOFError):
+            return {}  # as an index of another stamp: compiled again, and the index written anew
+
+    _load_index._occ_tolerant = True
+    cache_file._load_index = _load_index
+
+
+def tolerates_stale_index() -> bool:
+    """Whether a stale cache index is recompiled rather than raised (:func:`_tolerate_stale_index`)."""
+    return getattr(getattr(caching.IndexDataCacheFile, "_load_index", None), "_occ_tolerant", False)
+
+
 _install_locator()
+_tolerate_stale_index()

@@ -18,7 +18,6 @@ The driver applies the noise (43) as drawn: it serves methods without an explora
 
 from __future__ import annotations
 
-import threading
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -32,9 +31,10 @@ from .loop_lanes_n1 import closed_loop_n1, reference_n1
 from .protocol import _KERNELS, _registered
 from .score import score_workspace
 from .score_lanes import N1_CONSTS, TRANSPOSE_STEPS, lane_rows, score_lanes, summarise_tile
+from .scratch import ScratchPool
 from .threads import split
 
-__all__ = ["LaneKernel", "CHUNK", "TileScratch", "ScratchPool", "run_block_lanes", "run_tiles", "has_lanes", "always"]
+__all__ = ["LaneKernel", "CHUNK", "run_block_lanes", "run_tiles", "has_lanes", "always"]
 
 CHUNK = 64
 """Steps of a tile's noise moved into the lanes' layout at once."""
@@ -335,7 +335,7 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     """All N steps of the runs of tiles ``j0 .. j1 - 1`` of the block (``tiles = (j0, j1)``; tile j holds runs
     ``j * TILE ..``, at most TILE of them), tile after tile, in lanes: what
     :func:`toolkit.engine.fused.run_range` does for each run, in the same order, the scores kept in
-    ``scratch`` (a :class:`TileScratch` of N steps; of 0 steps for a call that does not score). Compiled
+    ``scratch`` (a :class:`toolkit.engine.scratch.TileScratch` of N steps; of 0 steps for a call that does not score). Compiled
     without the GIL (:func:`run_block_lanes` calls it from several threads)."""
     x0, P, UP, valid, Ae, Be, S, R, xd, S1, R1 = inputs
     noise, bound, start = block
@@ -431,58 +431,10 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
             summarise_tile(lane_scores, count, diverged, selection, scoring, outputs.summary, b0)
 
 
-class TileScratch(NamedTuple):
-    """The scores a tile keeps until its summary, for N steps: ``scores`` (5, TRANSPOSE_STEPS, TILE) the
-    last steps' as :func:`toolkit.engine.score_lanes.score_lanes` writes them, ``lane_scores`` (5, TILE, N) a
-    lane's steps in a row (:func:`toolkit.engine.score_lanes.lane_rows`), ``selection`` (3N,) the order
-    statistics' buffer. Every element is written before it is read, so a scratch serves any number of
-    tiles, one after the other."""
-
-    scores: np.ndarray
-    lane_scores: np.ndarray
-    selection: np.ndarray
-
-
-def tile_scratch(steps: int) -> TileScratch:
-    """A :class:`TileScratch` of ``steps`` steps (``5 * TILE * 8`` bytes a step: 67 MB for ``episodic``'s
-    26 000)."""
-    return TileScratch(np.empty((5, TRANSPOSE_STEPS if steps else 0, TILE)), np.empty((5, TILE, steps)),
-                       np.empty(3 * steps))
-
-
-class ScratchPool:
-    """The tiles' scratch (:class:`TileScratch`), kept from one call of :func:`run_block_lanes` to the next:
-    a caller that runs its seeds in several blocks (:func:`toolkit.study.run.run`) gives every call the
-    same pool. A scratch is taken by a chunk of tiles and given back when the chunk ends, so the pool holds
-    one per thread at most, and its memory is freed with the pool.
-
-    Why: allocated for each chunk, the scratch of ``episodic`` (67 MB) is new memory every time, and the
-    operating system maps and zeroes each of its pages on first touch, under a lock the threads share.
-    That took about a third of the lanes' driver's time on two threads (``benchmarks/ensemble_split.py
-    --batch 128 --threads 2``, docs/topics/ensemble-kernel.md)."""
-
-    def __init__(self) -> None:
-        self._free: list[TileScratch] = []
-        self._lock = threading.Lock()
-
-    def take(self, steps: int) -> TileScratch:
-        """A scratch of ``steps`` steps: a free one of that size, or a new one."""
-        with self._lock:
-            for i, s in enumerate(self._free):
-                if s.lane_scores.shape[2] == steps:
-                    return self._free.pop(i)
-        return tile_scratch(steps)
-
-    def give(self, scratch: TileScratch) -> None:
-        """``scratch`` back into the pool, for the next chunk."""
-        with self._lock:
-            self._free.append(scratch)
-
-
 def run_block_lanes(state, settings, inputs, block, truth, scoring, K_ref, outputs, threads=None, pool=None):
     """:func:`run_tiles` on every tile of the block, in chunks of tiles on ``threads`` threads (default:
     Numba's setting, :func:`toolkit.engine.threads.threads_now`), each chunk with a scratch from ``pool``
-    (a :class:`ScratchPool`; default: one for this call)."""
+    (a :class:`toolkit.engine.scratch.ScratchPool`; default: one for this call)."""
     B = block.noise.shape[0]
     steps = block.noise.shape[1] if truth.K_opt.shape[0] > 0 else 0  # a call that does not score keeps no scores
     pool = ScratchPool() if pool is None else pool

@@ -26,7 +26,7 @@ import numpy as np
 from ..critics import registry
 from ..critics.base import CompiledMethod
 from ..critics.baselines import LQRMethod
-from ..engine import fused, soa
+from ..engine import fused, scratch, soa
 from ..engine.noise import exploration_noise
 from ..engine.stepwise import Trace, simulate
 from ..errors import InputError
@@ -222,7 +222,7 @@ def run(scenario: Scenario, method: str, seeds=(0,), params: dict | None = None,
     inputs, scoring = engine_inputs(scenario, truth)
     c_opt = optimum_cost(scenario, truth)
     metrics, diagnostics = [], []
-    pool = soa.ScratchPool()  # the tiles' scratch, reused from block to block, freed on return
+    pool = scratch.ScratchPool()  # the tiles' scratch, reused from block to block, freed on return
     noise_buffer = None  # the same: the blocks' noise drawn into one buffer (the compiled path keeps none of it)
     for i in range(0, len(seeds), block):
         chunk = seeds[i:i + block]
@@ -329,7 +329,7 @@ def engine_inputs(scenario: Scenario, truth: GroundTruth) -> tuple[fused.LoopInp
 
 def fused_block(runner: CompiledMethod, inputs: fused.LoopInputs, scoring: tuple, noise: np.ndarray,
                 bound: float, score: bool = True, reference: bool = True, lanes: bool = True,
-                pool: soa.ScratchPool | None = None):
+                pool: scratch.ScratchPool | None = None):
     """One call of :func:`toolkit.engine.fused.run_block` for the block (with the ``lqr`` reference run
     in the same pass when ``reference``); the runner's state is updated in place. Returns the rows, the
     costs, the reference costs (NaN without) and the divergence steps. A method with a tile step runs
