@@ -21,6 +21,7 @@ import numba
 import numpy as np
 
 from ..critics import registry
+from ..engine.lanes import TILE
 from ..engine.noise import exploration_noise
 from ..engine.stepwise import simulate, simulate_chunks
 from ..model.augmented import Weights, augment
@@ -32,7 +33,7 @@ from ..robot.loop import RobotOptions, simulate_robot
 from ..truth.ground_truth import cached_ground_truth
 from ..truth.riccati import frozen_dare
 from .metrics import relative_error
-from .run import engine_inputs, fused_block, run
+from .run import engine_inputs, fused_block, optimum_cost, run
 
 __all__ = ["bench_core", "bench_longrun", "bench_robot", "bench_ensemble", "bench_dimension", "dimension_scenario"]
 
@@ -166,9 +167,11 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
         return
     sc = build_scenario("episodic", steps=steps)
     t0 = time.perf_counter()
-    cached_ground_truth(sc.problem)
+    optimum_cost(sc, cached_ground_truth(sc.problem))  # once per scenario: the ground truth and the optimum's cost
     truth_s = time.perf_counter() - t0
-    run(build_scenario("episodic", steps=50), method, seeds=range(2), traces=False)  # load the compiled kernel
+    # load the compiled drivers: the per-run one (2 seeds) and the tile loop, which a block of TILE seeds takes
+    for seeds in (2, TILE):
+        run(build_scenario("episodic", steps=50), method, seeds=range(seeds), traces=False)
     best, result = np.inf, None
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -181,7 +184,8 @@ def bench_ensemble(batch: int | None = None, steps: int = 26000, repeats: int = 
            "total_s": round(best + truth_s, 3), "peak_rss_mb": round(_peak_rss_mb(), 1),
            "threads": numba.get_num_threads(), "K1_relerr_median": summary.get("K1_relerr_median"),
            "includes": "critic, closed loop, score against the ground truth at every step, LQR reference run, "
-                       "metrics (total_s adds the ground truth, computed once per scenario)"})
+                       "metrics (total_s adds the ground truth and the optimum's cost, computed once per scenario; "
+                       "the compiled drivers loaded before)"})
 
 
 def dimension_scenario(n: int, steps: int):
