@@ -36,8 +36,9 @@ def tile_scratch(steps: int) -> TileScratch:
 class ScratchPool:
     """The tiles' scratch (:class:`TileScratch`), kept from one call of
     :func:`toolkit.engine.soa.run_block_lanes` to the next: a caller that runs its seeds in several blocks
-    (:func:`toolkit.study.run.run`) gives every call the same pool. A scratch is taken by a chunk of tiles and given back when the chunk ends, so the pool holds
-    one per thread at most, and its memory is freed with the pool.
+    (:func:`toolkit.study.run.run`) gives every call the same pool. A scratch is taken by a chunk of tiles and
+    given back when the chunk ends, so the pool holds one per thread at most, and its memory is freed with
+    the pool.
 
     Why: allocated for each chunk, the scratch of ``episodic`` (67 MB) is new memory every time, and the
     operating system maps and zeroes each of its pages on first touch, under a lock the threads share.

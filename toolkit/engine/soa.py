@@ -335,8 +335,8 @@ def run_tiles(tiles, state, settings, inputs, block, truth, scoring, K_ref, outp
     """All N steps of the runs of tiles ``j0 .. j1 - 1`` of the block (``tiles = (j0, j1)``; tile j holds runs
     ``j * TILE ..``, at most TILE of them), tile after tile, in lanes: what
     :func:`toolkit.engine.fused.run_range` does for each run, in the same order, the scores kept in
-    ``scratch`` (a :class:`toolkit.engine.scratch.TileScratch` of N steps; of 0 steps for a call that does not score). Compiled
-    without the GIL (:func:`run_block_lanes` calls it from several threads)."""
+    ``scratch`` (a :class:`toolkit.engine.scratch.TileScratch` of N steps; of 0 steps for a call that does
+    not score). Compiled without the GIL (:func:`run_block_lanes` calls it from several threads)."""
     x0, P, UP, valid, Ae, Be, S, R, xd, S1, R1 = inputs
     noise, bound, start = block
     B, N, m = noise.shape[0], noise.shape[1], noise.shape[2]

@@ -33,8 +33,8 @@ import numpy as np
 from ..errors import InputError
 from ..model.environment import Environment
 
-__all__ = ["SpringDamper", "spring_damper", "admittance_acceleration", "force_ramp", "loop_matrix", "loop_matrices", "loop_input",
-           "AdmittanceStability", "admittance_stability"]
+__all__ = ["SpringDamper", "spring_damper", "admittance_acceleration", "force_ramp", "loop_matrix", "loop_matrices",
+           "loop_input", "AdmittanceStability", "admittance_stability"]
 
 
 @dataclass(frozen=True)
@@ -144,8 +144,7 @@ def admittance_stability(contact: SpringDamper, admittance_mass: float, kp: floa
     A_all = loop_matrices(contact.damping, contact.stiffness, admittance_mass, kp, kd, dt)
     rho = np.max(np.abs(np.linalg.eigvals(A_all)), axis=1)  # LAPACK's geev per matrix, as one call
     worst = int(np.argmax(rho))
-    A = loop_matrix(contact.damping[worst], contact.stiffness[worst], admittance_mass, kp, kd, dt)
-    sys = control.ss(A, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1)), dt)
+    sys = control.ss(A_all[worst], np.zeros((4, 1)), np.eye(4), np.zeros((4, 1)), dt)
     return AdmittanceStability(spectral_radius=rho, worst_step=worst, stable=bool(np.all(rho < 1.0)),
                                force_time_constant_s=admittance_mass / contact.damping,
                                poles_worst=np.asarray(sys.poles()))
