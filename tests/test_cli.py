@@ -207,3 +207,15 @@ def test_compile_reports_each_method_and_refuses_zero_workers(capsys):
     assert "compile: lqr ready in" in err and "compile: time-invariant ready in" in err and "(2/2," in err
     assert main(["compile", "--workers", "0"]) == 2
     assert "--workers" in capsys.readouterr().err
+
+
+def test_precompile_adds_the_robot_kernels_as_one_more_job():
+    """The Panda's inner-loop kernels compile beside the drivers when every method is compiled (occ compile,
+    occ reproduce), or when asked; a list of methods alone compiles only those."""
+    import io
+    from toolkit.study.precompile import ROBOT_KERNELS, precompile
+    out = io.StringIO()
+    done = precompile(["lqr"], workers=1, stream=out, robot=True)
+    assert [c.method for c in done] == ["lqr", ROBOT_KERNELS]
+    assert "the Panda's inner loop" in out.getvalue() and "(2/2," in out.getvalue()
+    assert [c.method for c in precompile(["lqr"], workers=1, stream=False)] == ["lqr"]

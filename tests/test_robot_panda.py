@@ -118,3 +118,28 @@ def test_panda_cli_outputs(tmp_path):
     assert len(data["torque_peak_per_joint_Nm"]) == 7 and data["robot_settings"]["offset"] == [0.2, 0.0, 0.4]
     assert data["inner_loop"] == "computed-torque" and data["param_error_final"] is None
     assert (out / "inner.csv").read_text().splitlines()[0].split(",")[-1] == "tau7"
+
+
+def test_warmed_kernels_are_the_ones_the_arm_runs():
+    """``warm_kernels`` (which ``occ reproduce`` and ``occ compile`` run in their compile pool) compiles each
+    kernel for exactly the argument types the arm passes: a run with ``occ reproduce``'s options and one with
+    the defaults, in a fresh process after it, add no signature (else the run would compile on its own)."""
+    import subprocess
+    import sys
+    code = (
+        "from toolkit.robot import RobotOptions, load_robot\n"
+        "from toolkit.robot.panda import KERNELS, warm_kernels\n"
+        "from toolkit.study.run import run\n"
+        "from toolkit.model.scenarios import build_scenario\n"
+        "warm_kernels()\n"
+        "before = [list(k.signatures) for k in KERNELS]\n"
+        "panda = load_robot('panda')\n"
+        "for options in (RobotOptions(inner_log=True).for_robot(panda), RobotOptions()):\n"
+        "    run(build_scenario('paper', steps=3), 'critic', seeds=(0,), robot=panda, robot_options=options)\n"
+        "after = [list(k.signatures) for k in KERNELS]\n"
+        "assert all(len(s) == 1 for s in before), before\n"
+        "assert after == before, (before, after)\n"
+        "print('same signatures')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "same signatures" in done.stdout

@@ -37,7 +37,8 @@ from .contact import admittance_acceleration
 from .limits import WorkspaceError
 from .model import GRAVITY, Robot
 
-__all__ = ["PANDA_READY", "PANDA_OFFSET", "Panda", "load_panda", "TaskSpaceArm", "task_inverse_kinematics"]
+__all__ = ["PANDA_READY", "PANDA_OFFSET", "Panda", "load_panda", "TaskSpaceArm", "task_inverse_kinematics",
+           "KERNELS", "warm_kernels"]
 
 PANDA_READY = (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)
 """The Panda's "ready" posture: the default ``q_start`` and posture of the null-space task."""
@@ -225,6 +226,27 @@ def _integrate(q: np.ndarray, v: np.ndarray, ddq: np.ndarray, dt: float, lower: 
         if bad < 0 and not (lower[j] <= q[j] <= upper[j]):
             bad = j
     return bad
+
+
+KERNELS = (task_acceleration, _log3, task_step, _torques, _integrate)
+"""The inner loop's compiled kernels (Numba caches each next to this file)."""
+
+
+def warm_kernels() -> None:
+    """Compile (or load from the cache) :data:`KERNELS` for the argument types :class:`TaskSpaceArm` passes
+    them, by one call each on small arrays (their types decide what compiles, not their sizes): about 12 s
+    cold, off the critical path when :func:`toolkit.study.precompile.precompile` runs it beside the
+    methods' drivers (``occ reproduce`` runs the Panda in the loop once). tests/test_robot_panda.py
+    checks that a run of the arm adds no other signature."""
+    nv = 7
+    J = np.ones((6, nv)) + np.eye(6, nv)
+    a, q, v = np.zeros(6), np.zeros(nv), np.zeros(nv)
+    kin = TcpKinematics(J, np.eye(4), np.zeros(6), np.zeros(6))
+    task_step(kin, np.zeros(3), np.eye(3), 0.0, 0.0, TaskGains(1.0, 1.0, 1.0, 1.0), q.copy(), q, v)
+    task_acceleration(J, a, q)
+    _log3(np.eye(3))
+    _torques(np.zeros(nv), J[0], J[0], 0.0, 0.0, 1.0, np.zeros(nv))
+    _integrate(q, v, np.zeros(nv), 0.001, q - 1.0, q + 1.0)
 
 
 class TaskSpaceArm:

@@ -27,7 +27,7 @@ from ..model.scenarios import build_scenario
 from ..truth.ground_truth import cached_ground_truth
 from .run import run
 
-__all__ = ["WARM_STEPS", "Compiled", "precompile", "warm_method"]
+__all__ = ["WARM_STEPS", "ROBOT_KERNELS", "Compiled", "precompile", "warm_method", "warm_robot_kernels"]
 
 WARM_STEPS = 40
 """Steps of the short run that compiles a method's drivers (any length compiles the same code)."""
@@ -73,11 +73,26 @@ def _lanes_batch(name: str) -> int:
     return 0
 
 
+ROBOT_KERNELS = "robot kernels"
+"""The job (and the progress line's name) that compiles the Panda's inner-loop kernels
+(:func:`toolkit.robot.panda.warm_kernels`)."""
+
+
+def warm_robot_kernels() -> Compiled:
+    """Compile (or load from the cache) the arm's own kernels, which no method's driver holds."""
+    start = time.perf_counter()
+    from ..robot.panda import warm_kernels  # deferred: Pinocchio is imported by the robot's modules only
+
+    warm_kernels()
+    return Compiled(ROBOT_KERNELS, time.perf_counter() - start)
+
+
 def _warm(job: tuple) -> Compiled:
-    return warm_method(*job)
+    return warm_robot_kernels() if job[0] == ROBOT_KERNELS else warm_method(*job)
 
 
-def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes: bool = True) -> list[Compiled]:
+def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes: bool = True,
+               robot: bool | None = None) -> list[Compiled]:
     """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
     once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
 
@@ -97,11 +112,15 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
         False for a caller that runs its few ensembles in the per-run loop (``run(..., lanes=False)``): the
         same numbers, and a tile loop's cold compile (about a minute) is more than its small ensembles
         would save (``occ reproduce``: 5 seeds). A tile loop not compiled ahead compiles on first use.
+    robot : bool, optional
+        Compile the Panda's inner-loop kernels too, as one more job (:data:`ROBOT_KERNELS`; default: when
+        ``methods`` is not given, so ``occ compile`` and ``occ reproduce``, which runs the Panda in the
+        loop, have them ready instead of compiling them in the middle of a run).
 
     Returns
     -------
     list of Compiled
-        One per method, in the order they became ready.
+        One per method (and one for the robot's kernels), in the order they became ready.
 
     Examples
     --------
@@ -121,6 +140,9 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
     # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
     # of 230 s at 0726f09 with the paper critic called)
     jobs = sorted(((name, name in stepping, lanes) for name in names), key=lambda job: job[0] not in two_loops)
+    with_robot = methods is None if robot is None else bool(robot)
+    if with_robot:
+        jobs.append((ROBOT_KERNELS,))  # a short job (about 12 s cold): last
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream
@@ -130,19 +152,20 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
     def report(item: Compiled) -> None:
         done.append(item)
         if out is not False:
-            print(f"compile: {item.method} ready in {item.wall_s:.1f} s ({len(done)}/{len(names)}, "
+            print(f"compile: {item.method} ready in {item.wall_s:.1f} s ({len(done)}/{len(jobs)}, "
                   f"{time.perf_counter() - start:.1f} s elapsed)", file=out, flush=True)
 
     if out is not False:
-        print(f"compile: the drivers of {', '.join(names)} ({min(workers, len(names))} at once; once per "
+        what = ", ".join(names) + (" and the Panda's inner loop" if with_robot else "")
+        print(f"compile: the drivers of {what} ({min(workers, len(jobs))} at once; once per "
               "installation, cached after)", file=out, flush=True)
-    if workers == 1 or len(names) == 1:
+    if workers == 1 or len(jobs) == 1:
         for job in jobs:
             report(_warm(job))
         return done
     # A pool whose exit terminates its workers: an interrupt (Ctrl-C, SIGTERM of occ reproduce) ends the
     # compiles at once instead of waiting minutes for them; a worker also ends if this process is killed.
-    with multiprocessing.get_context("spawn").Pool(min(workers, len(names)), initializer=shutdown.worker_start,
+    with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)), initializer=shutdown.worker_start,
                                                    initargs=(os.getpid(),)) as pool:
         for item in pool.imap_unordered(_warm, jobs):
             report(item)
