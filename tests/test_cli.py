@@ -209,13 +209,13 @@ def test_compile_reports_each_method_and_refuses_zero_workers(capsys):
     assert "--workers" in capsys.readouterr().err
 
 
-def test_precompile_adds_the_robot_kernels_as_one_more_job():
-    """The Panda's inner-loop kernels compile beside the drivers when every method is compiled (occ compile,
-    occ reproduce), or when asked; a list of methods alone compiles only those."""
+def test_precompile_adds_the_robot_and_certificate_kernels_as_two_more_jobs():
+    """The Panda's inner-loop kernels and the certificate's compile beside the drivers when every method is
+    compiled (occ compile, occ reproduce), or when asked; a list of methods alone compiles only those."""
     import io
-    from toolkit.study.precompile import ROBOT_KERNELS, precompile
+    from toolkit.study.precompile import CERTIFICATE_KERNELS, ROBOT_KERNELS, precompile
     out = io.StringIO()
-    done = precompile(["lqr"], workers=1, stream=out, robot=True)
-    assert [c.method for c in done] == ["lqr", ROBOT_KERNELS]
-    assert "the Panda's inner loop" in out.getvalue() and "(2/2," in out.getvalue()
+    done = precompile(["lqr"], workers=1, stream=out, extras=True)
+    assert [c.method for c in done] == ["lqr", ROBOT_KERNELS, CERTIFICATE_KERNELS]
+    assert "the Panda's inner loop and the certificate" in out.getvalue() and "(3/3," in out.getvalue()
     assert [c.method for c in precompile(["lqr"], workers=1, stream=False)] == ["lqr"]

@@ -6,7 +6,10 @@ calls that compile all it needs (the loop :func:`toolkit.engine.fused.run_range`
 scoring and ``lqr`` reference, and the traced path share; a method with lanes, its tile loop
 :func:`toolkit.engine.soa.run_tiles` too),
 on a short scenario, the methods split across ``workers`` processes (a compile is single-threaded, so
-two workers halve the wait on two cores). ``occ compile`` and ``occ reproduce`` call it.
+two workers halve the wait on two cores). Beside them, when every method is compiled, two short jobs compile
+what no driver holds and a run would otherwise compile alone, in the middle of it (:data:`EXTRA_JOBS`: the
+Panda's inner loop, the time-varying loop's certificate). ``occ compile``, ``occ reproduce`` and the test
+suite's warm-up call it.
 """
 
 from __future__ import annotations
@@ -25,9 +28,11 @@ from ..engine.protocol import _KERNELS
 from ..errors import InputError
 from ..model.scenarios import build_scenario
 from ..truth.ground_truth import cached_ground_truth
+from . import certify
 from .run import run
 
-__all__ = ["WARM_STEPS", "ROBOT_KERNELS", "Compiled", "precompile", "warm_method", "warm_robot_kernels"]
+__all__ = ["WARM_STEPS", "ROBOT_KERNELS", "CERTIFICATE_KERNELS", "EXTRA_JOBS", "Compiled", "precompile", "warm_method",
+           "warm_robot_kernels", "warm_certificate_kernels"]
 
 WARM_STEPS = 40
 """Steps of the short run that compiles a method's drivers (any length compiles the same code)."""
@@ -76,6 +81,10 @@ def _lanes_batch(name: str) -> int:
 ROBOT_KERNELS = "robot kernels"
 """The job (and the progress line's name) that compiles the Panda's inner-loop kernels
 (:func:`toolkit.robot.panda.warm_kernels`)."""
+CERTIFICATE_KERNELS = "certificate kernels"
+"""The job that compiles the kernels of the time-varying loop's certificate (:mod:`toolkit.study.certify`:
+the Lyapunov and transition-growth kernels of :mod:`toolkit.truth`), which ``occ reproduce`` computes for every
+row of its report."""
 
 
 def warm_robot_kernels() -> Compiled:
@@ -87,12 +96,26 @@ def warm_robot_kernels() -> Compiled:
     return Compiled(ROBOT_KERNELS, time.perf_counter() - start)
 
 
+def warm_certificate_kernels() -> Compiled:
+    """Compile (or load) the certificate's kernels: the certificate of a short ``lqr`` run on each scenario."""
+    start = time.perf_counter()
+    for scenario in ("paper", "episodic"):
+        sc = build_scenario(scenario, steps=WARM_STEPS)
+        certify.trace_certificates(run(sc, registry.OPTIMUM, seeds=(0,), noise=0.0), sc.problem)
+    return Compiled(CERTIFICATE_KERNELS, time.perf_counter() - start)
+
+
+EXTRA_JOBS = {ROBOT_KERNELS: warm_robot_kernels, CERTIFICATE_KERNELS: warm_certificate_kernels}
+"""The jobs beside the methods' drivers: what ``occ reproduce`` and the suite would otherwise compile in the
+middle of a run, one process alone."""
+
+
 def _warm(job: tuple) -> Compiled:
-    return warm_robot_kernels() if job[0] == ROBOT_KERNELS else warm_method(*job)
+    return EXTRA_JOBS[job[0]]() if job[0] in EXTRA_JOBS else warm_method(*job)
 
 
 def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes: bool = True,
-               robot: bool | None = None) -> list[Compiled]:
+               extras: bool | None = None) -> list[Compiled]:
     """Compile the drivers of ``methods`` (default: every registered method), ``workers`` processes at
     once, printing one line per method as it is ready on ``stream`` (default stderr; ``False``: silent).
 
@@ -112,15 +135,16 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
         False for a caller that runs its few ensembles in the per-run loop (``run(..., lanes=False)``): the
         same numbers, and a tile loop's cold compile (about a minute) is more than its small ensembles
         would save (``occ reproduce``: 5 seeds). A tile loop not compiled ahead compiles on first use.
-    robot : bool, optional
-        Compile the Panda's inner-loop kernels too, as one more job (:data:`ROBOT_KERNELS`; default: when
-        ``methods`` is not given, so ``occ compile`` and ``occ reproduce``, which runs the Panda in the
-        loop, have them ready instead of compiling them in the middle of a run).
+    extras : bool, optional
+        Compile the Panda's inner-loop kernels and the certificate's too, two more jobs
+        (:data:`EXTRA_JOBS`; default: when ``methods`` is not given, so ``occ compile`` and ``occ reproduce``,
+        which runs the Panda in the loop and certifies every row, have them ready instead of compiling them
+        in the middle of a run).
 
     Returns
     -------
     list of Compiled
-        One per method (and one for the robot's kernels), in the order they became ready.
+        One per method (and one per extra job), in the order they became ready.
 
     Examples
     --------
@@ -140,9 +164,9 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
     # jobs, so that the last job to start is a short one (`occ compile --workers 2`, every method: 183 s instead
     # of 230 s at 0726f09 with the paper critic called)
     jobs = sorted(((name, name in stepping, lanes) for name in names), key=lambda job: job[0] not in two_loops)
-    with_robot = methods is None if robot is None else bool(robot)
-    if with_robot:
-        jobs.append((ROBOT_KERNELS,))  # a short job (about 12 s cold): last
+    with_extras = methods is None if extras is None else bool(extras)
+    if with_extras:
+        jobs += [(name,) for name in EXTRA_JOBS]  # short jobs (12-18 s cold): last
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream
@@ -156,7 +180,7 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
                   f"{time.perf_counter() - start:.1f} s elapsed)", file=out, flush=True)
 
     if out is not False:
-        what = ", ".join(names) + (" and the Panda's inner loop" if with_robot else "")
+        what = ", ".join(names) + (", the Panda's inner loop and the certificate" if with_extras else "")
         print(f"compile: the drivers of {what} ({min(workers, len(jobs))} at once; once per "
               "installation, cached after)", file=out, flush=True)
     if workers == 1 or len(jobs) == 1:
