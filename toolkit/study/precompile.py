@@ -166,7 +166,7 @@ def precompile(methods=None, workers: int = 2, stream=None, per_step=None, lanes
     jobs = sorted(((name, name in stepping, lanes) for name in names), key=lambda job: job[0] not in two_loops)
     with_extras = methods is None if extras is None else bool(extras)
     if with_extras:
-        jobs += [(name,) for name in EXTRA_JOBS]  # short jobs (12-18 s cold): last
+        jobs += [(name,) for name in EXTRA_JOBS]  # short jobs (6-12 s each, cold, in the pool): last
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers: expected an integer >= 1, got {workers!r}")
     out = sys.stderr if stream is None else stream
