@@ -1,18 +1,26 @@
-"""The model-based ground truth every learned gain is judged by (computed once per environment)."""
+"""The model-based ground truth every learned gain is judged by (computed once per environment, and kept on
+disk between processes: :func:`cached_ground_truth`)."""
 
 from __future__ import annotations
 
 import hashlib
+import os
+import tempfile
+import zipfile
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 
+from ..jit import interpreted
 from ..model.augmented import AugmentedProblem
 from .riccati import DareSolution, RiccatiSolution, backward_riccati, forward_riccati, frozen_dare
 from .stability import gain_cost
 
-__all__ = ["GroundTruth", "ground_truth", "cached_ground_truth"]
+__all__ = ["GroundTruth", "ground_truth", "cached_ground_truth", "TRUTH_CACHE_ENV", "truth_cache_dir"]
 
 
 @dataclass(frozen=True)
@@ -100,19 +108,101 @@ def ground_truth(problem: AugmentedProblem) -> GroundTruth:
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 8
 
+TRUTH_CACHE_ENV = "OCC_TRUTH_CACHE"
+"""The variable that moves the ground truth's disk cache (a folder) or turns it off (``off``)."""
 
-def cached_ground_truth(problem: AugmentedProblem) -> GroundTruth:
-    """:func:`ground_truth`, kept for the last eight problems of the process (it depends on the problem's
-    arrays, not on the seed or the method), keyed by a hash of ``A``, ``B``, ``S``, ``R``."""
+_SOURCES = ("truth/ground_truth.py", "truth/riccati.py", "truth/doubling.py", "truth/stability.py", "jit.py")
+"""The code a ground truth's numbers depend on: a change to any of them is a new key."""
+
+
+def truth_cache_dir() -> Path | None:
+    """The folder of the ground truth's disk cache: ``$OCC_TRUTH_CACHE``, else ``occ-toolkit/truth`` in the
+    user's cache folder (``$XDG_CACHE_HOME``, else ``~/.cache``); None when ``OCC_TRUTH_CACHE=off``."""
+    where = os.environ.get(TRUTH_CACHE_ENV, "")
+    if where.lower() == "off":
+        return None
+    if where:
+        return Path(where)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "occ-toolkit" / "truth"
+
+
+@lru_cache(maxsize=1)
+def _code_stamp() -> bytes:
+    """The sources of :data:`_SOURCES`, the versions of NumPy and Numba and whether the kernels run interpreted
+    (their numbers may differ in the last bit from the compiled ones): the part of the key that is not the
+    problem."""
     digest = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for name in _SOURCES:
+        digest.update((root / name).read_bytes())
+    for package in ("numpy", "numba"):
+        digest.update(metadata.version(package).encode())
+    digest.update(b"interpreted" if interpreted() else b"compiled")
+    return digest.digest()
+
+
+def _key(problem: AugmentedProblem) -> str:
+    digest = hashlib.sha256(_code_stamp())
     for a in (problem.A, problem.B, problem.S, problem.R):
         digest.update(str(a.shape).encode())
         digest.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    key = digest.digest()
+    return digest.hexdigest()
+
+
+_PARTS = (("backward", RiccatiSolution), ("frozen", DareSolution), ("forward", RiccatiSolution))
+
+
+def _load(path: Path, key: str) -> GroundTruth | None:
+    """The ground truth kept at ``path``, or None where there is none, or it is not whole or not this key's."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["key"]) != key:
+                return None
+            parts = {name: cls(**{f.name: data[f"{name}.{f.name}"] for f in fields(cls)}) for name, cls in _PARTS}
+            return GroundTruth(frozen_cost=data["frozen_cost"], **parts)
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def _store(path: Path, key: str, truth: GroundTruth) -> None:
+    """Write ``truth`` to ``path`` whole or not at all (a temporary file renamed); a folder that cannot be
+    written leaves the cache out, silently: the truth is computed again next time."""
+    arrays = {f"{name}.{f.name}": getattr(getattr(truth, name), f.name) for name, cls in _PARTS for f in fields(cls)}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile(dir=path.parent, prefix=".tmp-", suffix=".npz", delete=False)
+    except OSError:
+        return
+    try:
+        with handle:
+            np.savez(handle, key=np.array(key), frozen_cost=truth.frozen_cost, **arrays)
+        os.replace(handle.name, path)
+    except OSError:
+        try:
+            Path(handle.name).unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def cached_ground_truth(problem: AugmentedProblem) -> GroundTruth:
+    """:func:`ground_truth`, kept for the last eight problems of the process and on disk between processes
+    (:func:`truth_cache_dir`; it depends on the problem's arrays ``A``, ``B``, ``S``, ``R``, not on the seed or
+    the method). The key is a hash of those arrays and of the code that computes the truth (:data:`_SOURCES`,
+    NumPy's and Numba's versions, interpreted or compiled kernels), so an edit of that code computes it
+    anew; the file holds its key, and a file that is not whole is computed and written again. A process
+    then skips the truth's 0.3-0.5 s (the frozen DARE and both recursions over ``paper``'s 500 steps)."""
+    key = _key(problem)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
-    truth = _CACHE[key] = ground_truth(problem)
+    folder = truth_cache_dir()
+    path = None if folder is None else folder / f"{key}.npz"
+    truth = None if path is None else _load(path, key)
+    if truth is None:
+        truth = ground_truth(problem)
+        if path is not None:
+            _store(path, key, truth)
+    _CACHE[key] = truth
     if len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
     return truth
