@@ -128,9 +128,10 @@ def truth_cache_dir() -> Path | None:
 
 @lru_cache(maxsize=1)
 def _code_stamp() -> bytes:
-    """The sources of :data:`_SOURCES`, the versions of NumPy and Numba and whether the kernels run interpreted
-    (their numbers may differ in the last bit from the compiled ones): the part of the key that is not the
-    problem."""
+    """The sources of :data:`_SOURCES`, the versions of NumPy and Numba and whether the kernels run interpreted:
+    the part of the key that is not the problem. The two engines give the same numbers
+    (docs/topics/engines.md); the key still tells them apart, so a truth one engine computed never stands in
+    for the other's."""
     digest = hashlib.sha256()
     root = Path(__file__).resolve().parents[1]
     for name in _SOURCES:
