@@ -212,6 +212,29 @@ def test_two_coupled_axes_learn_where_the_whole_h_is_indefinite():
     assert learnt.diagnostics[0]["h_test"] == "regulator-excited"
 
 
+def test_the_model_that_predicts_better_drives_the_gain():
+    """Prequential selection between the drift model and the frozen one (docs/studies/self-tuning.md,
+    section 15). On (53) at R1 = 0.01 (seed 1027, a tuning seed), whose environment varies slowly, the drift
+    model's p extra unknowns over a window of 6 samples only add noise: following it always overshoots to a
+    gain 31 % off at step 12, every later step fails Lemma 2 for 120 steps, and the worst 5 % of the steps are
+    30 % off. The frozen model predicts the samples better there and drives most steps; on a tuning task whose
+    damping varies with a period of 1 679 steps the drift model does."""
+    from toolkit.model.scenarios import build_scenario
+    from toolkit.study.verify import CASES
+
+    case = CASES["paper_S1-1_R1-0.01"]
+    sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
+    always = run(sc, "self-tuning", seeds=[1027], params={"select": False}, traces=False)
+    chosen = run(sc, "self-tuning", seeds=[1027], traces=False)
+    assert case_statistics(always)["K1_p95"] > 0.2
+    assert case_statistics(chosen)["K1_p95"] <= 0.05
+    assert always.diagnostics[0]["drift_model_steps"] > 0.9 * sc.steps
+    assert chosen.diagnostics[0]["drift_model_steps"] < 0.5 * sc.steps
+    task = draw_tasks(TaskFamily(), 13, 61)[60]
+    fast = run(task.scenario(), "self-tuning", seeds=[task.noise_seed], traces=False)
+    assert fast.diagnostics[0]["drift_model_steps"] > 0.9 * task.scenario().steps
+
+
 def test_h_test_is_checked():
     with pytest.raises(InputError, match="h_test"):
         SelfTuningCritic(2, 1, 1, h_test=5)

@@ -29,6 +29,12 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   contract: after a fallback trip with no gain known to contract, or a gain step refused by ``h_test``
   while the loop's energy grows, (21) evaluates the gain discounted so that the measured loop contracts,
   and undiscounted again once the fallback certifies a gain that contracts;
+* prequential model selection (``select``): the frozen model (theta1 = 0, p unknowns) is evaluated on the
+  same window beside the drift model, each model's a-priori TD residual of every sample (before the sample
+  enters the sums) is scored by a running mean of ``w res^2`` over the memory, and the gain step (52),
+  its Lemma 2 test and the standard error follow the model with the smaller score (the frozen one until
+  the window holds the drift model's 2p samples). Where the environment varies slowly the drift model's p
+  extra unknowns only add noise; where it varies fast the frozen model lags: the data say which;
 * Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
   definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
   on the directions of z the window excites; the p rows, excited only while the decaying reference is,
@@ -70,7 +76,8 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
                   ("cusum", np.float64), ("lmean", np.float64), ("lvar", np.float64), ("s2", np.float64),
                   ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64),
                   ("h_rejected", np.int64), ("lgrow", np.float64), ("gamma", np.float64),
-                  ("certified_seen", np.int64), ("discounted", np.int64)],
+                  ("certified_seen", np.int64), ("discounted", np.int64),
+                  ("score_drift", np.float64), ("score_frozen", np.float64), ("drift_steps", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
@@ -79,7 +86,9 @@ of the next step, the gain's relative standard error; the window's excitation of
 held while p is unexcited); the gain steps refused by ``h_test``; the measured growth of ``log |eta|^2``
 per step (mean over ``grow_steps``), the discount of policy evaluation (1 but after a fallback trip with no
 gain known to contract or a refused gain step while the loop grows), the guard's certifications seen,
-the steps evaluated with a discount. The fallback's record is the guard's."""
+the steps evaluated with a discount; the prequential scores of the drift and the frozen model (the running
+mean of ``w res^2``, each model's a-priori TD residual) and the steps whose gain followed the drift model.
+The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
     """Per run b: the gain ``K[b]``, ``theta[b]`` (2p,) = ``[theta0; theta1]``, the moments ``mom`` (3, p, p),
@@ -98,6 +107,7 @@ class SelfTuningState(NamedTuple):
     guard: np.ndarray
     Ksafe: np.ndarray
     zmom: np.ndarray  # (B, d, d): sum lambda^i w z z' over the window, the directions the data excite
+    theta_f: np.ndarray  # (B, 2p): the frozen model's theta0 (theta1 = 0) on the same window, for the selection
 
 
 class SelfTuningSettings(NamedTuple):
@@ -130,6 +140,8 @@ class SelfTuningSettings(NamedTuple):
     h_test: int  # what (52) requires positive definite: an index of H_TESTS
     excited_tol: float  # the relative eigenvalue of zmom below which a direction of z is unexcited
     discount: bool  # discount annealing: a trip with no gain known to contract, or a refusal while the loop grows
+    select: bool  # the gain from the model (drift or frozen) whose a-priori residuals are smaller
+    select_forgetting: float  # forgetting of the two models' prequential scores
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -152,6 +164,7 @@ class SelfTuningWorkspace(NamedTuple):
     Hs: np.ndarray  # (d, d): the block of H that h_test checks, its Cholesky factor, the excited directions
     Ls: np.ndarray
     U: np.ndarray
+    frozen: SolveWorkspace  # policy evaluation (21) of the frozen model: p unknowns
 
 
 FROZEN_WEIGHT = 1e8
@@ -167,7 +180,7 @@ def workspace(state, settings, l, m):
                                solve_workspace(2 * p), np.empty((p, p)), np.empty((p, p)), np.empty((p, p)),
                                np.empty((p, 2 * p)), np.empty((p, m, l)), np.empty((m, m)), np.empty((d, d)),
                                gain_workspace(l, m), np.empty((d, d)), np.empty((d, d)),
-                               np.empty((d, d)))
+                               np.empty((d, d)), solve_workspace(p))
 
 
 @njit(**JIT)
@@ -220,17 +233,30 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     w = 1.0 / ((z2 + se.w_eps) * (z2 + se.w_eps))  # the residual per unit of excitation
     # --- the a-priori TD residual (38) and the change test ---------------------------------------------
     policy_map(K, b, rows, cols, ws.Mp, T)
+    theta_f = st.theta_f[b]
     res = -g
+    res_f = -g
     for i in range(p):
         psi_i = 0.0
         for jj in range(r):
             psi_i += T[i, jj] * chi[jj]
         res += phi[i] * theta[i] - psi_i * (theta[i] + delta * theta[p + i])  # phi' theta(k) - g - psi' theta(k+1)
+        res_f += (phi[i] - psi_i) * theta_f[i]  # the frozen model: theta(k+1) = theta(k)
     rn2 = w * res * res
+    rn2_g = rn2  # the residual of the model the gain follows
+    if se.select:  # prequential: each model's a-priori residual, before the sample enters its sums
+        cs = se.select_forgetting
+        rn2_f = w * res_f * res_f
+        rec.score_drift = rn2 if rec.since == 0 else cs * rec.score_drift + (1.0 - cs) * rn2
+        rec.score_frozen = rn2_f if rec.since == 0 else cs * rec.score_frozen + (1.0 - cs) * rn2_f
+        if not (rec.since > se.drift_from and rec.score_drift < rec.score_frozen):
+            rn2_g = rn2_f
     if change_test(rec, rn2, k, se):  # covariance resetting: the sums emptied, theta0 from H0, no drift
         restart_window(st.theta, st.mom, st.cmom, st.gmom, st.theta_init, b)
         st.zmom[b, :, :] = 0.0
-    rec.s2 = rn2 if rec.since == 0 else lam * rec.s2 + delta * rn2  # the residual variance over the memory
+        for i in range(p):
+            theta_f[i] = st.theta_init[b, i]
+    rec.s2 = rn2_g if rec.since == 0 else lam * rec.s2 + delta * rn2_g  # the residual variance over the memory
     # --- the sums: the sample enters at tau = 0 ------------------------------------------------------
     add_sample(st.mom, st.cmom, st.gmom, b, phi, chi, g, w)  # the sums of (21)
     zmom = st.zmom[b]
@@ -252,16 +278,24 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
     excited = -1  # the excited directions of this step's window, once needed
     if rec.gamma < 1.0:
         rec.discounted += 1
+    # the model the gain follows: the drift model once it is estimated, unless the frozen one predicts better
+    use_drift = not se.select or (rec.since > se.drift_from and rec.score_drift < rec.score_frozen)
+    theta_g = theta if use_drift else theta_f
+    tau_g = delta if use_drift else 0.0
+    if use_drift and can_improve:
+        rec.drift_steps += 1
     for sw in range(2):
         if sw > 0:
             policy_map(K, b, rows, cols, ws.Mp, T)
         if rec.gamma < 1.0:  # the discounted Q-function of K: psi = gamma T(K) chi
             discount_map(T, rec.gamma)
         evaluate(st.mom, st.cmom, st.gmom, st.theta, b, T, True, delta, (mu0, mu1), ws.system)  # (21)
+        if se.select:  # (21) of the frozen model on the same window
+            evaluate(st.mom, st.cmom, st.gmom, st.theta_f, b, T, False, delta, (mu0, 0.0), ws.frozen)
         if not can_improve:
             break
         if se.h_test > H_INPUTS:  # Lemma 2 on the part of H the gain and the data determine
-            h_at(theta, delta, p, rows, cols, ws.H)
+            h_at(theta_g, tau_g, p, rows, cols, ws.H)
             definite = se.h_test == H_EXCITED or regulator_definite(ws.H, l, n, ws.Hs, ws.Ls)
             if definite and se.h_test >= H_EXCITED:
                 if excited < 0:
@@ -273,12 +307,12 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
                 if se.discount and rec.lgrow > 0.0:  # refused while the loop grows: K's Q-function may not exist
                     discount_to_growth(rec)
                 break
-        if improve_at(b, k, theta, delta, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
+        if improve_at(b, k, theta_g, tau_g, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
             break
     # --- exploration (43) from the gain's standard error -----------------------------------------------
     if rec.since >= se.first_improve and rec.since % se.se_every == 0:
         policy_map(K, b, rows, cols, ws.Mp, T)
-        se_rel = relative_gain_error(b, theta, mom, cmom, K, n, l, lam, rec.s2, ws)
+        se_rel = relative_gain_error(b, theta_g, mom, cmom, K, n, l, lam, rec.s2, ws)
         rec.se_rel = se_rel
         if not held:
             target = se.explore_max if not np.isfinite(se_rel) else rec.explore * se_rel / se.accuracy
@@ -352,6 +386,13 @@ class SelfTuningCritic(CompiledMethod):
     discount : bool, optional
         Discount annealing after a fallback trip with no gain known to contract, or a gain step refused
         by ``h_test`` while the measured loop grows (True).
+    select : bool, optional
+        The gain from the model, drift or frozen, whose a-priori TD residuals are the smaller (prequential
+        model selection; True). The frozen model (theta1 = 0, p unknowns) is evaluated on the same window;
+        False follows the drift model always (the seventh version of the study).
+    select_memory : float, optional
+        The memory of the two models' scores (running means of ``w res^2``) in units of ``memory`` (1: the
+        estimator's own; docs/studies/self-tuning.md, section 15).
 
     Raises
     ------
@@ -390,7 +431,9 @@ class SelfTuningCritic(CompiledMethod):
                  h_test: int = 4,  # regulator-excited: docs/studies/self-tuning.md, section 10 (two coupled axes)
                  excited_tol: float = 1e-4,  # docs/studies/self-tuning.md, section 10: flat from 1e-6 to 1e-2
                  frozen_start: bool = True,  # docs/studies/self-tuning.md, section 11: the first gain after p samples
-                 discount: bool = True):  # docs/studies/self-tuning.md, section 11: discount annealing
+                 discount: bool = True,  # docs/studies/self-tuning.md, section 11: discount annealing
+                 select: bool = True,  # docs/studies/self-tuning.md, section 15: the drift or the frozen model
+                 select_memory: float = 1.0):  # in memories: docs/studies/self-tuning.md, section 15
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
@@ -413,7 +456,8 @@ class SelfTuningCritic(CompiledMethod):
             require_h_pd=bool(require_h_pd) and h_test == H_FULL, watchdog=check_positive("watchdog", watchdog),
             **fallback_settings(True, growth, grow_steps, memory),
             h_test=int(check_range("h_test", h_test, 0, len(H_TESTS) - 1, True)) if require_h_pd else H_INPUTS,
-            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), discount=bool(discount))
+            excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), discount=bool(discount),
+            select=bool(select), select_forgetting=1.0 - 1.0 / (check_range("select_memory", select_memory, 0.5, 1e8) * memory))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = records(batch, TRACK)
@@ -427,7 +471,8 @@ class SelfTuningCritic(CompiledMethod):
             mom=np.zeros((batch, 3, p, p)), cmom=np.zeros((batch, 3, p, r)), gmom=np.zeros((batch, 2, p)),
             theta_init=np.broadcast_to(theta0, (batch, p)).copy(), track=track,
             K0=np.broadcast_to(K0, (batch, m, l)).copy(), guard=new_guard(batch),
-            Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))), zmom=np.zeros((batch, l + m, l + m)))
+            Ksafe=safe_gains(np.broadcast_to(K0, (batch, m, l))), zmom=np.zeros((batch, l + m, l + m)),
+            theta_f=np.concatenate([np.broadcast_to(theta0, (batch, p)), np.zeros((batch, p))], axis=1))
         super().__init__(state, settings, batch)
 
     @property
@@ -446,5 +491,5 @@ class SelfTuningCritic(CompiledMethod):
                             gain_relative_se_last=float(rec["se_rel"]),
                             h_test=H_TESTS[self.settings.h_test], h_test_rejections=int(rec["h_rejected"]),
                             exploration_factor_last=float(rec["explore"]),
-                            discounted_steps=int(rec["discounted"])))
+                            discounted_steps=int(rec["discounted"]), drift_model_steps=int(rec["drift_steps"])))
         return out
