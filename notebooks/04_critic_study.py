@@ -60,13 +60,14 @@ for rho1 in (1e-5, 1e-3, 1e-1):
 # ## What learning costs
 #
 # Gain error is half the story: the realised cost (44) over the noise-free optimum's is what the robot
-# pays. Each method at its defaults on `episodic` (seed 0): `drift`, the recommended critic, decides its own
-# exploration and pays about 4 % over the optimum; `lstdq` (σ = 0.1) about twice the optimum.
+# pays. Each method at its defaults on `episodic` (seed 0): `self-tuning`, the recommended critic, explores
+# from the standard error of its gain and pays well under 1 % over the optimum; `drift`, the recommended
+# critic before it, about 4 %; `lstdq` (σ = 0.1) about twice the optimum.
 
 # %%
 epi = build_scenario("episodic")
 fig, ax = plt.subplots(figsize=(6, 3.5))
-for method in ("paper", "lstdq", "drift"):
+for method in ("paper", "lstdq", "drift", "self-tuning"):
     m = run(epi, method, seeds=(0,), traces=False).metrics[0]
     ax.scatter(m["K1_relerr_median"], m["cost_ratio"], label=f"{method}: cost ratio {m['cost_ratio']:.3g}")
 ax.set(xscale="log", yscale="log", xlabel="K1 error, median", ylabel="cost / noise-free optimum")

@@ -33,7 +33,7 @@ scenario = "episodic"
 steps = 2600
 seeds = 16
 [grid]
-method = ["critic", "paper"]
+method = ["drift", "paper"]
 forgetting = [0.9, 0.95, 0.99]
 noise = [0.1, 0.3]
 """)
@@ -44,7 +44,7 @@ print({k: v for k, v in info.items() if k != "figures"})
 # %%
 rows = read_metrics(work / "out" / "metrics.csv")
 print(len(rows), "rows; columns:", list(rows[0]))
-for method in ("critic", "paper"):
+for method in ("drift", "paper"):
     for lam in config.grid["forgetting"]:
         sel = [r["K1_relerr_median"] for r in rows if r["method"] == method and r["forgetting"] == lam and r["noise"] == 0.1]
         print(f"{method:7s} forgetting {lam}: K1 error median over 16 seeds {np.median(sel):.3%}")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from toolkit.cli import main
+from toolkit.critics import registry
 from toolkit.study.output import SUMMARY_KEYS
 
 REQUIRED_COLUMNS = "k,t,x,p,xd,f,K1,K2,K1_opt,K2_opt,Ae,Be".split(",")
@@ -30,7 +31,7 @@ def test_simulate_writes_trace_and_summary(tmp_path):
     data = json.loads((out / "summary.json").read_text())
     for key in SUMMARY_KEYS:
         assert key in data
-    assert data["method"] == "drift" and data["scenario"] == "paper" and data["steps"] == 500  # critic = drift
+    assert data["method"] == registry.ALIASES["critic"] and data["scenario"] == "paper" and data["steps"] == 500  # the alias resolved
 
 
 def test_same_seed_gives_byte_identical_trace(tmp_path):

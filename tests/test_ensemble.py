@@ -42,8 +42,8 @@ def test_a_batch_of_one_equals_the_single_run(method):
 
 
 def test_every_seed_of_an_ensemble_equals_its_own_run(paper_scenario):
-    ens = run_ensemble(paper_scenario, "critic", seeds=range(6), params={"forgetting": 0.95}, noise=0.2, block=4)
-    ref = run(paper_scenario, "critic", seeds=range(6), params={"forgetting": 0.95}, noise=0.2)
+    ens = run_ensemble(paper_scenario, "drift", seeds=range(6), params={"forgetting": 0.95}, noise=0.2, block=4)
+    ref = run(paper_scenario, "drift", seeds=range(6), params={"forgetting": 0.95}, noise=0.2)
     for a, b in zip(ens.metrics, ref.metrics):
         _assert_same_metrics(a, b)
     summary = ens.across_seeds()

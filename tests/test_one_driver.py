@@ -72,6 +72,6 @@ def test_occ_reproduce_compiles_ahead_only_what_it_runs():
     """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     stepped, loop, tiles = out.split("|")
-    assert "LSTDQState" not in stepped and "DriftState" in stepped, out
-    assert {"DriftState", "LSTDQState"} <= set(loop.split()) <= {"DriftState", "LSTDQState", "ScheduleState"}, out
+    assert "LSTDQState" not in stepped and "SelfTuningState" in stepped, out  # the recommended critic, self-tuning
+    assert {"SelfTuningState", "LSTDQState"} <= set(loop.split()) <= {"SelfTuningState", "LSTDQState", "ScheduleState"}, out
     assert tiles.split() == [], out  # reproduce runs its ensembles of 5 seeds in the per-run loop

@@ -12,6 +12,7 @@ import json
 import pytest
 
 from toolkit.cli import _parser, main
+from toolkit.critics import registry
 
 SWEEP = 'scenario = "paper"\nmethod = "lqr"\nsteps = 20\nseeds = 2\n[grid]\nnoise = [0.0, 0.1]\n'
 
@@ -84,7 +85,7 @@ def test_every_subcommand_runs(tmp_path, capsys, case):
     assert "internal error" not in err and "Traceback" not in err, err
     if case == "bench longrun":
         record = json.loads(out.strip().splitlines()[-1])
-        assert record["method"] == "drift" and record["finite"]  # the method it ran, not lstdq
+        assert record["method"] == registry.ALIASES["critic"] and record["finite"]  # the method it ran, not lstdq
 
 
 def test_the_readme_command_list_is_covered():

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from toolkit.cli import main
+from toolkit.critics import registry
 from toolkit.study.ownership import MARKER, write_marker  # the toolkit's ownership marker, in every folder it writes
 
 PY = [sys.executable, "-m", "toolkit"]
@@ -66,7 +67,7 @@ def test_a_diverged_rerun_does_not_leave_the_earlier_set(tmp_path, capsys):
     data = _summary(out)
     # x(k) is about 0.4 * 1e10^k (the critic starts from K = 0): the first position beyond the bound 1e100
     # is that of step 11, where every path stops (tests/test_one_loop.py)
-    assert data["status"] == "diverged" and data["diverged_step"] == 11 and data["method"] == "drift"
+    assert data["status"] == "diverged" and data["diverged_step"] == 11 and data["method"] == registry.ALIASES["critic"]
 
 
 def test_a_plain_run_after_inner_log_drops_the_old_inner_csv(tmp_path):

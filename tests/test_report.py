@@ -18,8 +18,10 @@ def test_verify_passes_for_the_improved_critic(capsys):
 
 
 def test_verify_fails_for_a_detuned_critic(capsys):
-    # forgetting 0.3 keeps about 1.4 samples of memory: too few to fit the 6 parameters of Q
-    assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "3", "--param", "forgetting=0.3"]) == 1
+    # exploration at 1 % of the run's noise, aiming at a 1000 % standard error of K1: the data hardly excite
+    # the Q-function (K1 median 4.5 % when written, against 0.5 %)
+    assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "3", "--param", "explore_min=0.01",
+                 "--param", "accuracy=10"]) == 1
     assert "FAIL" in capsys.readouterr().out
     assert main(["verify", "--case", "paper_S1-1_R1-0.2", "--seeds", "3", "--method", "paper"]) == 1
 

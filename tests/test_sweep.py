@@ -11,7 +11,7 @@ from toolkit.study.sweep_config import load_config
 
 EXAMPLE = """
 scenario = "episodic"
-method = "critic"
+method = "drift"
 steps = {steps}
 seeds = {seeds}
 [grid]
@@ -37,7 +37,7 @@ def test_the_table_equals_occ_simulate(tmp_path, capsys):
     assert header[:5] == ["cell", "forgetting", "noise", "method", "seed"]
     assert {r["seed"] for r in rows} == {0, 1, 2, 3}
     row = next(r for r in rows if r["forgetting"] == 0.98 and r["noise"] == 0.3 and r["seed"] == 2)
-    assert main(["simulate", "--scenario", "episodic", "--steps", "700", "--seed", "2", "--forgetting", "0.98",
+    assert main(["simulate", "--scenario", "episodic", "--steps", "700", "--seed", "2", "--method", "drift", "--forgetting", "0.98",
                  "--noise", "0.3", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
     summary = json.loads((tmp_path / "sim" / "summary.json").read_text())
     for key in ("K1_relerr_median", "K1_relerr_p95", "K2_relerr_median_excited", "K2_relerr_p95_excited",
@@ -92,16 +92,16 @@ def test_a_dask_local_cluster_gives_the_table_of_the_local_run(tmp_path):
 @pytest.mark.parametrize("text,needle", [
     ("seeds = [0\n", "not a valid TOML file"),
     ("seeds = [0]\nbogus = 1\n", "unknown keys ['bogus']"),
-    ("seeds = [0]\n[grid]\nforgeting = [0.9]\n", "unknown parameters ['forgeting']"),
-    ("seeds = [0]\n[grid]\nforgetting = [0.9, 1.5]\n", "forgetting: expected a number in (0.0, 1.0], got 1.5"),
+    ("seeds = [0]\nmethod = 'drift'\n[grid]\nforgeting = [0.9]\n", "unknown parameters ['forgeting']"),
+    ("seeds = [0]\nmethod = 'drift'\n[grid]\nforgetting = [0.9, 1.5]\n", "forgetting: expected a number in (0.0, 1.0], got 1.5"),
     ("seeds = [0]\n[grid]\nnoise = [-1]\n", "noise: expected a number >= 0"),
     ("seeds = [0]\n[grid]\nR1 = [0.2, -1]\n", "R1"),
     ("seeds = [0]\n[grid]\nenv = ['missing.csv']\n", "missing.csv"),
     ("seeds = [0]\nmethod = 'lqr'\n[grid]\nforgetting = [0.9]\n", "unknown parameters ['forgetting']"),
-    ("seeds = [0]\n[grid]\nmethod = ['critic', 'lqr']\nforgetting = [0.9]\n", "method 'lqr' has no parameters"),
+    ("seeds = [0]\n[grid]\nmethod = ['drift', 'lqr']\nforgetting = [0.9]\n", "method 'lqr' has no parameters"),
     ("seeds = [1, 1]\n", "each seed once"),
     ("seeds = [0]\nsteps = 0\n", "steps: expected an integer >= 1"),
-    ("seeds = [0]\n[grid]\nforgetting = []\n", "non-empty list"),
+    ("seeds = [0]\nmethod = 'drift'\n[grid]\nforgetting = []\n", "non-empty list"),
 ])
 def test_bad_sweep_files_exit_2_before_any_work(tmp_path, capsys, text, needle):
     cfg = _write(tmp_path, text)

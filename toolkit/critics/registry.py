@@ -142,8 +142,8 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # gated case, benchmarks/calibration/drift_gates, for the 15 settings it searched; docs/studies/critic11.md, the
     # prototype or ours for the rest); its noise 0.01638 N (the same calibration) is the floor of its
     # exploration schedule, and the run's --noise scales the whole schedule
-    MethodSpec("drift", "the recommended critic: LSTD-Q with Q-parameters linear in time over its window, a change "
-               "detector and its own exploration schedule: the optimum at almost no exploration cost",
+    MethodSpec("drift", "LSTD-Q with Q-parameters linear in time over its window, a change detector and its own "
+               "exploration schedule, calibrated on the cases of occ verify (the recommended critic before self-tuning)",
                _drift, {**_signature_defaults(DriftCritic), "prior_step": -1}, 0.01638, True, ("H0",),
                search={"forgetting": (0.9, 0.995, False), "forgetting_fast": (0.8, 0.97, False),
                        "explore_start": (1.0, 8.0, False), "explore_info": (1.0, 4.0, False),
@@ -153,8 +153,8 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
     # self-tuning: its settings are a memory, a target accuracy, an exploration budget and a false-alarm rate,
     # each chosen on the tuning family seeds 0-99 (docs/studies/self-tuning.md); its noise is the floor of the
     # exploration it decides from the standard error of its gain
-    MethodSpec("self-tuning", "drift LSTD-Q whose exploration, change test and fallback follow from a memory, a "
-               "target accuracy, an exploration budget and a false-alarm rate",
+    MethodSpec("self-tuning", "the recommended critic: drift LSTD-Q whose exploration, change test and fallback follow "
+               "from a memory, a target accuracy, an exploration budget and a false-alarm rate",
                lambda sc, truth, batch, params: SelfTuningCritic(sc.problem.l, sc.problem.m, sc.problem.n, batch=batch,
                                                                  **params),
                _signature_defaults(SelfTuningCritic), 0.005, True, ("H0",),
@@ -188,11 +188,13 @@ METHODS: dict[str, MethodSpec] = {s.name: s for s in (
 """The default noise per method: ``python benchmarks/tune.py`` shows how it was chosen; the
 model-based methods need no exploration."""
 
-ALIASES = {"critic": "drift"}
-"""``critic`` is the project's recommended model-free critic: ``drift``, which learns the optimum
-at almost no exploration cost and passes every weight case of ``occ verify`` with the settings of
-``benchmarks/calibration/drift_gates`` (README). ``lstdq``, the recommended critic before it, keeps its
-own verify cases: as accurate, at 2-5 times the realised cost (episodic 2.13 against 1.035, paper 10.6 against 1.94)."""
+ALIASES = {"critic": "self-tuning"}
+"""``critic`` is the project's recommended model-free critic: ``self-tuning``, whose settings are a memory,
+a target accuracy, an exploration budget and a false-alarm rate, each chosen on tuning seeds and tasks only
+(docs/studies/self-tuning.md). It passes every weight case of ``occ verify`` on seeds 0-19 and 300-339, and
+on 200 tasks of the family that no choice saw (seed 208) 174, against 111 for ``drift``, the recommended
+critic before it (calibrated on the verify cases themselves). ``lstdq``, the one before that, keeps its own
+verify cases: as accurate, at 2-5 times the realised cost."""
 
 NAMES = tuple(METHODS) + tuple(ALIASES)
 """Every name a command accepts (the CLI's choices): the methods, then the aliases."""

@@ -80,28 +80,30 @@ class Case:
 
 
 CRITIC_PAPER = {
-    "K1_median": 0.005,  # 0.5 %; drift measures 0.357 % (seeds 0-19)
-    "settle": 25,  # the median seed's settle step; drift settles at 12
-    "cost_ratio": 2.0,  # the transient from K = 0 included; drift measures 1.937
+    "K1_median": 0.005,  # 0.5 %; self-tuning measures 0.19 % (seeds 0-19; drift, the default before it, 0.357 %)
+    "settle": 25,  # the median seed's settle step; self-tuning settles at 9 (drift 12)
+    "cost_ratio": 2.0,  # the transient from K = 0 included; self-tuning measures 1.404 (drift 1.937)
 }
 CRITIC_EPISODIC = {
-    "K1_median": 0.005,  # 0.5 %; drift measures 0.106 %
-    "K1_p95": 0.02,  # 2 % for every seed; drift's worst seed 1.07 %
-    "settle": 300,  # the median seed, no 5 % spike after the first episode; drift settles at 12
-    "cost_ratio": 1.05,  # what learning may cost over the optimum; drift measures 1.035 (lstdq 2.13)
-    "K2_median": 0.01,  # all scored steps; drift measures 0.082 %
+    "K1_median": 0.005,  # 0.5 %; self-tuning measures 0.0358 % (drift 0.106 %)
+    "K1_p95": 0.02,  # 2 % for every seed; self-tuning's worst seed 0.204 % (drift 1.07 %)
+    "settle": 300,  # the median seed, no 5 % spike after the first episode; self-tuning settles at 9
+    "cost_ratio": 1.05,  # what learning may cost over the optimum; self-tuning 1.004 (drift 1.035, lstdq 2.13)
+    "K2_median": 0.01,  # all scored steps; self-tuning measures 0.0286 % (drift 0.082 %)
 }
-"""The recommended critic's own gates at S1 = 1, R1 = 0.2, with what ``drift`` measured (seeds 0-19,
-``python benchmarks/issue11.py``); the other statistics keep :data:`toolkit.study.checks.TOLERANCES`,
-and so do the other weights. The cost ratios are the targets set for the critic: drift's calibration (``benchmarks/calibration/drift_gates``) traded its margin there (1.937
-against 2 on ``paper``) for the accuracy gates at S1 = 0.5 and R1 = 0.01, so no tighter bound holds."""
+"""The recommended critic's own gates at S1 = 1, R1 = 0.2, with what ``self-tuning`` measured (seeds 0-19,
+``occ verify``; docs/studies/self-tuning.md, section 15) and what ``drift``, the recommended critic before it,
+measured (``python benchmarks/issue11.py``); the other statistics keep :data:`toolkit.study.checks.TOLERANCES`,
+and so do the other weights. The cost ratios are the targets the issues set for the critic, not fitted to
+a measurement."""
 
 FAMILY_CRITIC = {
-    "fail_fraction": 0.5,  # the family's target is <= 5 %, not met: drift fails 9 of these 20 tasks (45 %); one task
-                           # of slack (10 of 20) for a task on a gate's edge on another CPU, so any real loss fails
-    "cost_ratio": 1.05,  # the family's target (median over tasks); drift measures 1.030
-    "K1_median": 0.01,  # the task gate (median over tasks of each task's K1 median); drift measures 0.70 %
-    "unstable_task_worst": 20,  # the family's target (no task unstable for more than 20 steps); drift's worst 17
+    "fail_fraction": 0.2,  # the family's target is <= 5 %, not met: self-tuning fails 3 of these 20 tasks (15 %;
+                           # drift, the default before it, 9); one task of slack (4 of 20) for a task on a gate's
+                           # edge on another CPU, so any real loss fails
+    "cost_ratio": 1.05,  # the family's target (median over tasks); self-tuning measures 1.010 (drift 1.030)
+    "K1_median": 0.01,  # the task gate (median over tasks of each task's K1 median); self-tuning 0.202 % (drift 0.70 %)
+    "unstable_task_worst": 20,  # the family's target (no task unstable for more than 20 steps); self-tuning's worst 12
 }
 """The family case of the recommended critic: 20 tasks of :class:`toolkit.model.tasks.TaskFamily` on the
 family seed 101 (a judging seed, :data:`toolkit.study.generalise.TUNING_FAMILY_SEEDS`), one noise seed
