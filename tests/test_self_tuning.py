@@ -1,7 +1,7 @@
 """The self-tuning critic: only S1/R1 matters (a scaled problem gives the same gains), its fallback
 (the guard's, tests/test_fallback.py) fires on a destabilising gain and returns to the last contracting
 one, its change test's false-alarm rate on a stationary residual is the rate it was set to, and its
-memory is in units of the regressor's size."""
+memory is in samples, whatever the regressor's size."""
 
 from dataclasses import replace
 
@@ -114,18 +114,20 @@ def test_fallback_returns_to_the_contracting_gain():
 
 def test_settings_are_checked():
     with pytest.raises(InputError, match="memory"):
-        SelfTuningCritic(2, 1, 1, memory=0.3)  # p = 6: 1.8 samples
+        SelfTuningCritic(2, 1, 1, memory=1.8)  # fewer than 2 samples
     with pytest.raises(InputError, match="false_alarm"):
         SelfTuningCritic(2, 1, 1, false_alarm=0.0)
     assert "self-tuning" in registry.names("critic")
 
 
-def test_memory_is_in_units_of_the_regressor_size():
-    """One axis (l = 2, m = 1: p = 6) and two coupled axes (l = 4, m = 2: p = 21): the same setting, a
-    memory of p samples."""
+def test_memory_is_in_samples():
+    """One axis (l = 2, m = 1: p = 6) and two coupled axes (l = 4, m = 2: p = 21): the same memory of 6
+    samples (docs/studies/self-tuning.md, section 17); the frozen model's p and the drift model's 2p
+    unknowns still decide when the first gain comes and when theta1 is estimated."""
     for l, m, n, p in ((2, 1, 1, 6), (4, 2, 2, 21)):
         se = SelfTuningCritic(l, m, n).settings
-        assert se.forgetting == pytest.approx(1.0 - 1.0 / p) and se.fallback_hold == p
+        assert se.forgetting == pytest.approx(1.0 - 1.0 / 6.0) and se.fallback_hold == 6
+        assert SelfTuningCritic(l, m, n, memory=25.0).settings.forgetting == pytest.approx(0.96)
         assert (se.first_improve, se.drift_from) == (p, 2 * p)  # the frozen model until 2p samples
         assert SelfTuningCritic(l, m, n, frozen_start=False).settings.first_improve == 2 * p
 

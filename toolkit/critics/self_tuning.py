@@ -6,8 +6,9 @@ time over the memory, ``theta(t) = theta0 + tau(t) theta1``, exponentially weigh
 policy evaluation (21) in closed form and the gain (22)/(52) through the shared guard
 (:mod:`toolkit.critics.guard`). What is new is how it decides:
 
-* memory: ``lambda = 1 - 1/(memory p)`` of (39) (``memory`` in units of the regressor's size
-  ``p = d(d+1)/2``: the information about p unknowns needs a multiple of p samples);
+* memory: ``lambda = 1 - 1/memory`` of (39), ``memory`` in samples: the time over which the environment
+  may be taken as linear in time (the drift model), the same on one axis and on two (the lag of the window
+  is a matter of time, not of the regressor's size: docs/studies/self-tuning.md, section 17);
 * per-sample weight ``w = (|z|^2 + w_eps)^-2``: the residual of a quadratic form scales with ``|z|^2``,
   so ``w res^2`` is the squared residual per unit of excitation, the same size for every sample
   (homoscedastic least squares);
@@ -77,7 +78,8 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
                   ("explore", np.float64), ("se_rel", np.float64), ("exc_p", np.float64), ("exc_x", np.float64),
                   ("h_rejected", np.int64), ("lgrow", np.float64), ("gamma", np.float64),
                   ("certified_seen", np.int64), ("discounted", np.int64),
-                  ("score_drift", np.float64), ("score_frozen", np.float64), ("drift_steps", np.int64)],
+                  ("score_drift", np.float64), ("score_frozen", np.float64), ("drift_steps", np.int64),
+                  ("first_gain", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
@@ -87,7 +89,8 @@ held while p is unexcited); the gain steps refused by ``h_test``; the measured g
 per step (mean over ``grow_steps``), the discount of policy evaluation (1 but after a fallback trip with no
 gain known to contract or a refused gain step while the loop grows), the guard's certifications seen,
 the steps evaluated with a discount; the prequential scores of the drift and the frozen model (the running
-mean of ``w res^2``, each model's a-priori TD residual) and the steps whose gain followed the drift model.
+mean of ``w res^2``, each model's a-priori TD residual) and the steps whose gain followed the drift model;
+the step of the first gain step taken (-1: none yet).
 The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
@@ -307,7 +310,10 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
                 if se.discount and rec.lgrow > 0.0:  # refused while the loop grows: K's Q-function may not exist
                     discount_to_growth(rec)
                 break
-        if improve_at(b, k, theta_g, tau_g, hold_from, l, K, se, st.guard, ws) < 1e-3:  # (22)/(52) at theta(k+1)
+        dk = improve_at(b, k, theta_g, tau_g, hold_from, l, K, se, st.guard, ws)  # (22)/(52) at theta(k+1)
+        if dk > 0.0 and rec.first_gain < 0:  # the first gain step taken (a diagnostic)
+            rec.first_gain = k
+        if dk < 1e-3:
             break
     # --- exploration (43) from the gain's standard error -----------------------------------------------
     if rec.since >= se.first_improve and rec.since % se.se_every == 0:
@@ -333,7 +339,7 @@ class SelfTuningCritic(CompiledMethod):
     """Drift LSTD-Q (:class:`toolkit.critics.drift.DriftCritic`'s estimator) whose settings a user can reason
     about; the module docstring has the equations.
 
-    Derived, not set (``M = memory p`` the memory in samples): ``first_improve = p`` (the unknowns of the
+    Derived, not set (``M = memory`` samples): ``first_improve = p`` (the unknowns of the
     frozen model of (21); theta1 is estimated from ``2p`` samples on), the fallback's hold ``M``, the change test's running scale over ``5 M``
     samples, its warm-up ``max(5 M, 4p)`` (the initial learning transient), the samples it leaves out
     after a re-trigger of (46) ``M`` (the window has to see the new reference first), the standard error
@@ -346,8 +352,10 @@ class SelfTuningCritic(CompiledMethod):
     batch : int, optional
         The number of runs stepped together (1).
     memory : float, optional
-        The window of (39) in units of the regressor's size ``p = d(d+1)/2``: ``memory p`` samples,
-        ``lambda = 1 - 1/(memory p)`` (1: ablation on the tuning family; 6 samples at n = 1, 21 at n = 2).
+        The window of (39) in samples, ``lambda = 1 - 1/memory`` (6: ablation on tuning family seeds 12-17,
+        one axis and two coupled axes, and Section IV tuning seeds; docs/studies/self-tuning.md, section 17).
+        Until the ninth version it was in units of the regressor's size ``p = d(d+1)/2``: 6 samples on
+        one axis, 21 on two.
     accuracy : float, optional
         The relative standard error of K1 the exploration aims at (0.005: half the K1 median gate).
     explore_max : float, optional
@@ -407,15 +415,15 @@ class SelfTuningCritic(CompiledMethod):
     --------
     >>> from toolkit.critics.self_tuning import SelfTuningCritic
     >>> critic = SelfTuningCritic(3, 1, 1, batch=2)
-    >>> critic.K.shape, round(critic.settings.forgetting, 4)  # p = 10: a memory of 10 samples
-    ((2, 1, 3), 0.9)
+    >>> critic.K.shape, round(critic.settings.forgetting, 4)  # a memory of 6 samples
+    ((2, 1, 3), 0.8333)
     """
 
     name = "self-tuning"
     kernel = KERNEL
 
     def __init__(self, l: int, m: int, n: int, batch: int = 1, *,
-                 memory: float = 1.0,  # in units of p: docs/studies/self-tuning.md, ablation on family seeds 0-99
+                 memory: float = 6.0,  # samples: docs/studies/self-tuning.md, section 17 (tuning seeds and tasks)
                  accuracy: float = 0.005,  # half the K1 median gate: docs/studies/self-tuning.md
                  explore_max: float = 5.0,  # docs/studies/self-tuning.md: ablation on family seeds 0-99
                  explore_min: float = 1.0,  # docs/studies/self-tuning.md, section 11
@@ -440,7 +448,7 @@ class SelfTuningCritic(CompiledMethod):
             raise InputError(f"n: the dimension of x must be below l = {l} (eta = [x; p]), got {n}")
         H0 = np.eye(l + m) if H0 is None else check_symmetric_pd("H0", as_matrix("H0", H0, (l + m, l + m)))
         p = self.basis.size
-        memory = check_range("memory", memory, 2.0 / p, 1e8) * p  # in samples: at least 2
+        memory = check_range("memory", memory, 2.0, 1e8)  # in samples: at least 2
         false_alarm = check_in_open_closed("false_alarm", false_alarm, 0.0, 0.5)
         r = l * (l + 1) // 2
         settings = SelfTuningSettings(
@@ -464,6 +472,7 @@ class SelfTuningCritic(CompiledMethod):
         track["last_k"] = -1
         track["first_change"] = track["last_change"] = -1
         track["gamma"] = 1.0
+        track["first_gain"] = -1
         track["explore"] = settings.explore_max  # nothing known yet: the budget
         state = SelfTuningState(
             K=np.broadcast_to(K0, (batch, m, l)).copy(),
@@ -491,5 +500,6 @@ class SelfTuningCritic(CompiledMethod):
                             gain_relative_se_last=float(rec["se_rel"]),
                             h_test=H_TESTS[self.settings.h_test], h_test_rejections=int(rec["h_rejected"]),
                             exploration_factor_last=float(rec["explore"]),
-                            discounted_steps=int(rec["discounted"]), drift_model_steps=int(rec["drift_steps"])))
+                            discounted_steps=int(rec["discounted"]), drift_model_steps=int(rec["drift_steps"]),
+                            first_gain_step=None if rec["first_gain"] < 0 else int(rec["first_gain"])))
         return out
