@@ -11,6 +11,12 @@ environment's model ``[Ae Be]``: the first gain a certainty-equivalence learner 
 make). A task whose bound at ``j = p`` is above the family's cost gate (1.2) fails that gate for any
 critic that learns the Q-function from samples alone. With ``--rows`` (a ``tasks.csv`` of ``occ bench
 generalise``) each method's cost-ratio failures are split into those above and below the bound.
+
+A third figure per task, ``noise_floor``: the cost ratio of the optimal gains ``K_opt(k)`` from the start under
+the run's exploration noise (the ``cost_lqr`` of a ``critic`` run: the engine's ``lqr`` reference run under
+the task's noise seed at the recommended critic's sigma, unscaled), what exploring at the run's sigma costs a
+learner that knew the optimum from the first step. A critic whose exploration factor is
+at least 1 cannot pass the cost gate where that is above it.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from toolkit.engine.stepwise import simulate
 from toolkit.model.tasks import draw_tasks, with_options
 from toolkit.study.generalise import TASK_GATES, parse_family_options, wilson_interval
 from toolkit.study.metrics import tracking_cost
-from toolkit.study.run import optimum_cost
+from toolkit.study.run import optimum_cost, run
 from toolkit.truth.ground_truth import cached_ground_truth
 
 
@@ -45,8 +51,11 @@ def bounds(task) -> dict:
     opt = optimum_cost(sc, truth)
     l, m, n = sc.problem.l, sc.problem.m, sc.problem.n
     p = (l + m) * (l + m + 1) // 2
+    # the optimum under the recommended critic's run noise at factor 1 (the engine's lqr reference run)
+    noisy = run(sc, "critic", seeds=[task.noise_seed], traces=False).metrics[0]["cost_lqr"]
     return {"task": task.name, "n": n, "p": p, "R1": float(np.diag(sc.weights.R1)[0]),
-            "bound_p": waited_cost(sc, truth.K_opt, p) / opt, "bound_nm": waited_cost(sc, truth.K_opt, n + m) / opt}
+            "bound_p": waited_cost(sc, truth.K_opt, p) / opt, "bound_nm": waited_cost(sc, truth.K_opt, n + m) / opt,
+            "noise_floor": noisy / opt}
 
 
 def main() -> None:
@@ -70,6 +79,7 @@ def main() -> None:
         print(json.dumps({"n": n or "all", "tasks": len(sel), "bound_p_above_gate": above,
                           "interval95": [round(lo, 3), round(hi, 3)],
                           "bound_nm_above_gate": sum(r["bound_nm"] > gate for r in sel),
+                          "noise_floor_above_gate": sum(r["noise_floor"] > gate for r in sel),
                           "bound_p_median": round(float(np.median([r["bound_p"] for r in sel])), 4),
                           "bound_p_worst": round(max(r["bound_p"] for r in sel), 4)}))
     if a.rows:
@@ -81,6 +91,8 @@ def main() -> None:
             print(json.dumps({"method": method, "tasks": len(mine), "passed": sum(r["passed"] == "True" for r in mine),
                               "cost_ratio_failures": len(cost_fail),
                               "of_which_bound_p_above_gate": sum(by_task[r["task"]]["bound_p"] > gate for r in cost_fail),
+                              "of_which_noise_floor_above_gate": sum(by_task[r["task"]]["noise_floor"] > gate
+                                                                     for r in cost_fail),
                               "tasks_bound_p_above_gate_passed": sum(r["passed"] == "True" and
                                                                      by_task[r["task"]]["bound_p"] > gate for r in mine)}))
 
