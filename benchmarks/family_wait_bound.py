@@ -12,11 +12,12 @@ make). A task whose bound at ``j = p`` is above the family's cost gate (1.2) fai
 critic that learns the Q-function from samples alone. With ``--rows`` (a ``tasks.csv`` of ``occ bench
 generalise``) each method's cost-ratio failures are split into those above and below the bound.
 
-A third figure per task, ``noise_floor``: the cost ratio of the optimal gains ``K_opt(k)`` from the start under
-the run's exploration noise (the ``cost_lqr`` of a ``critic`` run: the engine's ``lqr`` reference run under
-the task's noise seed at the recommended critic's sigma, unscaled), what exploring at the run's sigma costs a
-learner that knew the optimum from the first step. A critic whose exploration factor is
-at least 1 cannot pass the cost gate where that is above it.
+Two more per task, from the engine's ``lqr`` reference run (``cost_lqr``: the optimal gains ``K_opt(k)`` from
+the start under the noise a run applied, the task's noise seed): ``noise_floor`` under the recommended
+critic's sigma held constant (an ``indirect`` run at that noise: it has no exploration schedule), what
+exploring at the run's sigma costs a learner that knew the optimum from the first step, so a critic whose
+exploration factor is at least 1 cannot pass the cost gate where it is above; ``exploration_cost`` under the
+recommended critic's own schedule (its factor times sigma), what its exploration alone costs.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import json
 
 import numpy as np
 
+from toolkit.critics import registry
 from toolkit.critics.baselines import LQRMethod
 from toolkit.engine.stepwise import simulate
 from toolkit.model.tasks import draw_tasks, with_options
@@ -51,11 +53,13 @@ def bounds(task) -> dict:
     opt = optimum_cost(sc, truth)
     l, m, n = sc.problem.l, sc.problem.m, sc.problem.n
     p = (l + m) * (l + m + 1) // 2
-    # the optimum under the recommended critic's run noise at factor 1 (the engine's lqr reference run)
-    noisy = run(sc, "critic", seeds=[task.noise_seed], traces=False).metrics[0]["cost_lqr"]
+    # the engine's lqr reference run: the optimal gains under the noise a run applied
+    sigma = registry.spec("critic").default_noise
+    floor = run(sc, "indirect", seeds=[task.noise_seed], noise=sigma, traces=False).metrics[0]["cost_lqr"]  # no schedule
+    explored = run(sc, "critic", seeds=[task.noise_seed], traces=False).metrics[0]["cost_lqr"]  # its own schedule
     return {"task": task.name, "n": n, "p": p, "R1": float(np.diag(sc.weights.R1)[0]),
             "bound_p": waited_cost(sc, truth.K_opt, p) / opt, "bound_nm": waited_cost(sc, truth.K_opt, n + m) / opt,
-            "noise_floor": noisy / opt}
+            "noise_floor": floor / opt, "exploration_cost": explored / opt}
 
 
 def main() -> None:
@@ -80,6 +84,7 @@ def main() -> None:
                           "interval95": [round(lo, 3), round(hi, 3)],
                           "bound_nm_above_gate": sum(r["bound_nm"] > gate for r in sel),
                           "noise_floor_above_gate": sum(r["noise_floor"] > gate for r in sel),
+                          "exploration_cost_above_gate": sum(r["exploration_cost"] > gate for r in sel),
                           "bound_p_median": round(float(np.median([r["bound_p"] for r in sel])), 4),
                           "bound_p_worst": round(max(r["bound_p"] for r in sel), 4)}))
     if a.rows:
@@ -93,6 +98,8 @@ def main() -> None:
                               "of_which_bound_p_above_gate": sum(by_task[r["task"]]["bound_p"] > gate for r in cost_fail),
                               "of_which_noise_floor_above_gate": sum(by_task[r["task"]]["noise_floor"] > gate
                                                                      for r in cost_fail),
+                              "of_which_exploration_cost_above_gate": sum(by_task[r["task"]]["exploration_cost"] > gate
+                                                                          for r in cost_fail),
                               "tasks_bound_p_above_gate_passed": sum(r["passed"] == "True" and
                                                                      by_task[r["task"]]["bound_p"] > gate for r in mine)}))
 
