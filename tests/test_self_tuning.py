@@ -219,14 +219,15 @@ def test_the_model_that_predicts_better_drives_the_gain():
     section 15). On (53) at R1 = 0.01 (seed 1027, a tuning seed), whose environment varies slowly, the drift
     model's p extra unknowns over a window of 6 samples only add noise: following it always overshoots to a
     gain 31 % off at step 12, every later step fails Lemma 2 for 120 steps, and the worst 5 % of the steps are
-    30 % off. The frozen model predicts the samples better there and drives most steps; on a tuning task whose
-    damping varies with a period of 1 679 steps the drift model does."""
+    30 % off (with ``withdraw`` off: the withdrawal of the refused gain, section 18, rescues that run too). The
+    frozen model predicts the samples better there and drives most steps; on a tuning task whose damping
+    varies with a period of 1 679 steps the drift model does."""
     from toolkit.model.scenarios import build_scenario
     from toolkit.study.verify import CASES
 
     case = CASES["paper_S1-1_R1-0.01"]
     sc = build_scenario(case.scenario, S1=case.S1, R1=case.R1)
-    always = run(sc, "self-tuning", seeds=[1027], params={"select": False}, traces=False)
+    always = run(sc, "self-tuning", seeds=[1027], params={"select": False, "withdraw": False}, traces=False)
     chosen = run(sc, "self-tuning", seeds=[1027], traces=False)
     assert case_statistics(always)["K1_p95"] > 0.2
     assert case_statistics(chosen)["K1_p95"] <= 0.05
@@ -242,3 +243,19 @@ def test_h_test_is_checked():
         SelfTuningCritic(2, 1, 1, h_test=5)
     assert SelfTuningCritic(2, 1, 1, require_h_pd=False).settings.h_test == 1  # H_ff only, as the guard's option
     assert not SelfTuningCritic(2, 1, 1).settings.require_h_pd  # the guard leaves the test to h_test
+
+
+def test_a_gain_the_data_refuse_is_withdrawn():
+    """Tuning task family12-task86 (one axis): the first gain step, from 7 samples, has the wrong sign. The
+    loop then diverges by under 1 % a step, too slowly for the growth monitor, and ``h_test`` refuses every
+    later step. With the option ``withdraw`` the gain returns to the one the guard certified, after a memory
+    of refused steps (docs/studies/self-tuning.md, section 18): 94 unstable steps and a cost ratio of 1.41
+    without it, 6 and 1.014 with it."""
+    task = draw_tasks(TaskFamily(), 12, 87)[86]  # a tuning family seed
+    sc = task.scenario()
+    on = run(sc, "self-tuning", seeds=[task.noise_seed], params={"withdraw": True}, traces=False)
+    off = run(sc, "self-tuning", seeds=[task.noise_seed], traces=False)  # the default: off
+    s_on, s_off = case_statistics(on), case_statistics(off)
+    assert on.diagnostics[0]["gains_withdrawn"] >= 1 and off.diagnostics[0]["gains_withdrawn"] == 0
+    assert s_off["unstable_all"] > 20 and s_on["unstable_all"] <= 20
+    assert s_on["cost_ratio"] < 1.05 < s_off["cost_ratio"]

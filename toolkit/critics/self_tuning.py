@@ -36,6 +36,10 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   its Lemma 2 test and the standard error follow the model with the smaller score (the frozen one until
   the window holds the drift model's 2p samples). Where the environment varies slowly the drift model's p
   extra unknowns only add noise; where it varies fast the frozen model lags: the data say which;
+* an option, off: a gain the data cannot vouch for is withdrawn (``withdraw``): when ``h_test`` has refused every gain step
+  for ``memory`` samples under a gain the guard has not certified to contract, the gain returns to the one
+  it certified, if within five memories (the growth monitor's horizon). A loop that diverges by a percent a
+  step is too slow for the growth monitor, and a refused estimate cannot correct the gain;
 * Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
   definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
   on the directions of z the window excites; the p rows, excited only while the decaying reference is,
@@ -68,7 +72,7 @@ from .guard import (GainWorkspace, fallback, fallback_report, fallback_settings,
                     new_guard, report, safe_gains, watchdog)
 from .lstdq import SolveWorkspace, add_sample, evaluate, solve_workspace
 from .self_tuning_checks import (H_EXCITED, H_FULL, H_INPUTS, H_TESTS, change_test, cusum_threshold, excited_basis,
-                                 excited_definite, refuse_gain, regulator_definite, relative_gain_error)
+                                 excited_definite, refuse_gain, regulator_definite, relative_gain_error, withdraw_gain)
 
 __all__ = ["TRACK", "FROZEN_WEIGHT", "SelfTuningState", "SelfTuningSettings", "SelfTuningCritic", "KERNEL"]
 
@@ -79,7 +83,8 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
                   ("h_rejected", np.int64), ("lgrow", np.float64), ("gamma", np.float64),
                   ("certified_seen", np.int64), ("discounted", np.int64),
                   ("score_drift", np.float64), ("score_frozen", np.float64), ("drift_steps", np.int64),
-                  ("first_gain", np.int64)],
+                  ("first_gain", np.int64), ("refused_streak", np.int64), ("withdrawn", np.int64),
+                  ("cert_count", np.int64), ("cert_k", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
@@ -90,7 +95,8 @@ per step (mean over ``grow_steps``), the discount of policy evaluation (1 but af
 gain known to contract or a refused gain step while the loop grows), the guard's certifications seen,
 the steps evaluated with a discount; the prequential scores of the drift and the frozen model (the running
 mean of ``w res^2``, each model's a-priori TD residual) and the steps whose gain followed the drift model;
-the step of the first gain step taken (-1: none yet).
+the step of the first gain step taken (-1: none yet); the gain steps refused in a row, the gains withdrawn,
+and the guard's certifications seen with the step of the last one.
 The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
@@ -145,6 +151,7 @@ class SelfTuningSettings(NamedTuple):
     discount: bool  # discount annealing: a trip with no gain known to contract, or a refusal while the loop grows
     select: bool  # the gain from the model (drift or frozen) whose a-priori residuals are smaller
     select_forgetting: float  # forgetting of the two models' prequential scores
+    withdraw: bool  # a gain never certified to contract, under which every step is refused for a memory, withdrawn
 
 
 class SelfTuningWorkspace(NamedTuple):
@@ -214,6 +221,9 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         st.zmom[b] *= lam
     # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
     tripped = fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard)
+    if st.guard[b].certified > rec.cert_count:  # when the guard last certified a gain
+        rec.cert_count = st.guard[b].certified
+        rec.cert_k = k
     if tripped > 0:
         rec.explore = se.explore_max
     if se.discount:  # discount annealing: a loop that grows with no gain known to contract
@@ -307,9 +317,13 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
             if not definite:
                 refuse_gain(st.guard, b, k)
                 rec.h_rejected += 1
+                rec.refused_streak += 1
+                if se.withdraw:
+                    withdraw_gain(rec, st.guard, b, k, K, st.Ksafe, se.fallback_hold)
                 if se.discount and rec.lgrow > 0.0:  # refused while the loop grows: K's Q-function may not exist
                     discount_to_growth(rec)
                 break
+        rec.refused_streak = 0
         dk = improve_at(b, k, theta_g, tau_g, hold_from, l, K, se, st.guard, ws)  # (22)/(52) at theta(k+1)
         if dk > 0.0 and rec.first_gain < 0:  # the first gain step taken (a diagnostic)
             rec.first_gain = k
@@ -401,6 +415,12 @@ class SelfTuningCritic(CompiledMethod):
     select_memory : float, optional
         The memory of the two models' scores (running means of ``w res^2``) in units of ``memory`` (1: the
         estimator's own; docs/studies/self-tuning.md, section 15).
+    withdraw : bool, optional
+        A gain never certified to contract, under which ``h_test`` refuses every step for a memory of
+        samples, is withdrawn: the gain returns to the guard's gain known to contract, when that was
+        certified within five memories (False: on family seed 210 it leaves no task unstable for more than 20
+        steps, against 2, but one Section IV judging seed at S1 = 0.5 then fails its K1 p95 gate;
+        docs/studies/self-tuning.md, section 18).
 
     Raises
     ------
@@ -441,7 +461,8 @@ class SelfTuningCritic(CompiledMethod):
                  frozen_start: bool = True,  # docs/studies/self-tuning.md, section 11: the first gain after p samples
                  discount: bool = True,  # docs/studies/self-tuning.md, section 11: discount annealing
                  select: bool = True,  # docs/studies/self-tuning.md, section 15: the drift or the frozen model
-                 select_memory: float = 1.0):  # in memories: docs/studies/self-tuning.md, section 15
+                 select_memory: float = 1.0,  # in memories: docs/studies/self-tuning.md, section 15
+                 withdraw: bool = False):  # docs/studies/self-tuning.md, section 18: off, a Section IV seed fails
         self.basis = QuadraticBasis(l, m)
         n = check_nonnegative_int("n", n, minimum=1)
         if n >= l:
@@ -465,7 +486,8 @@ class SelfTuningCritic(CompiledMethod):
             **fallback_settings(True, growth, grow_steps, memory),
             h_test=int(check_range("h_test", h_test, 0, len(H_TESTS) - 1, True)) if require_h_pd else H_INPUTS,
             excited_tol=check_range("excited_tol", excited_tol, 0.0, 1.0), discount=bool(discount),
-            select=bool(select), select_forgetting=1.0 - 1.0 / (check_range("select_memory", select_memory, 0.5, 1e8) * memory))
+            select=bool(select), select_forgetting=1.0 - 1.0 / (check_range("select_memory", select_memory, 0.5, 1e8) * memory),
+            withdraw=bool(withdraw))
         K0 = initial_gain(H0, l)  # (52) for the initial model
         theta0 = self.basis.theta_from_h(H0)  # (37)
         track = records(batch, TRACK)
@@ -501,5 +523,6 @@ class SelfTuningCritic(CompiledMethod):
                             h_test=H_TESTS[self.settings.h_test], h_test_rejections=int(rec["h_rejected"]),
                             exploration_factor_last=float(rec["explore"]),
                             discounted_steps=int(rec["discounted"]), drift_model_steps=int(rec["drift_steps"]),
-                            first_gain_step=None if rec["first_gain"] < 0 else int(rec["first_gain"])))
+                            first_gain_step=None if rec["first_gain"] < 0 else int(rec["first_gain"]),
+                            gains_withdrawn=int(rec["withdrawn"])))
         return out
