@@ -40,7 +40,7 @@ from ..jit import records
 from ..validation import check_flag, check_range
 
 __all__ = ["GUARD", "REJECTION_REASONS", "GainWorkspace", "new_guard", "gain_workspace", "initial_gain", "improve",
-           "improve_held", "watchdog", "fallback", "holding", "fallback_settings", "safe_gains", "report",
+           "improve_held", "watchdog", "fallback", "return_to_safe", "holding", "fallback_settings", "safe_gains", "report",
            "fallback_report"]
 
 GUARD = np.dtype([("rejected", np.int64), ("clipped", np.int64), ("h_not_pd_steps", np.int64),
@@ -48,7 +48,8 @@ GUARD = np.dtype([("rejected", np.int64), ("clipped", np.int64), ("h_not_pd_step
                   ("limit", np.float64), ("last_k", np.int64), ("up", np.int64), ("window", np.int64),
                   ("hold", np.int64), ("strikes", np.int64), ("safe", np.int64), ("trips", np.int64),
                   ("first_trip", np.int64), ("unsafe_trips", np.int64), ("certified", np.int64),
-                  ("lnorm", np.float64), ("rise_from", np.float64), ("elong", np.float64), ("lwin", np.float64)],
+                  ("lnorm", np.float64), ("rise_from", np.float64), ("elong", np.float64), ("lwin", np.float64),
+                  ("certified_at", np.int64)],
                  align=True)
 """Per run: rejected and clipped updates, steps with H not positive definite, the first rejection
 (step and reason, -1 for none), the watchdog's step (-1 for none) and its limit on ``|eta|``; the
@@ -56,7 +57,7 @@ fallback's record: the last step it saw, the growth monitor's rising streak, the
 certification window, the samples the safe gain is still held, the trips since the last certified
 gain, whether a gain is known to contract, the trips (count, first step), those without a safe gain,
 the certifications, the log of the smoothed energy, its value before a rise, its mean and its value at
-the window's start."""
+the window's start, and the step of the last certification (-1: none)."""
 
 REJECTION_REASONS = (
     "",
@@ -75,6 +76,7 @@ def new_guard(batch: int) -> np.ndarray:
     guard["fell_back"] = -1
     guard["last_k"] = -1
     guard["first_trip"] = -1
+    guard["certified_at"] = -1
     return guard
 
 
@@ -260,11 +262,7 @@ def fallback(b, k, eta_next, r, K, Ksafe, settings, guard):
         rec.lnorm = np.log(e2)
         rec.elong = rec.lnorm  # the new reference moves eta: the old mean is another level's
         rec.up = 0
-        rec.window = 0
-        rec.lwin = rec.lnorm
-        for i in range(m):
-            for j in range(l):
-                Ksafe[b, 1, i, j] = K[b, i, j]
+        _restart_window(rec, Ksafe, K, b)
         rec.last_k = k
         return 0
     rec.last_k = k
@@ -286,11 +284,7 @@ def fallback(b, k, eta_next, r, K, Ksafe, settings, guard):
             rec.unsafe_trips += 1
             rec.hold = 0
             code = 2
-        rec.window = 0
-        rec.lwin = rec.lnorm
-        for i in range(m):
-            for j in range(l):
-                Ksafe[b, 1, i, j] = K[b, i, j]
+        _restart_window(rec, Ksafe, K, b)
         return code
     rec.window += 1
     if rec.window >= settings.grow_steps:  # "not growing" over the window: its first gain contracts
@@ -302,14 +296,32 @@ def fallback(b, k, eta_next, r, K, Ksafe, settings, guard):
                     Ksafe[b, 0, i, j] = Ksafe[b, 1, i, j]
             rec.safe = 1
             rec.certified += 1
+            rec.certified_at = k
             if learned:
                 rec.strikes = 0
-        rec.window = 0
-        rec.lwin = rec.lnorm
-        for i in range(m):
-            for j in range(l):
-                Ksafe[b, 1, i, j] = K[b, i, j]
+        _restart_window(rec, Ksafe, K, b)
     return code
+
+
+@njit(**INLINE)
+def _restart_window(rec, Ksafe, K, b):
+    """The certification window restarts on run b's present gain ``K[b]``: its candidate ``Ksafe[b, 1]`` and
+    the energy at its start."""
+    rec.window = 0
+    rec.lwin = rec.lnorm
+    for i in range(K.shape[1]):
+        for j in range(K.shape[2]):
+            Ksafe[b, 1, i, j] = K[b, i, j]
+
+
+@njit(**JIT)
+def return_to_safe(b, K, Ksafe, guard):
+    """Run b's gain ``K[b]`` back to the gain known to contract, ``Ksafe[b, 0]``, the certification window
+    restarted on it (a critic's own decision to withdraw a gain; the growth monitor's trips do the same)."""
+    for i in range(K.shape[1]):
+        for j in range(K.shape[2]):
+            K[b, i, j] = Ksafe[b, 0, i, j]
+    _restart_window(guard[b], Ksafe, K, b)
 
 
 @njit(**INLINE)

@@ -36,9 +36,9 @@ policy evaluation (21) in closed form and the gain (22)/(52) through the shared 
   its Lemma 2 test and the standard error follow the model with the smaller score (the frozen one until
   the window holds the drift model's 2p samples). Where the environment varies slowly the drift model's p
   extra unknowns only add noise; where it varies fast the frozen model lags: the data say which;
-* an option, off: a gain the data cannot vouch for is withdrawn (``withdraw``): when ``h_test`` has refused every gain step
-  for ``memory`` samples under a gain the guard has not certified to contract, the gain returns to the one
-  it certified, if within five memories (the growth monitor's horizon). A loop that diverges by a percent a
+* an option, off: a gain the data cannot vouch for is withdrawn (``withdraw``): when ``h_test`` has refused
+  every gain step for ``memory`` samples under a gain the guard has not certified to contract, the gain
+  returns to the one it certified, if within five memories (the growth monitor's horizon). A loop that diverges by a percent a
   step is too slow for the growth monitor, and a refused estimate cannot correct the gain;
 * Lemma 2 where the gain and the data determine H (``h_test``): the ``[x; f]`` block of H positive
   definite (the invariant subspace p = 0, whose gain K1 alone decides stability) and H positive definite
@@ -83,8 +83,7 @@ TRACK = np.dtype([("last_k", np.int64), ("since", np.int64), ("after_retrigger",
                   ("h_rejected", np.int64), ("lgrow", np.float64), ("gamma", np.float64),
                   ("certified_seen", np.int64), ("discounted", np.int64),
                   ("score_drift", np.float64), ("score_frozen", np.float64), ("drift_steps", np.int64),
-                  ("first_gain", np.int64), ("refused_streak", np.int64), ("withdrawn", np.int64),
-                  ("cert_count", np.int64), ("cert_k", np.int64)],
+                  ("first_gain", np.int64), ("refused_streak", np.int64), ("withdrawn", np.int64)],
                  align=True)
 """Per run: the last step learned from, samples since the start or the last change, since the last
 re-trigger of (46); the change test's alarms (count, first, last step), its sample count, statistic,
@@ -95,8 +94,7 @@ per step (mean over ``grow_steps``), the discount of policy evaluation (1 but af
 gain known to contract or a refused gain step while the loop grows), the guard's certifications seen,
 the steps evaluated with a discount; the prequential scores of the drift and the frozen model (the running
 mean of ``w res^2``, each model's a-priori TD residual) and the steps whose gain followed the drift model;
-the step of the first gain step taken (-1: none yet); the gain steps refused in a row, the gains withdrawn,
-and the guard's certifications seen with the step of the last one.
+the step of the first gain step taken (-1: none yet); the gain steps refused in a row and the gains withdrawn.
 The fallback's record is the guard's."""
 
 class SelfTuningState(NamedTuple):
@@ -221,9 +219,6 @@ def step(b, r0, k, eta, f, g, eta_next, st, se, ws):
         st.zmom[b] *= lam
     # --- the fallback: geometric growth returns to the last gain known to contract ---------------------
     tripped = fallback(b, k, eta_next, r0, K, st.Ksafe, se, st.guard)
-    if st.guard[b].certified > rec.cert_count:  # when the guard last certified a gain
-        rec.cert_count = st.guard[b].certified
-        rec.cert_k = k
     if tripped > 0:
         rec.explore = se.explore_max
     if se.discount:  # discount annealing: a loop that grows with no gain known to contract

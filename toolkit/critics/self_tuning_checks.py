@@ -24,6 +24,7 @@ from numba import njit
 from ..engine.config import JIT
 from ..engine.linalg import is_pd, solve
 from .drift_detector import record_change
+from .guard import return_to_safe
 
 __all__ = ["LOG_FLOOR", "H_TESTS", "cusum_step", "change_test", "relative_gain_error", "regulator_definite",
            "excited_basis", "excited_definite", "refuse_gain", "average_run_length", "cusum_threshold", "withdraw_gain"]
@@ -245,26 +246,20 @@ def cusum_threshold(false_alarm: float, k: float = 0.5) -> float:
 def withdraw_gain(rec, guard, b, k, K, Ksafe, hold):
     """Run b's gain withdrawn at step k when ``h_test`` has refused ``hold`` (a memory of) gain steps in a row
     (``rec.refused_streak``) under a gain other than the guard's gain known to contract, ``Ksafe[b, 0]``, and
-    that gain was certified within five memories (``rec.cert_k``, the growth monitor's horizon): ``K[b]``
-    returns to it and the guard's certification window restarts on it. A loop that diverges by a percent a
-    step is too slow for the growth monitor, and a refused estimate cannot correct its gain. Returns whether
-    the gain was withdrawn."""
-    if rec.refused_streak < hold or guard[b].safe <= 0 or k - rec.cert_k > 5 * hold:
+    that gain was certified within five memories (the growth monitor's horizon): the guard returns to it
+    (:func:`toolkit.critics.guard.return_to_safe`). A loop that diverges by a percent a step is too slow for
+    the growth monitor, and a refused estimate cannot correct its gain. Returns whether the gain was
+    withdrawn."""
+    if rec.refused_streak < hold or guard[b].safe <= 0 or k - guard[b].certified_at > 5 * hold:
         return False
-    m, l = K.shape[1], K.shape[2]
     differs = False
-    for i in range(m):
-        for j in range(l):
+    for i in range(K.shape[1]):
+        for j in range(K.shape[2]):
             if K[b, i, j] != Ksafe[b, 0, i, j]:
                 differs = True
     if not differs:  # the gain is the certified one: nothing to withdraw
         return False
-    for i in range(m):
-        for j in range(l):
-            K[b, i, j] = Ksafe[b, 0, i, j]
-            Ksafe[b, 1, i, j] = K[b, i, j]  # the certification window restarts on it
-    guard[b].window = 0
-    guard[b].lwin = guard[b].lnorm
+    return_to_safe(b, K, Ksafe, guard)
     rec.withdrawn += 1
     rec.refused_streak = 0
     return True
